@@ -1,0 +1,120 @@
+"""Camera and depth (SPEC §4): view frame, per-pixel rays, projection, hither/yon, normalized z.
+
+Screen coordinates are pixels: x to the right, y downward, pixel (px, py)'s centre at
+(px + 1/2, py + 1/2).  Every ray is written P(d) = origin + d * direction with the direction's
+component along the view vector v equal to 1, so d is the SPEC's depth in both projections.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from host.errors import DzsimError
+
+
+@dataclass(frozen=True)
+class Camera:
+    projection: str          # orthographic | perspective
+    width: int               # pixels
+    height: int              # pixels
+    centre: np.ndarray       # (3,) bounding-box centre C
+    radius: float            # half the bounding-box diagonal r
+    view: np.ndarray         # (3,) unit view direction v (toward the scene)
+    right: np.ndarray        # (3,) unit
+    up: np.ndarray           # (3,) unit (up')
+    fov: float               # degrees, full angle of the shorter image side (perspective)
+    hither: float            # n, depth units (world)
+    yon: float               # f
+
+    @property
+    def pixel_size(self) -> float:
+        """s = 2r / min(width, height): world units per pixel at the centre plane."""
+        return 2.0 * self.radius / min(self.width, self.height)
+
+    @property
+    def eye(self) -> np.ndarray:
+        """Perspective eye point; for orthographic, the centre of the ray-start plane."""
+        if self.projection == "perspective":
+            return self.centre - self.view * self.radius / math.sin(math.radians(self.fov) / 2)
+        return self.centre - 2.0 * self.radius * self.view
+
+    @property
+    def _tan_scale(self) -> float:
+        return math.tan(math.radians(self.fov) / 2) / self.radius
+
+    def rays(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per-pixel (origin, direction), each (height, width, 3); dot(direction, view) = 1."""
+        s = self.pixel_size
+        px = np.arange(self.width) + 0.5 - self.width / 2
+        py = self.height / 2 - (np.arange(self.height) + 0.5)
+        u = (px * s)[None, :, None]
+        w = (py * s)[:, None, None]
+        if self.projection == "orthographic":
+            origin = self.eye + u * self.right + w * self.up
+            direction = np.broadcast_to(self.view, origin.shape).copy()
+        else:
+            k = self._tan_scale
+            direction = self.view + (u * k) * self.right + (w * k) * self.up
+            origin = np.broadcast_to(self.eye, direction.shape).copy()
+        return origin, direction
+
+    def depth(self, points: np.ndarray) -> np.ndarray:
+        """Depth d of world points (..., 3) along v from the ray-start plane or the eye."""
+        return (points - self.eye) @ self.view
+
+    def project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """World points (N, 3) -> screen x, y (pixels) and normalized depth z."""
+        rel = points - self.eye
+        d = rel @ self.view
+        u = rel @ self.right
+        w = rel @ self.up
+        if self.projection == "perspective":
+            k = self._tan_scale
+            u = u / (d * k)
+            w = w / (d * k)
+        s = self.pixel_size
+        return u / s + self.width / 2, self.height / 2 - w / s, self.normalize(d)
+
+    def normalize(self, d):
+        """Depth -> normalized z in [0, 1] over [hither, yon] (SPEC §4)."""
+        n, f = self.hither, self.yon
+        if self.projection == "perspective":
+            return (1.0 / n - 1.0 / d) / (1.0 / n - 1.0 / f)
+        return (d - n) / (f - n)
+
+    def denormalize(self, z):
+        """Normalized z -> depth d (inverse of `normalize`)."""
+        n, f = self.hither, self.yon
+        if self.projection == "perspective":
+            return 1.0 / (1.0 / n - np.asarray(z) * (1.0 / n - 1.0 / f))
+        return n + np.asarray(z) * (f - n)
+
+
+def make_camera(nodes: np.ndarray, projection="orthographic", azimuth=30.0, elevation=20.0, fov=30.0,
+                width=256, height=256, depth_margin=0.0, where="[camera]") -> Camera:
+    """The SPEC §4 camera for a set of grid nodes (N, 3), hither/yon hugging them."""
+    lo, hi = nodes.min(axis=0), nodes.max(axis=0)
+    centre = (lo + hi) / 2
+    radius = float(np.linalg.norm(hi - lo) / 2)
+    if not radius > 0:
+        raise DzsimError(f"{where}: the grid has zero extent (all nodes at one point)")
+    az, el = math.radians(azimuth), math.radians(elevation)
+    e = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+    v = -e
+    up_hint = np.array([0.0, 1.0, 0.0]) if abs(elevation) > 89.9 else np.array([0.0, 0.0, 1.0])
+    right = np.cross(v, up_hint)
+    right /= np.linalg.norm(right)
+    up = np.cross(right, v)
+    cam = Camera(projection, width, height, centre, radius, v, right, up, fov, 0.0, 1.0)
+    d = cam.depth(nodes)
+    n, f = float(d.min()), float(d.max())
+    slack = depth_margin * (f - n)
+    n, f = n - slack, f + slack
+    if projection == "perspective" and n <= 0:
+        raise DzsimError(f"{where}: depth_margin = {depth_margin} puts the hither plane at or behind the eye "
+                         f"(hither depth {n:.4g}); use a smaller margin")
+    if not f > n:
+        f = n + max(radius, 1e-12) * 1e-9
+    return Camera(projection, width, height, centre, radius, v, right, up, fov, n, f)

@@ -1,0 +1,193 @@
+"""Compositing (SPEC §5): turn each new layer of face ids and depths into segments and blend them.
+
+Layer k at a pixel gives face f_k and hit point P_k = origin + d_k * direction.  The segment
+between two consecutive layers lies in the cell on the far side of the nearer face; it is
+empty space when that side is outside every grid or the cell is blanked.  Its value is the
+mean of the two end values (each interpolated with the 3-D barycentric weights of the ray's
+hit on the face's triangle), its length L = |d_a - d_b| |direction|, its opacity
+alpha = 1 - exp(-sigma L / D), D the bounding-box diagonal.
+
+Thickness "zbuffer" takes d_k from the decoded stored depth (the paper); "exact" from the ray's
+intersection with the face.  Values s(P_k) always come from the ray's hit on the face (the
+barycentric weights of a point on the ray do not depend on its depth).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, inline="always")
+def transfer(s, lo, hi, points):
+    """Piecewise-linear transfer function: s -> (r, g, b, sigma); points (P, 5) rows t, r, g, b, sigma."""
+    t = 0.0 if hi == lo else min(max((s - lo) / (hi - lo), 0.0), 1.0)
+    n = points.shape[0]
+    if t <= points[0, 0]:
+        return points[0, 1], points[0, 2], points[0, 3], points[0, 4]
+    for k in range(1, n):
+        if t <= points[k, 0]:
+            t0, t1 = points[k - 1, 0], points[k, 0]
+            w = 0.0 if t1 == t0 else (t - t0) / (t1 - t0)
+            return (points[k - 1, 1] + w * (points[k, 1] - points[k - 1, 1]),
+                    points[k - 1, 2] + w * (points[k, 2] - points[k - 1, 2]),
+                    points[k - 1, 3] + w * (points[k, 3] - points[k - 1, 3]),
+                    points[k - 1, 4] + w * (points[k, 4] - points[k - 1, 4]))
+    return points[n - 1, 1], points[n - 1, 2], points[n - 1, 3], points[n - 1, 4]
+
+
+@njit(cache=True, inline="always")
+def blend(rgba, py, px, r, g, b, alpha, front_to_back):
+    """Front-to-back: C += (1 - A) alpha rgb, A += (1 - A) alpha; back-to-front: the over operator."""
+    if front_to_back:
+        k = (1.0 - rgba[py, px, 3]) * alpha
+        rgba[py, px, 0] += k * r
+        rgba[py, px, 1] += k * g
+        rgba[py, px, 2] += k * b
+        rgba[py, px, 3] += k
+    else:
+        k = 1.0 - alpha
+        rgba[py, px, 0] = alpha * r + k * rgba[py, px, 0]
+        rgba[py, px, 1] = alpha * g + k * rgba[py, px, 1]
+        rgba[py, px, 2] = alpha * b + k * rgba[py, px, 2]
+        rgba[py, px, 3] = alpha + k * rgba[py, px, 3]
+
+
+@njit(cache=True, inline="always")
+def segment(rgba, py, px, s0, s1, length, lo, hi, points, diagonal, front_to_back):
+    """Composite one segment of value (s0 + s1) / 2 and world length `length`."""
+    r, g, b, sigma = transfer(0.5 * (s0 + s1), lo, hi, points)
+    alpha = 1.0 - math.exp(-sigma * length / diagonal)
+    blend(rgba, py, px, r, g, b, alpha, front_to_back)
+
+
+@njit(cache=True)
+def ray_triangle(o, dvec, p0, p1, p2):
+    """Moller-Trumbore without bounds: (t, u, v) of the ray's plane hit; t = nan if parallel.
+
+    P = o + t dvec = (1 - u - v) p0 + u p1 + v p2.
+    """
+    e1x, e1y, e1z = p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]
+    e2x, e2y, e2z = p2[0] - p0[0], p2[1] - p0[1], p2[2] - p0[2]
+    hx = dvec[1] * e2z - dvec[2] * e2y
+    hy = dvec[2] * e2x - dvec[0] * e2z
+    hz = dvec[0] * e2y - dvec[1] * e2x
+    a = e1x * hx + e1y * hy + e1z * hz
+    if a == 0.0:
+        return np.nan, 0.0, 0.0
+    f = 1.0 / a
+    sx, sy, sz = o[0] - p0[0], o[1] - p0[1], o[2] - p0[2]
+    u = f * (sx * hx + sy * hy + sz * hz)
+    qx = sy * e1z - sz * e1y
+    qy = sz * e1x - sx * e1z
+    qz = sx * e1y - sy * e1x
+    v = f * (dvec[0] * qx + dvec[1] * qy + dvec[2] * qz)
+    t = f * (e2x * qx + e2y * qy + e2z * qz)
+    return t, u, v
+
+
+@njit(cache=True)
+def face_hit(o, dvec, face, tri_nodes, nodes, scalar):
+    """The ray's hit on a face: (depth t, scalar there).  Picks the face triangle the hit is most inside of;
+    weights are clamped to the triangle so a ray grazing an edge never extrapolates."""
+    best_t, best_s, best_in = np.nan, 0.0, -np.inf
+    for k in range(2):
+        a = tri_nodes[face, k, 0]
+        if a < 0:
+            continue
+        b = tri_nodes[face, k, 1]
+        c = tri_nodes[face, k, 2]
+        t, u, v = ray_triangle(o, dvec, nodes[a], nodes[b], nodes[c])
+        if np.isnan(t):
+            continue
+        w = 1.0 - u - v
+        inside = min(w, min(u, v))
+        if inside > best_in:
+            uu, vv, ww = max(u, 0.0), max(v, 0.0), max(w, 0.0)
+            tot = uu + vv + ww
+            best_in, best_t = inside, t
+            best_s = (ww * scalar[a] + uu * scalar[b] + vv * scalar[c]) / tot
+    return best_t, best_s
+
+
+@njit(cache=True, inline="always")
+def far_cell(face, dvec, cells, normal):
+    """The cell on the far side of a face for a ray of direction dvec (-1: outside every grid)."""
+    d = normal[face, 0] * dvec[0] + normal[face, 1] * dvec[1] + normal[face, 2] * dvec[2]
+    return cells[face, 1] if d > 0.0 else cells[face, 0]
+
+
+@njit(cache=True)
+def composite_layer(ids, depth, origin, direction, tri_nodes, cells, normal, nodes, cell_active, scalar,
+                    points, lo, hi, diagonal, exact, front_to_back, prev_id, prev_d, prev_s, rgba, counts):
+    """Fold one layer (ids (H, W) uint32, depth (H, W) from the decoded stored z) into the image.
+
+    prev_* hold each pixel's previous layer; counts[0..3] += layers, segments composited,
+    empty segments, interpolations.
+    """
+    height, width = ids.shape
+    for py in range(height):
+        for px in range(width):
+            face = ids[py, px]
+            if face == 0:
+                continue
+            o = origin[py, px]
+            dv = direction[py, px]
+            t, s = face_hit(o, dv, face, tri_nodes, nodes, scalar)
+            d = t if (exact or np.isnan(depth[py, px])) else depth[py, px]
+            if np.isnan(d):
+                d = depth[py, px]
+            counts[0] += 1
+            counts[3] += 1
+            last = prev_id[py, px]
+            if last != 0:
+                nearer = last if front_to_back else face
+                cell = far_cell(nearer, dv, cells, normal)
+                if cell >= 0 and cell_active[cell]:
+                    norm = math.sqrt(dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2])
+                    segment(rgba, py, px, prev_s[py, px], s, abs(d - prev_d[py, px]) * norm, lo, hi, points,
+                            diagonal, front_to_back)
+                    counts[1] += 1
+                else:
+                    counts[2] += 1
+            prev_id[py, px] = face
+            prev_d[py, px] = d
+            prev_s[py, px] = s
+
+
+@dataclass
+class Compositor:
+    """Per-pixel compositing state for one image; `add_layer` once per pass, in peel order."""
+
+    faces: object            # host.faces.FaceTable
+    scalar: np.ndarray       # (N,) node values
+    points: np.ndarray       # (P, 5) transfer points
+    lo: float
+    hi: float
+    diagonal: float
+    origin: np.ndarray
+    direction: np.ndarray
+    exact: bool
+    front_to_back: bool
+    rgba: np.ndarray = field(init=False)
+    counts: np.ndarray = field(init=False)
+
+    def __post_init__(self):
+        h, w = self.origin.shape[:2]
+        self.rgba = np.zeros((h, w, 4))
+        self.counts = np.zeros(4, np.int64)
+        self._id = np.zeros((h, w), np.uint32)
+        self._d = np.zeros((h, w))
+        self._s = np.zeros((h, w))
+
+    def add_layer(self, ids: np.ndarray, depth: np.ndarray) -> None:
+        """ids (H, W) uint32 (0 = none); depth (H, W) world depth of the stored z."""
+        f = self.faces
+        composite_layer(ids, depth, self.origin, self.direction, f.tri_nodes, f.cells, f.normal, f.nodes,
+                        f.cell_active, self.scalar, self.points, self.lo, self.hi, self.diagonal, self.exact,
+                        self.front_to_back, self._id, self._d, self._s, self.rgba, self.counts)
+
+    def stats(self) -> dict:
+        return dict(zip(("layers", "segments", "empty_segments", "interpolations"), map(int, self.counts)))

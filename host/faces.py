@@ -1,0 +1,265 @@
+"""Face identification numbers (SPEC §2) and the tables that turn a layer's ids into cells.
+
+A `FaceTable` is indexed by face id (row 0 is the background and never valid).  For each id
+it holds the face's triangles (SPEC §3: a quad a, b, c, d is drawn as (a, b, c), (a, c, d)),
+its two neighbouring cells (`cells[:, 0]`, `cells[:, 1]`, -1 for none) and a normal oriented
+toward `cells[:, 1]`, so a ray with direction r leaves the face into `cells[id, dot(n, r) > 0]`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from host.errors import DzsimError
+from host.grid import StructuredGrid, UnstructuredGrid
+from hwsim.memory import decode_rgb, encode_rgb  # noqa: F401  (the id buffer's word layout)
+
+# VTK's local face order per cell type (vtkTetra::Faces, vtkHexahedron::Faces, ...).
+VTK_FACES = {
+    "tetra": ((0, 1, 3), (1, 2, 3), (2, 0, 3), (0, 2, 1)),
+    "hexahedron": ((0, 4, 7, 3), (1, 2, 6, 5), (0, 1, 5, 4), (3, 7, 6, 2), (0, 3, 2, 1), (4, 5, 6, 7)),
+    "wedge": ((0, 1, 2), (3, 5, 4), (0, 3, 4, 1), (1, 4, 5, 2), (2, 5, 3, 0)),
+    "pyramid": ((0, 3, 2, 1), (0, 1, 4), (1, 2, 4), (2, 3, 4), (3, 0, 4)),
+}
+
+
+def check_id_capacity(max_id: int, id_bits: int, where: str) -> None:
+    """Error when the largest face id does not fit the id buffer (id 0 is the background)."""
+    if max_id > (1 << id_bits) - 1:
+        raise DzsimError(f"{where}: the scene has face ids up to {max_id:,} but the {id_bits}-bit id buffer "
+                         f"holds at most {(1 << id_bits) - 1:,}; set a wider id buffer "
+                         f"([hardware] memory.id_bits) or use a smaller grid")
+
+
+def structured_id(o, i, j, k, dims, offset=0):
+    """SPEC §2: id = 1 + o + 3 (i + ni (j + nj k)) + the block offset."""
+    ni, nj, _ = dims
+    return offset + 1 + o + 3 * (i + ni * (j + nj * k))
+
+
+@dataclass(frozen=True)
+class FaceTable:
+    """Everything the host needs to turn face ids into cells and sample points; indexed by id."""
+
+    valid: np.ndarray        # (n_ids,) bool
+    tri_nodes: np.ndarray    # (n_ids, 2, 3) int64 global node indices; second triangle -1 for a triangular face
+    cells: np.ndarray        # (n_ids, 2) int64 global cell indices, -1 for none (outside every grid)
+    normal: np.ndarray       # (n_ids, 3) float64, points toward cells[:, 1]
+    nodes: np.ndarray        # (N, 3) float64 world coordinates of all nodes of all grids
+    cell_active: np.ndarray  # (n_cells,) bool: False for blanked cells (a node with IBLANK 0)
+    seam_faces: int = 0      # boundary faces joined to a coincident partner (SPEC §5)
+
+    @property
+    def n_ids(self) -> int:
+        return len(self.valid)
+
+    @property
+    def n_faces(self) -> int:
+        return int(self.valid.sum())
+
+    @property
+    def max_id(self) -> int:
+        return int(np.flatnonzero(self.valid)[-1]) if self.valid.any() else 0
+
+    def triangles(self) -> tuple[np.ndarray, np.ndarray]:
+        """All drawable triangles in id order: ((T, 3) node indices, (T,) uint32 ids)."""
+        ids = np.flatnonzero(self.valid)
+        tri = self.tri_nodes[ids]                       # (F, 2, 3)
+        tri_ids = np.repeat(ids, 2)
+        tri = tri.reshape(-1, 3)
+        keep = tri[:, 0] >= 0
+        return tri[keep], tri_ids[keep].astype(np.uint32)
+
+
+def _quad_normal(nodes, quads):
+    """(F, 4) corner indices -> (F, 3) normal (c - a) x (d - b); triangles have d = -1 (use a)."""
+    a, b, c = nodes[quads[:, 0]], nodes[quads[:, 1]], nodes[quads[:, 2]]
+    d = np.where((quads[:, 3] >= 0)[:, None], nodes[np.maximum(quads[:, 3], 0)], a)
+    tri = quads[:, 3] < 0
+    n = np.cross(c - a, d - b)
+    n[tri] = np.cross(b - a, c - a)[tri]
+    return n
+
+
+def _orient(normal, toward):
+    """Flip each normal so that dot(normal, toward) >= 0."""
+    s = np.where(np.einsum("ij,ij->i", normal, toward) < 0, -1.0, 1.0)
+    return normal * s[:, None]
+
+
+def _structured_block_faces(dims, xyz_offset, cell_offset, id_offset, nodes):
+    """One block's faces: returns (ids, quads (F,4), cells (F,2), normal (F,3))."""
+    ni, nj, nk = dims
+
+    def node(i, j, k):
+        return xyz_offset + i + ni * (j + nj * k)
+
+    def cell(i, j, k):
+        ok = (i >= 0) & (i < ni - 1) & (j >= 0) & (j < nj - 1) & (k >= 0) & (k < nk - 1)
+        return np.where(ok, cell_offset + i + (ni - 1) * (j + (nj - 1) * k), -1)
+
+    out = []
+    for o in range(3):
+        span = [range(n) if ax == o else range(n - 1) for ax, n in enumerate(dims)]
+        k, j, i = np.meshgrid(np.arange(len(span[2])), np.arange(len(span[1])), np.arange(len(span[0])),
+                              indexing="ij")
+        i, j, k = i.ravel(), j.ravel(), k.ravel()
+        step = [np.eye(3, dtype=np.int64)[ax] for ax in range(3)]
+        u, w = [ax for ax in range(3) if ax != o]          # the two spanning axes, lower first
+        du, dw = step[u], step[w]
+        a = node(i, j, k)
+        b = node(i + du[0], j + du[1], k + du[2])
+        c = node(i + du[0] + dw[0], j + du[1] + dw[1], k + du[2] + dw[2])
+        d = node(i + dw[0], j + dw[1], k + dw[2])
+        quads = np.stack([a, b, c, d], axis=1)
+        e = step[o]
+        cells = np.stack([cell(i - e[0], j - e[1], k - e[2]), cell(i, j, k)], axis=1)
+        n = _quad_normal(nodes, quads)
+        # Reference direction toward the +o side: the next node along o, or away from the previous one.
+        has_next = (i + e[0] < ni) & (j + e[1] < nj) & (k + e[2] < nk)
+        nxt = node(np.minimum(i + e[0], ni - 1), np.minimum(j + e[1], nj - 1), np.minimum(k + e[2], nk - 1))
+        prv = node(np.maximum(i - e[0], 0), np.maximum(j - e[1], 0), np.maximum(k - e[2], 0))
+        centre = nodes[quads].mean(axis=1)
+        ref = np.where(has_next[:, None], nodes[nxt] - centre, centre - nodes[prv])
+        ids = structured_id(o, i, j, k, dims, id_offset)
+        out.append((ids, quads, cells, _orient(n, ref)))
+    return [np.concatenate(parts) for parts in zip(*out)]
+
+
+def _join_seams(nodes, quads, cells, normal):
+    """Give each boundary face that coincides exactly with another boundary face its partner's cell.
+
+    Returns the number of faces joined.  Coincident means the same set of corner coordinates,
+    bit for bit (SPEC §5: O-grid seams, blocks that meet).
+    """
+    boundary = np.flatnonzero((cells[:, 0] < 0) ^ (cells[:, 1] < 0))
+    if len(boundary) == 0:
+        return 0
+    q = quads[boundary]
+    corners = nodes[np.maximum(q, 0)]                                       # (B, 4, 3)
+    corners[q < 0] = np.inf
+    order = np.lexsort((corners[..., 2], corners[..., 1], corners[..., 0]), axis=1)
+    keyed = np.take_along_axis(corners, order[..., None], axis=1).reshape(len(q), -1)
+    keys = np.ascontiguousarray(keyed).view(np.dtype((np.void, keyed.dtype.itemsize * keyed.shape[1]))).ravel()
+    uniq, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
+    joined = 0
+    for g in np.flatnonzero(counts == 2):
+        a, b = boundary[np.flatnonzero(inverse == g)]
+        # Each face's missing side lies along +normal when cells[:,1] < 0, else along -normal.
+        side_a = 1 if cells[a, 1] < 0 else 0
+        side_b = 1 if cells[b, 1] < 0 else 0
+        cell_a, cell_b = cells[a, 1 - side_a], cells[b, 1 - side_b]
+        dir_missing_a = normal[a] * (1 if side_a == 1 else -1)
+        dir_cell_b = normal[b] * (-1 if side_b == 1 else 1)
+        if np.dot(dir_missing_a, dir_cell_b) > 0:     # b's cell lies on a's open side: one interior face
+            cells[a, side_a] = cell_b
+            cells[b, side_b] = cell_a
+            joined += 2
+    return joined
+
+
+def _table(n_ids, ids, quads, cells, normal, nodes, cell_active):
+    valid = np.zeros(n_ids, bool)
+    valid[ids] = True
+    tri_nodes = np.full((n_ids, 2, 3), -1, np.int64)
+    tri_nodes[ids, 0] = quads[:, [0, 1, 2]]
+    quad = quads[:, 3] >= 0
+    tri_nodes[ids[quad], 1] = quads[quad][:, [0, 2, 3]]
+    full_cells = np.full((n_ids, 2), -1, np.int64)
+    full_cells[ids] = cells
+    full_normal = np.zeros((n_ids, 3))
+    full_normal[ids] = normal
+    return full_cells, full_normal, tri_nodes, valid
+
+
+def structured_faces(grid: StructuredGrid) -> FaceTable:
+    """Faces of every block, ids per SPEC §2 with blocks offset by 3 ni nj nk each."""
+    nodes = np.concatenate([b.xyz for b in grid.blocks]).astype(np.float64)
+    parts, active = [], []
+    node_off = cell_off = id_off = 0
+    for b in grid.blocks:
+        ni, nj, nk = b.dims
+        parts.append(_structured_block_faces(b.dims, node_off, cell_off, id_off, nodes))
+        if b.iblank is None:
+            active.append(np.ones((ni - 1) * (nj - 1) * (nk - 1), bool))
+        else:
+            blank = (b.iblank == 0).reshape(nk, nj, ni)
+            any0 = np.zeros((nk - 1, nj - 1, ni - 1), bool)
+            for dk in (0, 1):
+                for dj in (0, 1):
+                    for di in (0, 1):
+                        any0 |= blank[dk:nk - 1 + dk, dj:nj - 1 + dj, di:ni - 1 + di]
+            active.append(~any0.ravel())
+        node_off += b.n_nodes
+        cell_off += (ni - 1) * (nj - 1) * (nk - 1)
+        id_off += 3 * b.n_nodes
+    ids, quads, cells, normal = [np.concatenate(p) for p in zip(*parts)]
+    seams = _join_seams(nodes, quads, cells, normal)
+    full_cells, full_normal, tri_nodes, valid = _table(id_off + 1, ids, quads, cells, normal, nodes, None)
+    return FaceTable(valid, tri_nodes, full_cells, full_normal, nodes, np.concatenate(active), seams)
+
+
+def unstructured_faces(grid: UnstructuredGrid) -> FaceTable:
+    """Distinct faces numbered 1, 2, ... in order of first appearance (cells in file order, VTK face order)."""
+    nodes = np.asarray(grid.points, np.float64)
+    face_rows, face_cell, centroids = [], [], []
+    cell_off = 0
+    for ctype, conn in grid.cells:
+        conn = np.asarray(conn, np.int64)
+        m = len(conn)
+        centroids.append(nodes[conn].mean(axis=1))
+        local = np.full((m, len(VTK_FACES[ctype]), 4), -1, np.int64)
+        for f, corners in enumerate(VTK_FACES[ctype]):
+            local[:, f, :len(corners)] = conn[:, corners]
+        face_rows.append(local.reshape(-1, 4))
+        face_cell.append(np.repeat(np.arange(cell_off, cell_off + m), len(VTK_FACES[ctype])))
+        cell_off += m
+    rows = np.concatenate(face_rows)
+    owner_of_row = np.concatenate(face_cell)
+    centroid = np.concatenate(centroids)
+    key = np.sort(rows, axis=1)
+    _, first, inverse, counts = np.unique(key, axis=0, return_index=True, return_inverse=True, return_counts=True)
+    if counts.max(initial=0) > 2:
+        bad = int(np.argmax(counts > 2))
+        raise DzsimError(f"{grid.source}: face with nodes {sorted(key[first[bad]][key[first[bad]] >= 0].tolist())} "
+                         f"is shared by {counts[bad]} cells; expected at most 2 (a non-manifold mesh)")
+    order = np.argsort(first, kind="stable")           # first appearance
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    face_of_row = rank[inverse.ravel()]                 # 0-based face index per (cell, local face)
+    n_faces = len(order)
+    quads = rows[first[order]]
+    cells = np.full((n_faces, 2), -1, np.int64)
+    cells[:, 0] = owner_of_row[first[order]]
+    second = np.ones(len(rows), bool)
+    second[first] = False
+    cells[face_of_row[second], 1] = owner_of_row[second]
+    centre = np.where((quads >= 0)[..., None], nodes[np.maximum(quads, 0)], 0).sum(axis=1) / (quads >= 0).sum(
+        axis=1, keepdims=True)
+    normal = _orient(_quad_normal(nodes, quads), centre - centroid[cells[:, 0]])
+    seams = _join_seams(nodes, quads, cells, normal)
+    ids = np.arange(1, n_faces + 1)
+    full_cells, full_normal, tri_nodes, valid = _table(n_faces + 1, ids, quads, cells, normal, nodes, None)
+    return FaceTable(valid, tri_nodes, full_cells, full_normal, nodes, np.ones(cell_off, bool), seams)
+
+
+def face_table(grids) -> FaceTable:
+    """One table for a list of grids: ids and nodes numbered consecutively across grids (SPEC §1)."""
+    tables = [structured_faces(g) if isinstance(g, StructuredGrid) else unstructured_faces(g) for g in grids]
+    if len(tables) == 1:
+        return tables[0]
+    node_off = cell_off = 0
+    valid, tri, cells, normal, active = [np.zeros(1, bool)], [np.full((1, 2, 3), -1)], [np.full((1, 2), -1)], \
+        [np.zeros((1, 3))], []
+    for t in tables:
+        valid.append(t.valid[1:])
+        tri.append(np.where(t.tri_nodes[1:] >= 0, t.tri_nodes[1:] + node_off, -1))
+        cells.append(np.where(t.cells[1:] >= 0, t.cells[1:] + cell_off, -1))
+        normal.append(t.normal[1:])
+        active.append(t.cell_active)
+        node_off += len(t.nodes)
+        cell_off += len(t.cell_active)
+    return FaceTable(np.concatenate(valid), np.concatenate(tri), np.concatenate(cells), np.concatenate(normal),
+                     np.concatenate([t.nodes for t in tables]), np.concatenate(active),
+                     sum(t.seam_faces for t in tables))

@@ -1,0 +1,52 @@
+"""Grid data: structured (PLOT3D-style) blocks and unstructured cell meshes.
+
+Plain frozen dataclasses over numpy arrays.  Coordinates are float64 world units.
+Structured node order is PLOT3D's: i fastest, node index n = i + ni * (j + nj * k).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+Q_NAMES = ("density", "x-momentum", "y-momentum", "z-momentum", "energy")
+
+
+@dataclass(frozen=True)
+class StructuredBlock:
+    """One curvilinear block with node dims (ni, nj, nk)."""
+
+    dims: tuple[int, int, int]
+    xyz: np.ndarray                      # (ni*nj*nk, 3) float64
+    iblank: np.ndarray | None = None     # (ni*nj*nk,) int32, or None (all active)
+    q: np.ndarray | None = None          # (ni*nj*nk, 5) float64: Q_NAMES
+    q_header: tuple[float, float, float, float] | None = None   # mach, alpha, re, time
+    fields: dict[str, np.ndarray] = field(default_factory=dict)  # extra named node fields (synthetic grids)
+
+    @property
+    def n_nodes(self) -> int:
+        ni, nj, nk = self.dims
+        return ni * nj * nk
+
+
+@dataclass(frozen=True)
+class StructuredGrid:
+    blocks: tuple[StructuredBlock, ...]
+    source: str = ""
+
+
+# VTK cell type names (meshio's) and node counts this project draws.
+CELL_NODES = {"tetra": 4, "pyramid": 5, "wedge": 6, "hexahedron": 8}
+
+
+@dataclass(frozen=True)
+class UnstructuredGrid:
+    """Cells in file order; `cells` is a tuple of (meshio type name, (M, nverts) int64) in file order."""
+
+    points: np.ndarray                                 # (N, 3) float64
+    cells: tuple[tuple[str, np.ndarray], ...]
+    point_data: dict[str, np.ndarray] = field(default_factory=dict)   # name -> (N,) float64
+    source: str = ""
+
+
+Grid = StructuredGrid | UnstructuredGrid

@@ -1,0 +1,102 @@
+"""Load the grids a scene names, check them, and give their node scalars."""
+from __future__ import annotations
+
+import numpy as np
+
+from host.errors import DzsimError
+from host.fields import node_scalar
+from host.grid import StructuredGrid, UnstructuredGrid
+from host.scene import GridSpec
+
+
+def load_grid(spec: GridSpec):
+    """A GridSpec -> StructuredGrid | UnstructuredGrid (files read, generators run, cells checked)."""
+    if spec.synthetic is not None:
+        from host import synthetic
+        grid = synthetic.make(spec.synthetic, spec.keys, spec.where)
+    elif spec.file.suffix.lower() in (".vtk", ".vtu"):
+        if spec.q is not None:
+            raise DzsimError(f"{spec.where}: q = ... is for PLOT3D grids; {spec.file.name} is a VTK mesh")
+        from host.vtkmesh import load_vtk
+        grid = load_vtk(spec.file)
+    else:
+        from host.plot3d import load_plot3d
+        grid = load_plot3d(spec.file, spec.q)
+    check_cells(grid, spec.where)
+    return grid
+
+
+def _tet_volumes(p0, p1, p2, p3):
+    return np.einsum("ij,ij->i", np.cross(p1 - p0, p2 - p0), p3 - p0) / 6.0
+
+
+HEX_TETS = ((0, 1, 2, 6), (0, 2, 3, 6), (0, 3, 7, 6), (0, 7, 4, 6), (0, 4, 5, 6), (0, 5, 1, 6))
+
+
+def _hex_volumes(corners):
+    """(M, 8, 3) VTK-ordered hexahedra -> (M,) signed volumes (sum of the 6 tets around diagonal 0-6)."""
+    return sum(_tet_volumes(*(corners[:, n] for n in tet)) for tet in HEX_TETS)
+
+
+def cell_volumes(grid) -> np.ndarray:
+    """Signed volume of every cell (world units^3), in global cell order."""
+    if isinstance(grid, StructuredGrid):
+        out = []
+        for b in grid.blocks:
+            ni, nj, nk = b.dims
+            x = b.xyz.reshape(nk, nj, ni, 3)
+            c = [x[dk:nk - 1 + dk, dj:nj - 1 + dj, di:ni - 1 + di].reshape(-1, 3)
+                 for dk, dj, di in ((0, 0, 0), (0, 0, 1), (0, 1, 1), (0, 1, 0), (1, 0, 0), (1, 0, 1), (1, 1, 1),
+                                    (1, 1, 0))]
+            out.append(_hex_volumes(np.stack(c, axis=1)))
+        return np.concatenate(out)
+    out = []
+    for ctype, conn in grid.cells:
+        p = grid.points[conn]
+        if ctype == "tetra":
+            out.append(_tet_volumes(p[:, 0], p[:, 1], p[:, 2], p[:, 3]))
+        elif ctype == "hexahedron":
+            out.append(_hex_volumes(p))
+        else:
+            out.append(np.full(len(conn), np.nan))
+    return np.concatenate(out)
+
+
+def check_cells(grid, where: str) -> None:
+    """Error on inverted cells of a structured grid: signed volume opposite to the grid's majority.
+
+    Zero-volume (degenerate) cells are allowed: they are drawn and enclose no segment.  Unstructured
+    cells carry no orientation the method depends on (the shared tetraMesh.vtk mixes both), so
+    only their face sharing is checked (host.faces).
+    """
+    if not isinstance(grid, StructuredGrid):
+        return
+    vol = cell_volumes(grid)
+    vol = vol[np.isfinite(vol)]
+    if len(vol) == 0:
+        return
+    scale = np.abs(vol).max()
+    tol = 1e-9 * scale
+    pos, neg = np.sum(vol > tol), np.sum(vol < -tol)
+    if pos and neg:
+        bad_sign = -1 if pos >= neg else 1
+        bad = int(np.flatnonzero(np.sign(vol) == bad_sign)[0])
+        raise DzsimError(f"{where}: {min(pos, neg)} inverted cell(s) (signed volume opposite to the other "
+                         f"{max(pos, neg)}), first at cell {_cell_name(grid, bad)}; expected consistently "
+                         f"oriented cells")
+
+
+def _cell_name(grid, n: int) -> str:
+    if isinstance(grid, StructuredGrid):
+        for bi, b in enumerate(grid.blocks):
+            ni, nj, nk = b.dims
+            m = (ni - 1) * (nj - 1) * (nk - 1)
+            if n < m:
+                i, j, k = n % (ni - 1), (n // (ni - 1)) % (nj - 1), n // ((ni - 1) * (nj - 1))
+                return f"(i, j, k) = ({i}, {j}, {k})" + (f" of block {bi + 1}" if len(grid.blocks) > 1 else "")
+            n -= m
+    return f"#{n} (file order)"
+
+
+def scene_scalar(grids, specs) -> np.ndarray:
+    return np.concatenate([node_scalar(g, s.scalar, s.where) for g, s in zip(grids, specs)])

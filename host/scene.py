@@ -1,0 +1,241 @@
+"""Scene files (SPEC §1): parse and check a TOML scene into plain frozen dataclasses.
+
+Every mistake is a `DzsimError` naming the file, the table and key, and what was expected.
+Relative paths are relative to the scene file's folder.  `DEFAULT_SCENE` is the built-in
+scene the README's first command renders.
+"""
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+from host.errors import DzsimError
+
+DEFAULT_SCENE = """\
+# dzsim's built-in default scene: a warped curvilinear box with an analytic field.
+[grid]
+synthetic = "warped_box"
+dims = [17, 17, 17]
+scalar = "analytic"
+
+[camera]
+projection = "perspective"
+azimuth = 30.0
+elevation = 20.0
+fov = 30.0
+width = 256
+height = 256
+
+[transfer]
+range = [0.0, 1.0]
+points = [[0.0, 0.0, 0.0, 0.3, 0.0],
+          [0.5, 0.2, 0.6, 1.0, 3.0],
+          [1.0, 1.0, 0.8, 0.3, 12.0]]
+
+[render]
+order = "front_to_back"
+z_bits = 24
+"""
+
+CAMERA_DEFAULTS = dict(projection="orthographic", azimuth=30.0, elevation=20.0, fov=30.0, width=256, height=256)
+RENDER_DEFAULTS = dict(order="front_to_back", z_bits=24, thickness="zbuffer", depth_margin=0.0,
+                       program="double_z", subpixel_bits=16)
+DEFAULT_POINTS = ((0.0, 0.0, 0.0, 0.0, 0.0), (1.0, 1.0, 0.8, 0.6, 8.0))
+GRID_KEYS = {"file", "q", "scalar", "synthetic", "dims"}
+SOUP_KEYS = {"synthetic", "count", "pixels", "seed"}
+
+
+@dataclass(frozen=True)
+class GridSpec:
+    """One [grid] / [[grids]] table: a file (PLOT3D or VTK) or a synthetic generator."""
+
+    where: str                      # "scene.toml [grid]" for messages
+    file: Path | None = None
+    q: Path | None = None
+    scalar: str | None = None
+    synthetic: str | None = None
+    keys: dict = field(default_factory=dict)    # generator keys (dims included)
+
+
+@dataclass(frozen=True)
+class Scene:
+    path: str
+    base_dir: Path
+    grids: tuple[GridSpec, ...]
+    camera: dict
+    transfer_range: tuple[float, float] | None
+    transfer_points: tuple[tuple[float, float, float, float, float], ...]
+    render: dict
+    hardware: str | None
+
+    @property
+    def is_soup(self) -> bool:
+        return len(self.grids) == 1 and self.grids[0].synthetic == "triangle_soup"
+
+    def with_render(self, **changes) -> "Scene":
+        return replace(self, render={**self.render, **changes})
+
+
+def _type_name(t):
+    return {bool: "a boolean", int: "an integer", float: "a number", str: "a string", list: "a list"}[t]
+
+
+def _get(table: dict, key: str, kind, default, where: str):
+    if key not in table:
+        return default
+    v = table[key]
+    if kind is float and isinstance(v, int) and not isinstance(v, bool):
+        v = float(v)
+    if not isinstance(v, kind) or (kind is not bool and isinstance(v, bool)):
+        raise DzsimError(f"{where}: {key} = {v!r} should be {_type_name(kind)}")
+    if kind is float and not math.isfinite(v):
+        raise DzsimError(f"{where}: {key} = {v!r} should be a finite number")
+    return v
+
+
+def _choice(value, options, key, where):
+    if value not in options:
+        raise DzsimError(f"{where}: {key} = {value!r}; expected one of {', '.join(map(repr, options))}")
+    return value
+
+
+def _unknown(table: dict, allowed, where: str):
+    for k in table:
+        if k not in allowed:
+            raise DzsimError(f"{where}: unknown key {k!r}; expected one of {', '.join(sorted(allowed))}")
+
+
+def _grid(table: dict, where: str, base: Path) -> GridSpec:
+    if not isinstance(table, dict):
+        raise DzsimError(f"{where}: should be a table")
+    synthetic = _get(table, "synthetic", str, None, where)
+    if synthetic == "triangle_soup":
+        _unknown(table, SOUP_KEYS, where)
+        keys = {k: v for k, v in table.items() if k != "synthetic"}
+        return GridSpec(where, synthetic=synthetic, keys=keys)
+    if synthetic is not None:
+        keys = {k: v for k, v in table.items() if k not in ("synthetic", "scalar")}
+        if "file" in table or "q" in table:
+            raise DzsimError(f"{where}: give either file or synthetic, not both")
+        return GridSpec(where, scalar=_get(table, "scalar", str, None, where), synthetic=synthetic, keys=keys)
+    _unknown(table, GRID_KEYS - {"synthetic", "dims"}, where)
+    file = _get(table, "file", str, None, where)
+    if file is None:
+        raise DzsimError(f"{where}: needs file = \"...\" (PLOT3D or VTK) or synthetic = \"NAME\"")
+    path = base / file
+    if not path.is_file():
+        raise DzsimError(f"{where}: file = {file!r}: {path} does not exist")
+    q = _get(table, "q", str, None, where)
+    qpath = None
+    if q is not None:
+        qpath = base / q
+        if not qpath.is_file():
+            raise DzsimError(f"{where}: q = {q!r}: {qpath} does not exist")
+    return GridSpec(where, file=path, q=qpath, scalar=_get(table, "scalar", str, None, where))
+
+
+def parse_scene(text: str, path: str = "<built-in default scene>", base_dir: Path | None = None) -> Scene:
+    """Parse scene TOML text; `path` names it in messages, `base_dir` anchors relative paths."""
+    name = Path(path).name
+    base = base_dir if base_dir is not None else Path(path).resolve().parent
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise DzsimError(f"{path}: not valid TOML ({e})") from None
+    _unknown(doc, {"grid", "grids", "camera", "transfer", "render", "hardware"}, name)
+    if "grid" in doc and "grids" in doc:
+        raise DzsimError(f"{name}: give [grid] or [[grids]], not both")
+    if "grid" in doc:
+        grids = (_grid(doc["grid"], f"{name} [grid]", base),)
+    elif "grids" in doc:
+        if not isinstance(doc["grids"], list) or not doc["grids"]:
+            raise DzsimError(f"{name} [[grids]]: should be one or more tables")
+        grids = tuple(_grid(t, f"{name} [[grids]] #{n + 1}", base) for n, t in enumerate(doc["grids"]))
+    else:
+        raise DzsimError(f"{name}: no [grid] table; a scene needs a grid")
+    if any(g.synthetic == "triangle_soup" for g in grids) and len(grids) > 1:
+        raise DzsimError(f"{name}: synthetic = \"triangle_soup\" cannot be combined with other grids")
+
+    cam_t = doc.get("camera", {})
+    w = f"{name} [camera]"
+    _unknown(cam_t, CAMERA_DEFAULTS, w)
+    camera = {k: _get(cam_t, k, type(v), v, w) for k, v in CAMERA_DEFAULTS.items()}
+    _choice(camera["projection"], ("orthographic", "perspective"), "projection", w)
+    for k in ("width", "height"):
+        if not 1 <= camera[k] <= 8192:
+            raise DzsimError(f"{w}: {k} = {camera[k]} should be between 1 and 8192 pixels")
+    if not 0.0 < camera["fov"] < 180.0:
+        raise DzsimError(f"{w}: fov = {camera['fov']} should be between 0 and 180 degrees (exclusive)")
+    if not -90.0 <= camera["elevation"] <= 90.0:
+        raise DzsimError(f"{w}: elevation = {camera['elevation']} should be between -90 and 90 degrees")
+
+    tr = doc.get("transfer", {})
+    w = f"{name} [transfer]"
+    _unknown(tr, {"range", "points"}, w)
+    rng = None
+    if "range" in tr:
+        r = tr["range"]
+        if (not isinstance(r, list) or len(r) != 2 or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                                               and math.isfinite(x) for x in r) or r[1] < r[0]):
+            raise DzsimError(f"{w}: range = {r!r} should be [lo, hi] with finite lo <= hi")
+        rng = (float(r[0]), float(r[1]))
+    points = DEFAULT_POINTS
+    if "points" in tr:
+        p = tr["points"]
+        ok = isinstance(p, list) and len(p) >= 1 and all(
+            isinstance(row, list) and len(row) == 5 and all(
+                isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in row) for row in p)
+        if not ok:
+            raise DzsimError(f"{w}: points should be a list of [t, r, g, b, sigma] rows of 5 finite numbers")
+        points = tuple(tuple(float(x) for x in row) for row in p)
+        ts = [row[0] for row in points]
+        if any(b < a for a, b in zip(ts, ts[1:])) or ts[0] < 0 or ts[-1] > 1:
+            raise DzsimError(f"{w}: points' t values should rise from 0 to 1, got {ts}")
+        if any(row[4] < 0 for row in points):
+            raise DzsimError(f"{w}: points' sigma (5th column) should be >= 0")
+
+    ren = doc.get("render", {})
+    w = f"{name} [render]"
+    _unknown(ren, RENDER_DEFAULTS, w)
+    render = {}
+    for k, v in RENDER_DEFAULTS.items():
+        render[k] = ren.get(k, v)
+    _choice(render["order"], ("front_to_back", "back_to_front"), "order", w)
+    if render["z_bits"] not in (16, 24, 32, "float") or isinstance(render["z_bits"], bool):
+        raise DzsimError(f"{w}: z_bits = {render['z_bits']!r}; expected 16, 24, 32 or \"float\"")
+    _choice(render["thickness"], ("zbuffer", "exact"), "thickness", w)
+    render["depth_margin"] = _get(ren, "depth_margin", float, 0.0, w)
+    if render["depth_margin"] < 0:
+        raise DzsimError(f"{w}: depth_margin = {render['depth_margin']} should be >= 0")
+    render["program"] = _get(ren, "program", str, "double_z", w)
+    if render["program"] not in ("double_z", "classic"):
+        prog = base / render["program"]
+        if not prog.is_file():
+            raise DzsimError(f"{w}: program = {render['program']!r}: expected double_z, classic or the path of a "
+                             f".mc program ({prog} does not exist)")
+        render["program"] = str(prog)
+    render["subpixel_bits"] = _get(ren, "subpixel_bits", int, 16, w)
+    if not 4 <= render["subpixel_bits"] <= 16:
+        raise DzsimError(f"{w}: subpixel_bits = {render['subpixel_bits']} should be between 4 and 16")
+
+    hw = doc.get("hardware", {})
+    w = f"{name} [hardware]"
+    _unknown(hw, {"config"}, w)
+    hardware = _get(hw, "config", str, None, w)
+    return Scene(str(path), base, grids, camera, rng, points, render, hardware)
+
+
+def load_scene(path: str | Path | None) -> Scene:
+    """A scene file, or the built-in default scene when `path` is None."""
+    if path is None:
+        return parse_scene(DEFAULT_SCENE, base_dir=Path.cwd())
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except FileNotFoundError:
+        raise DzsimError(f"{p}: scene file not found") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise DzsimError(f"{p}: cannot read the scene file ({e})") from None
+    return parse_scene(text, str(p), p.resolve().parent)

@@ -1,0 +1,173 @@
+"""Hardware configuration: TOML presets in hwsim/presets, user files, and `--set` overrides.
+
+A config is nested tables of plain values.  The built-in `ws1991` preset is the schema: every
+key a user file or `--set block.key=value` names must exist there, with the same type (an
+int is accepted where a float is expected), and within `RANGES` where a range is declared.
+A user file may start from another preset with `base = "NAME"`.
+"""
+from __future__ import annotations
+
+import copy
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+from microcode.errors import UserError
+
+PRESET_DIR = Path(__file__).resolve().parent / "presets"
+SCHEMA_PRESET = "ws1991"
+
+# Declared ranges, (lowest, highest) inclusive; None = unbounded.  Keys not listed must be > 0
+# when numeric unless they appear in ZERO_OK.
+RANGES: dict[str, tuple[float | None, float | None]] = {
+    "memory.id_bits": (8, 32),
+}
+ZERO_OK: set[str] = set()
+
+
+class ConfigError(UserError):
+    """A bad hardware config or override; the message names the file or key."""
+
+
+@dataclass(frozen=True)
+class HardwareConfig:
+    """A resolved hardware config: `values` nested dict, `source` where it came from."""
+
+    name: str
+    values: dict
+    source: str
+
+    def get(self, dotted: str):
+        node = self.values
+        for part in dotted.split("."):
+            node = node[part]
+        return node
+
+    def __getitem__(self, dotted: str):
+        return self.get(dotted)
+
+    def flat(self) -> dict:
+        """{'block.key': value} for every leaf, for stats and sweep tables."""
+        out = {}
+
+        def walk(prefix, node):
+            for k, v in node.items():
+                key = f"{prefix}.{k}" if prefix else k
+                if isinstance(v, dict):
+                    walk(key, v)
+                else:
+                    out[key] = v
+        walk("", self.values)
+        return out
+
+
+def presets() -> list[str]:
+    return sorted(p.stem for p in PRESET_DIR.glob("*.toml"))
+
+
+def _read_toml(path: Path, what: str) -> dict:
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: {what} not found; built-in presets are {', '.join(presets())}") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{path}: not valid TOML ({e})") from None
+    except OSError as e:
+        raise ConfigError(f"{path}: cannot read {what} ({e.strerror})") from None
+
+
+def _flat(node: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in node.items():
+        key = f"{prefix}.{k}" if prefix else k
+        if isinstance(v, dict):
+            out.update(_flat(v, key))
+        else:
+            out[key] = v
+    return out
+
+
+def _check_value(key: str, value, schema: dict, where: str):
+    if key not in schema:
+        near = [k for k in schema if k.split(".")[-1] == key.split(".")[-1]]
+        hint = f" (did you mean {near[0]}?)" if near else ""
+        raise ConfigError(f"{where}: unknown hardware key {key!r}{hint}")
+    want = schema[key]
+    if isinstance(want, bool) or isinstance(value, bool):
+        ok = isinstance(value, bool) and isinstance(want, bool)
+    elif isinstance(want, float):
+        ok = isinstance(value, (int, float))
+        value = float(value) if ok else value
+    else:
+        ok = type(value) is type(want)
+    if not ok:
+        raise ConfigError(f"{where}: {key} = {value!r} should be a {type(want).__name__}")
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        lo, hi = RANGES.get(key, (None, None))
+        if lo is None and key not in ZERO_OK and value <= 0:
+            raise ConfigError(f"{where}: {key} = {value!r} must be greater than 0")
+        if lo is not None and value < lo or hi is not None and value > hi:
+            raise ConfigError(f"{where}: {key} = {value!r} is out of range [{lo}, {hi}]")
+    return value
+
+
+def _set(values: dict, dotted: str, value) -> None:
+    node = values
+    parts = dotted.split(".")
+    for p in parts[:-1]:
+        node = node.setdefault(p, {})
+    node[parts[-1]] = value
+
+
+def parse_override(text: str):
+    """'block.key=value' -> ('block.key', value); the value is a TOML literal or a bare word."""
+    key, sep, raw = text.partition("=")
+    key, raw = key.strip(), raw.strip()
+    if not sep or not key or not raw:
+        raise ConfigError(f"--set {text!r}: expected key=value, e.g. zunit.and_delay_ns=5")
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return key, value
+
+
+def load_config(spec: str | None = None, overrides: list[str] | tuple = (), base_dir: Path | None = None,
+                where: str = "hardware config") -> HardwareConfig:
+    """Resolve a preset name or TOML path, then apply `--set` overrides (checked against the schema)."""
+    schema_values = _read_toml(PRESET_DIR / f"{SCHEMA_PRESET}.toml", "preset")
+    schema = _flat(schema_values)
+    spec = spec or SCHEMA_PRESET
+    if spec in presets():
+        path = PRESET_DIR / f"{spec}.toml"
+    else:
+        path = Path(spec)
+        if not path.is_absolute() and base_dir is not None:
+            path = base_dir / path
+        if path.suffix != ".toml" and not path.exists():
+            raise ConfigError(f"{where}: unknown hardware preset {spec!r}; built-in presets are "
+                              f"{', '.join(presets())}, or give a path to a .toml file")
+    user = _read_toml(path, "hardware config")
+    base_name = user.pop("base", None)
+    if base_name is not None:
+        if base_name not in presets():
+            raise ConfigError(f"{path}: base = {base_name!r} is not a built-in preset ({', '.join(presets())})")
+        values = _read_toml(PRESET_DIR / f"{base_name}.toml", "preset")
+    else:
+        values = copy.deepcopy(schema_values)
+    for key, value in _flat(user).items():
+        _set(values, key, _check_value(key, value, schema, str(path)))
+    for text in overrides:
+        key, value = parse_override(text)
+        _set(values, key, _check_value(key, value, schema, f"--set {text}"))
+    cfg = HardwareConfig(str(values.get("name", path.stem)), values, str(path))
+    check_consistency(cfg)
+    return cfg
+
+
+def check_consistency(cfg: HardwareConfig) -> None:
+    """Cross-key checks that a single key's range cannot express."""
+    unit = cfg.values.get("unit", "hardwired")
+    if unit not in ("microcoded", "hardwired"):
+        raise ConfigError(f"{cfg.source}: unit = {unit!r}; expected \"microcoded\" or \"hardwired\"")

@@ -1,0 +1,106 @@
+"""The unit as the host driver sees it: load faces, start a pass, read back.
+
+Every fidelity level implements `Unit`:
+  functional  images only (truth-table peel, no timing)
+  analytic    (hwsim.analytic) the functional images plus cycles from a closed-form model
+  cycle       (hwsim.pipeline) the program executed per fragment in a cycle-by-cycle pipeline
+so the host drives any of them the same way.  `make_unit` picks one by name.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hwsim.config import HardwareConfig
+from hwsim.functional import draw_pass
+from hwsim.memory import encode_rgb
+from hwsim.setup import Setup, setup_triangles
+from hwsim.zunit import DepthFormat
+from microcode.assembler import Program
+from microcode.execute import truth_table
+
+
+@dataclass
+class PassResult:
+    """Counters of one pass.  Timing fields stay None at the functional level."""
+
+    index: int
+    fragments: int
+    z_writes: int
+    id_writes: int
+    modified: bool
+    triangles: int
+    cycles: int | None = None
+    counters: dict = field(default_factory=dict)     # dotted block counters (timed levels)
+
+
+class Unit:
+    """Base: frame memories, the program and the resident triangles; subclasses draw."""
+
+    fidelity = "functional"
+
+    def __init__(self, config: HardwareConfig, program: Program, width: int, height: int,
+                 z_bits, subpixel_bits: int = 16):
+        self.config = config
+        self.program = program
+        self.width, self.height = width, height
+        self.depth = DepthFormat.parse(z_bits)
+        self.subpixel_bits = subpixel_bits
+        self.one = 1 << subpixel_bits
+        self.table = truth_table(program)
+        self.id_bits = int(config.get("memory.id_bits"))
+        self.z_buffer = np.empty((height, width))
+        self.previous_z = np.empty((height, width))
+        self.item_buffer = np.zeros((height, width), np.uint32)
+        self.tris: Setup | None = None
+        self.passes: list[PassResult] = []
+
+    # -- the driver's interface -------------------------------------------------------------
+    def load_faces(self, triangles: np.ndarray) -> None:
+        """Take the scene's triangles (hwsim.setup.TRIANGLE_DTYPE) into graphics memory."""
+        self.tris = setup_triangles(triangles, self.subpixel_bits)
+        self.previous_z.fill(self.depth.start_values(self.program.order)[0])
+        self.passes = []
+
+    def start_pass(self) -> PassResult:
+        """Swap previous_z and z_buffer (after the first pass), clear, draw every face once."""
+        if self.passes:
+            self.z_buffer, self.previous_z = self.previous_z, self.z_buffer
+        self.z_buffer.fill(self.depth.start_values(self.program.order)[1])
+        self.item_buffer.fill(0)
+        result = self._draw(len(self.passes))
+        self.passes.append(result)
+        return result
+
+    def read_back(self) -> tuple[np.ndarray, np.ndarray]:
+        """(item buffer as (H, W, 3 or 4) uint8 RGB(A), z_buffer stored depths (H, W) float64)."""
+        return encode_rgb(self.item_buffer, 3 if self.id_bits <= 24 else 4), self.z_buffer.copy()
+
+    # -- levels override ----------------------------------------------------------------------
+    def _draw(self, index: int) -> PassResult:
+        t = self.tris
+        frags, zw, iw, mod = draw_pass(t.X, t.Y, t.Z, t.ids, t.area2, t.bias, self.one, self.table,
+                                       self.depth.scale, self.z_buffer, self.previous_z, self.item_buffer)
+        return PassResult(index, int(frags), int(zw), int(iw), bool(mod), t.count)
+
+    def timing_summary(self) -> dict:
+        """Whole-frame timing (cycles, clock_hz, ...); empty at the functional level."""
+        return {}
+
+
+FIDELITIES = ("functional", "analytic", "cycle")
+
+
+def make_unit(fidelity: str, config: HardwareConfig, program: Program, width: int, height: int,
+              z_bits, subpixel_bits: int = 16) -> Unit:
+    """The unit at a fidelity level (functional | analytic | cycle)."""
+    if fidelity == "functional":
+        cls = Unit
+    elif fidelity == "analytic":
+        from hwsim.analytic import AnalyticUnit as cls
+    elif fidelity == "cycle":
+        from hwsim.pipeline import CycleUnit as cls
+    else:
+        raise ValueError(f"unknown fidelity {fidelity!r}; expected one of {', '.join(FIDELITIES)}")
+    return cls(config, program, width, height, z_bits, subpixel_bits)
