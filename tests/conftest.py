@@ -25,3 +25,48 @@ def require_data(relpath: str) -> Path:
     if not path.is_file():
         pytest.skip(f"data file {path} not found (set DZSIM_DATA to the shared data folder)")
     return path
+
+
+# The shared data sets as scene [grid] tables (absolute paths under data_dir()).
+DATA_GRIDS = {
+    "bluntfin": ("bluntfin/bluntfinxyz.bin", "bluntfin/bluntfinq.bin", "density"),
+    "combustor": ("combustor/combxyz.bin", "combustor/combq.bin", "density"),
+    "oxygen_post": ("oxygen_post/postxyz.bin", "oxygen_post/postq.bin", "velocity_magnitude"),
+    "post_tets": ("oxygen_post/post.vtk", None, "Pressure"),
+    "tetramesh": ("tets/tetraMesh.vtk", None, "scalars"),
+}
+
+
+def data_scene(name: str, camera: dict | None = None, render: dict | None = None, transfer: str = "") -> str:
+    """Scene TOML text for a shared data set; skips the test when the data is absent."""
+    xyz, q, scalar = DATA_GRIDS[name]
+    grid = f'[grid]\nfile = "{require_data(xyz)}"\nscalar = "{scalar}"\n'
+    if q:
+        grid += f'q = "{require_data(q)}"\n'
+    return grid + _tables(camera, render) + transfer
+
+
+def synthetic_scene(name: str, keys: str = "", camera: dict | None = None, render: dict | None = None) -> str:
+    return f'[grid]\nsynthetic = "{name}"\n{keys}\n' + _tables(camera, render)
+
+
+def _toml(v):
+    return f'"{v}"' if isinstance(v, str) else str(v).lower() if isinstance(v, bool) else repr(v)
+
+
+def _tables(camera, render) -> str:
+    out = ""
+    for title, table in (("camera", camera), ("render", render)):
+        if table:
+            out += f"[{title}]\n" + "".join(f"{k} = {_toml(v)}\n" for k, v in table.items())
+    return out
+
+
+def psnr(a, b) -> float:
+    """Peak signal-to-noise ratio in dB of two RGBA images with peak 1 (inf when identical)."""
+    import numpy as np
+    mse = float(np.mean((np.asarray(a, np.float64) - np.asarray(b, np.float64)) ** 2))
+    return float("inf") if mse == 0 else 10.0 * np.log10(1.0 / mse)
+
+
+ALL_DATA = tuple(DATA_GRIDS)

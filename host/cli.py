@@ -1,0 +1,85 @@
+"""The `dzsim` command line (SPEC §6)."""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from microcode.errors import UserError
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="dzsim", description="Double Z Item Buffer simulator (Uselton 1991): "
+                                "volume rendering of curvilinear and unstructured grids by depth peeling.")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    r = sub.add_parser("render", help="render a scene to an EXR image (functional model unless --fidelity)")
+    r.add_argument("scene", nargs="?", help="scene TOML (omit for the built-in default scene)")
+    r.add_argument("-o", "--output", required=True, help="output image, .exr")
+    r.add_argument("--stats", help="write stats JSON here")
+    r.add_argument("--layers", help="write one EXR per pass (id, z) into this new folder")
+    r.add_argument("--png", nargs="?", const="", help="also write a PNG preview (default: OUTPUT with .png)")
+    r.add_argument("--method", choices=("peel", "raycast"), default="peel",
+                   help="peel: the Double Z Item Buffer; raycast: the reference ray caster")
+    r.add_argument("--fidelity", choices=("functional", "analytic", "cycle"), default="functional")
+    r.add_argument("--hw", help="hardware preset or TOML (default: the scene's [hardware] or ws1991)")
+    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="hardware override")
+    r.add_argument("--quiet", action="store_true", help="no progress line")
+
+    s = sub.add_parser("simulate", help="cycle-level simulation of a scene: passes, cycles, polys/s, stalls")
+    s.add_argument("scene", nargs="?", help="scene TOML (omit for the built-in default scene)")
+    s.add_argument("--hw", help="hardware preset or TOML (default: the scene's [hardware] or ws1991)")
+    s.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="hardware override")
+    s.add_argument("--stats", required=True, help="write stats JSON here")
+    s.add_argument("-o", "--output", help="also write the image, .exr")
+    s.add_argument("--fidelity", choices=("analytic", "cycle"), default="cycle")
+    s.add_argument("--quiet", action="store_true", help="no progress line")
+    return p
+
+
+def _render(args) -> int:
+    from host.render import _check_out, run_scene, write_outputs
+    from host.scene import load_scene
+    png = None
+    if args.png is not None:
+        png = args.png or str(Path(args.output).with_suffix(".png"))
+    _check_out(args.output, ".exr", "-o")
+    _check_out(args.stats, ".json", "--stats")
+    _check_out(png, ".png", "--png")
+    scene = load_scene(args.scene)
+    image, stats = run_scene(scene, method=args.method, fidelity=args.fidelity, hw=args.hw, overrides=args.set,
+                             layers_dir=args.layers, progress=False if args.quiet else None)
+    write_outputs(image, stats, args.output, args.stats, png)
+    print(f"dzsim: {args.output}: {stats.get('passes', 1)} pass(es), {stats.get('faces', 0):,} faces, "
+          f"{stats['wall_seconds']:.2f} s", file=sys.stderr)
+    return 0
+
+
+def _simulate(args) -> int:
+    from host.render import _check_out, run_scene, write_outputs
+    from host.report_text import summary
+    from host.scene import load_scene
+    _check_out(args.output, ".exr", "-o")
+    _check_out(args.stats, ".json", "--stats")
+    scene = load_scene(args.scene)
+    image, stats = run_scene(scene, fidelity=args.fidelity, hw=args.hw, overrides=args.set,
+                             progress=False if args.quiet else None)
+    write_outputs(image, stats, args.output, args.stats)
+    print(summary(stats))
+    return 0
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        return {"render": _render, "simulate": _simulate}[args.command](args)
+    except UserError as e:
+        print(f"dzsim: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("dzsim: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

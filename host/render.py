@@ -1,0 +1,148 @@
+"""`dzsim render` and `dzsim simulate`: a scene in, an image, layer dumps and stats out."""
+from __future__ import annotations
+
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from host import output
+from host.driver import (Progress, build_unit, compositor_for, prepare, resolve_config, resolve_program,
+                         run_peel)
+from host.errors import DzsimError
+from host.scene import Scene
+
+
+def _check_out(path: str | Path | None, suffix: str, what: str) -> None:
+    if path is None:
+        return
+    p = Path(path)
+    if p.suffix.lower() != suffix:
+        raise DzsimError(f"{p}: {what} should be a {suffix} file")
+    if not p.parent.exists():
+        raise DzsimError(f"{p}: output folder {p.parent} does not exist")
+
+
+class LayerWriter:
+    """Writes pass_000.exr, ... into a temporary folder renamed onto DIR when the render succeeds."""
+
+    def __init__(self, target: str | Path):
+        self.target = Path(target)
+        parent = self.target.resolve().parent
+        if not parent.exists():
+            raise DzsimError(f"{self.target}: parent folder {parent} does not exist")
+        if self.target.exists() and (not self.target.is_dir() or any(self.target.iterdir())):
+            raise DzsimError(f"{self.target}: --layers folder exists and is not empty")
+        self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.target.name}.", dir=parent))
+
+    def __call__(self, k: int, ids: np.ndarray, z: np.ndarray) -> None:
+        output.write_layer(self.tmp / f"pass_{k:03d}.exr", ids, z)
+
+    def commit(self) -> None:
+        if self.target.exists():
+            self.target.rmdir()
+        self.tmp.rename(self.target)
+
+    def discard(self) -> None:
+        shutil.rmtree(self.tmp, ignore_errors=True)
+
+
+def run_scene(scene: Scene, *, method: str = "peel", fidelity: str = "functional", hw: str | None = None,
+              overrides=(), layers_dir=None, progress: bool | None = None) -> tuple[np.ndarray, dict]:
+    """Render a scene; returns (premultiplied RGBA (H, W, 4), stats dict).  Writes only the layer folder."""
+    t0 = time.perf_counter()
+    config = resolve_config(scene, hw, overrides)
+    program = resolve_program(scene)
+    prepared = prepare(scene, config)
+    t_prep = time.perf_counter() - t0
+    bar = Progress(f"dzsim {Path(scene.path).name}", progress)
+    writer = LayerWriter(layers_dir) if layers_dir is not None else None
+    try:
+        if method == "raycast":
+            image, stats = _raycast(prepared, config, fidelity, bar)
+        else:
+            unit = build_unit(prepared, config, program, fidelity)
+            comp = compositor_for(prepared)
+            passes = run_peel(prepared, unit, comp, writer, bar)
+            image = comp.rgba if comp is not None else np.zeros((prepared.height, prepared.width, 4))
+            stats = _peel_stats(prepared, unit, passes, comp)
+        if writer is not None:
+            writer.commit()
+    except BaseException:
+        if writer is not None:
+            writer.discard()
+        raise
+    finally:
+        bar.close()
+    stats["wall_seconds"] = time.perf_counter() - t0
+    stats["prepare_seconds"] = t_prep
+    stats["scene"] = _scene_record(scene, prepared)
+    stats["hardware"] = {"name": config.name, "source": config.source, "values": config.values}
+    if not np.all(np.isfinite(image)):
+        raise DzsimError(f"{scene.path}: the render produced non-finite pixels (a bug: please report it)")
+    return image, stats
+
+
+def _peel_stats(prepared, unit, passes, comp) -> dict:
+    stats = {
+        "method": "peel",
+        "fidelity": unit.fidelity,
+        "program": unit.program.name,
+        "passes": len(passes),
+        "faces": int(prepared.faces.n_faces) if prepared.faces is not None else int(len(prepared.triangles)),
+        "triangles": int(len(prepared.triangles)),
+        "fragments_per_pass": [p.fragments for p in passes],
+        "writes_per_pass": [p.z_writes for p in passes],
+        "fragments_total": int(sum(p.fragments for p in passes)),
+        "writes_total": int(sum(p.z_writes for p in passes)),
+    }
+    if prepared.faces is not None:
+        stats["seam_faces"] = prepared.faces.seam_faces
+    if comp is not None:
+        stats["composite"] = comp.stats()
+    timing = unit.timing_summary()
+    if timing:
+        stats.update(timing)
+        stats["cycles_per_pass"] = [p.cycles for p in passes]
+        stats["counters_per_pass"] = [p.counters for p in passes]
+    return stats
+
+
+def _raycast(prepared, config, fidelity, bar) -> tuple[np.ndarray, dict]:
+    """Garrity-style reference: one classic item-buffer pass for the first faces, then cell stepping."""
+    from host.raycast import raycast
+    from host.faces import decode_rgb
+    from microcode.assembler import builtin_program
+    if prepared.faces is None:
+        raise DzsimError(f"{prepared.scene.path}: --method raycast needs a grid; the triangle soup has no cells")
+    unit = build_unit(prepared, config, builtin_program("classic"), fidelity)
+    unit.load_faces(prepared.triangles)
+    unit.start_pass()
+    rgb, _ = unit.read_back()
+    bar.update("first faces found; stepping rays")
+    image, counters = raycast(prepared.faces, prepared.camera, prepared.scalar, prepared.transfer_points,
+                              prepared.transfer_lo, prepared.transfer_hi, decode_rgb(rgb),
+                              prepared.scene.render["order"] == "front_to_back")
+    return image, {"method": "raycast", "faces": int(prepared.faces.n_faces), "raycast": counters}
+
+
+def _scene_record(scene: Scene, prepared) -> dict:
+    rec = {"path": scene.path, "camera": scene.camera, "render": scene.render,
+           "transfer": {"range": [prepared.transfer_lo, prepared.transfer_hi],
+                        "points": prepared.transfer_points.tolist()},
+           "grids": [{"file": str(g.file) if g.file else None, "q": str(g.q) if g.q else None, "scalar": g.scalar,
+                      "synthetic": g.synthetic, "keys": g.keys} for g in scene.grids]}
+    if prepared.camera is not None:
+        rec["hither"], rec["yon"] = prepared.camera.hither, prepared.camera.yon
+    return rec
+
+
+def write_outputs(image, stats, out=None, stats_path=None, png=None) -> None:
+    if out is not None:
+        output.write_image(out, image)
+    if png is not None:
+        output.write_png(png, image)
+    if stats_path is not None:
+        output.write_json(stats_path, stats)

@@ -1,0 +1,109 @@
+"""Face ids (SPEC §2): formula, first-appearance numbering, RGB round trip, overflow, seams."""
+import numpy as np
+import pytest
+from conftest import require_data
+
+from host.errors import DzsimError
+from host.faces import check_id_capacity, decode_rgb, encode_rgb, face_table, structured_id
+from host.grid import StructuredBlock, StructuredGrid, UnstructuredGrid
+from host.plot3d import load_plot3d
+from host.vtkmesh import load_vtk
+from host import synthetic
+
+
+def _box(dims=(3, 4, 5)):
+    ni, nj, nk = dims
+    k, j, i = np.meshgrid(np.arange(nk), np.arange(nj), np.arange(ni), indexing="ij")
+    xyz = np.stack([i.ravel(), j.ravel(), k.ravel()], axis=1).astype(float)
+    return StructuredGrid((StructuredBlock(dims, xyz),))
+
+
+def test_structured_formula_and_neighbours():
+    t = face_table([_box()])
+    ni, nj, nk = 3, 4, 5
+    n_faces = ni * (nj - 1) * (nk - 1) + (ni - 1) * nj * (nk - 1) + (ni - 1) * (nj - 1) * nk
+    assert t.n_faces == n_faces
+    fid = structured_id(0, 1, 2, 3, (ni, nj, nk))
+    assert fid == 1 + 0 + 3 * (1 + 3 * (2 + 4 * 3))
+    # o = 0 face at i = 1: cells (0, 2, 3) and (1, 2, 3); the normal points to +x (toward cells[:, 1]).
+    assert tuple(t.cells[fid]) == (0 + 2 * (2 + 3 * 3), 1 + 2 * (2 + 3 * 3))
+    assert t.normal[fid][0] > 0 and abs(t.normal[fid][1]) < 1e-12
+    # boundary face i = 0 has only the + cell; quad corners a, b, c, d in index order (j then k)
+    fid0 = structured_id(0, 0, 0, 0, (ni, nj, nk))
+    assert t.cells[fid0][0] == -1 and t.cells[fid0][1] == 0
+    a, b, c, d = 0, ni, ni + ni * nj, ni * nj
+    assert t.tri_nodes[fid0].tolist() == [[a, b, c], [a, c, d]]
+    # an o = 0 id with j = nj - 1 does not name a face
+    assert not t.valid[structured_id(0, 0, nj - 1, 0, (ni, nj, nk))]
+
+
+def test_multiblock_offsets():
+    g = _box((2, 2, 2))
+    two = StructuredGrid(g.blocks + (StructuredBlock((2, 2, 2), g.blocks[0].xyz + [5.0, 0, 0]),))
+    t = face_table([two])
+    assert t.n_faces == 12
+    assert t.valid[1 + 3 * 8] and t.valid[24 + structured_id(2, 0, 0, 1, (2, 2, 2))]
+    assert t.max_id == 24 + structured_id(2, 0, 0, 1, (2, 2, 2))
+
+
+def test_unstructured_first_appearance_and_indirection():
+    # two tets sharing the face (1, 2, 3)
+    pts = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1]], float)
+    cells = (("tetra", np.array([[0, 1, 2, 3], [1, 2, 3, 4]])),)
+    t = face_table([UnstructuredGrid(pts, cells)])
+    assert t.n_faces == 7
+    # VTK tetra faces: (0,1,3), (1,2,3), (2,0,3), (0,2,1): the shared face is first cell's 2nd: id 2
+    assert sorted(t.tri_nodes[2, 0].tolist()) == [1, 2, 3]
+    assert sorted(t.cells[2].tolist()) == [0, 1]
+    assert all((t.cells[i] == [0, -1]).all() for i in (1, 3, 4))
+    assert all((t.cells[i] == [1, -1]).all() for i in (5, 6, 7))
+    # normals of boundary faces point away from their one cell
+    centroid0 = pts[[0, 1, 2, 3]].mean(axis=0)
+    for i in (1, 3, 4):
+        assert np.dot(t.normal[i], pts[t.tri_nodes[i, 0]].mean(axis=0) - centroid0) > 0
+
+
+def test_rgb_round_trip_and_overflow():
+    ids = np.array([0, 1, 255, 256, 65535, 65536, (1 << 24) - 1], np.uint32)
+    rgb = encode_rgb(ids)
+    assert rgb.dtype == np.uint8 and rgb[-1].tolist() == [255, 255, 255] and rgb[4].tolist() == [0, 255, 255]
+    assert (decode_rgb(rgb) == ids).all()
+    wide = np.array([1 << 24, (1 << 32) - 1], np.uint32)
+    assert (decode_rgb(encode_rgb(wide, 4)) == wide).all()
+    check_id_capacity((1 << 24) - 1, 24, "x")
+    with pytest.raises(DzsimError, match="24-bit id buffer"):
+        check_id_capacity(1 << 24, 24, "scene.toml")
+
+
+@pytest.mark.parametrize("name", ["bluntfin", "combustor", "oxygen_post", "post_tets", "tetramesh", "tetrahedron"])
+def test_every_face_id_of_the_data_round_trips(name):
+    files = {"bluntfin": "bluntfin/bluntfinxyz.bin", "combustor": "combustor/combxyz.bin",
+             "oxygen_post": "oxygen_post/postxyz.bin", "post_tets": "oxygen_post/post.vtk",
+             "tetramesh": "tets/tetraMesh.vtk", "tetrahedron": "tets/Tetrahedron.vtu"}
+    path = require_data(files[name])
+    grid = load_vtk(path) if path.suffix in (".vtk", ".vtu") else load_plot3d(path)
+    t = face_table([grid])
+    ids = np.flatnonzero(t.valid).astype(np.uint32)
+    assert len(ids) == t.n_faces > 0
+    assert (decode_rgb(encode_rgb(ids)) == ids).all()
+    assert len(np.unique(encode_rgb(ids).reshape(-1, 3), axis=0)) == len(ids)
+
+
+def test_oxygen_post_seam_is_one_interior_face():
+    grid = load_plot3d(require_data("oxygen_post/postxyz.bin"))
+    t = face_table([grid])
+    ni, nj, nk = grid.blocks[0].dims
+    # every constant-j face on j = 0 and j = 75 is joined to its twin: 2 * 37 * 37 faces
+    assert t.seam_faces == 2 * (ni - 1) * (nk - 1)
+    f0 = structured_id(1, 3, 0, 4, (ni, nj, nk))
+    f75 = structured_id(1, 3, nj - 1, 4, (ni, nj, nk))
+    assert sorted(t.cells[f0].tolist()) == sorted([3 + (ni - 1) * (0 + (nj - 1) * 4),
+                                                   3 + (ni - 1) * ((nj - 2) + (nj - 1) * 4)])
+    assert sorted(t.cells[f0].tolist()) == sorted(t.cells[f75].tolist())
+
+
+def test_spherical_shell_seam_and_hole():
+    t = face_table([synthetic.spherical_shell(dims=(5, 9, 5))])
+    assert t.seam_faces == 2 * 4 * 4
+    boundary = ((t.cells[:, 0] < 0) ^ (t.cells[:, 1] < 0)) & t.valid
+    assert boundary.sum() == 2 * 2 * 8 * 4     # inner and outer spheres, two polar caps
