@@ -34,7 +34,31 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("-o", "--output", help="also write the image, .exr")
     s.add_argument("--fidelity", choices=("analytic", "cycle"), default="cycle")
     s.add_argument("--quiet", action="store_true", help="no progress line")
+    b = sub.add_parser("bench", help="time the simulator on Blunt Fin; writes perf_reports/bench/")
+    b.add_argument("--sizes", default="256,512", help="image sizes, comma separated (default 256,512)")
+    b.add_argument("--fidelity", default="functional", help="comma separated: functional,analytic,cycle")
+    b.add_argument("--out", default="perf_reports/bench", help="output folder")
     return p
+
+
+def _bench(args) -> int:
+    from host.bench import run_bench
+    from host.errors import DzsimError
+    try:
+        sizes = tuple(int(s) for s in args.sizes.split(","))
+    except ValueError:
+        raise DzsimError(f"--sizes {args.sizes!r}: expected comma-separated integers") from None
+    fids = tuple(args.fidelity.split(","))
+    for f in fids:
+        if f not in ("functional", "analytic", "cycle"):
+            raise DzsimError(f"--fidelity {f!r}: expected functional, analytic or cycle")
+    if "functional" not in fids:
+        fids = ("functional",) + fids
+    result = run_bench(sizes, fids, args.out)
+    for r in result["rows"]:
+        print(f"{r['size']}x{r['size']} {r['fidelity']:>10}: {r['passes']} passes, {r['fragments']:,} fragments, "
+              f"{r['fragments_per_second'] / 1e6:.1f} M fragments/s, wall {r['wall_seconds']:.2f} s")
+    return 0
 
 
 def _render(args) -> int:
@@ -72,7 +96,7 @@ def _simulate(args) -> int:
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     try:
-        return {"render": _render, "simulate": _simulate}[args.command](args)
+        return {"render": _render, "simulate": _simulate, "bench": _bench}[args.command](args)
     except UserError as e:
         print(f"dzsim: error: {e}", file=sys.stderr)
         return 2

@@ -1,7 +1,8 @@
 """Compositing (SPEC §5): turn each new layer of face ids and depths into segments and blend them.
 
 Layer k at a pixel gives face f_k and hit point P_k = origin + d_k * direction.  The segment
-between two consecutive layers lies in the cell on the far side of the nearer face; it is
+between two consecutive layers lies in the cell on the far side of the nearer face (judged by
+the normal of the face's triangle the ray hit); it is
 empty space when that side is outside every grid or the cell is blanked.  Its value is the
 mean of the two end values (each interpolated with the 3-D barycentric weights of the ray's
 hit on the face's triangle), its length L = |d_a - d_b| |direction|, its opacity
@@ -90,9 +91,9 @@ def ray_triangle(o, dvec, p0, p1, p2):
 
 @njit(cache=True)
 def face_hit(o, dvec, face, tri_nodes, nodes, scalar):
-    """The ray's hit on a face: (depth t, scalar there).  Picks the face triangle the hit is most inside of;
-    weights are clamped to the triangle so a ray grazing an edge never extrapolates."""
-    best_t, best_s, best_in = np.nan, 0.0, -np.inf
+    """The ray's hit on a face: (depth t, scalar there, triangle 0 or 1).  Picks the face triangle the hit
+    is most inside of; weights are clamped to the triangle so a ray grazing an edge never extrapolates."""
+    best_t, best_s, best_in, best_k = np.nan, 0.0, -np.inf, 0
     for k in range(2):
         a = tri_nodes[face, k, 0]
         if a < 0:
@@ -107,9 +108,9 @@ def face_hit(o, dvec, face, tri_nodes, nodes, scalar):
         if inside > best_in:
             uu, vv, ww = max(u, 0.0), max(v, 0.0), max(w, 0.0)
             tot = uu + vv + ww
-            best_in, best_t = inside, t
+            best_in, best_t, best_k = inside, t, k
             best_s = (ww * scalar[a] + uu * scalar[b] + vv * scalar[c]) / tot
-    return best_t, best_s
+    return best_t, best_s, best_k
 
 
 @njit(cache=True, inline="always")
@@ -120,8 +121,23 @@ def far_cell(face, dvec, cells, normal):
 
 
 @njit(cache=True)
+def far_cell_of_triangle(face, k, dvec, cells, normal, tri_nodes, nodes):
+    """Like `far_cell`, but by the normal of the face's triangle k that the ray hit, oriented like the
+    face's normal: on a folded (non-planar) quad the two triangles can face the ray differently."""
+    a, b, c = tri_nodes[face, k, 0], tri_nodes[face, k, 1], tri_nodes[face, k, 2]
+    ux, uy, uz = nodes[b, 0] - nodes[a, 0], nodes[b, 1] - nodes[a, 1], nodes[b, 2] - nodes[a, 2]
+    vx, vy, vz = nodes[c, 0] - nodes[a, 0], nodes[c, 1] - nodes[a, 1], nodes[c, 2] - nodes[a, 2]
+    nx, ny, nz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+    along = nx * normal[face, 0] + ny * normal[face, 1] + nz * normal[face, 2]
+    if along == 0.0:
+        return far_cell(face, dvec, cells, normal)
+    d = (nx * dvec[0] + ny * dvec[1] + nz * dvec[2]) * (1.0 if along > 0.0 else -1.0)
+    return cells[face, 1] if d > 0.0 else cells[face, 0]
+
+
+@njit(cache=True)
 def composite_layer(ids, depth, origin, direction, tri_nodes, cells, normal, nodes, cell_active, scalar,
-                    points, lo, hi, diagonal, exact, front_to_back, prev_id, prev_d, prev_s, rgba, counts):
+                    points, lo, hi, diagonal, exact, front_to_back, prev_id, prev_d, prev_s, prev_k, rgba, counts):
     """Fold one layer (ids (H, W) uint32, depth (H, W) from the decoded stored z) into the image.
 
     prev_* hold each pixel's previous layer; counts[0..3] += layers, segments composited,
@@ -135,7 +151,7 @@ def composite_layer(ids, depth, origin, direction, tri_nodes, cells, normal, nod
                 continue
             o = origin[py, px]
             dv = direction[py, px]
-            t, s = face_hit(o, dv, face, tri_nodes, nodes, scalar)
+            t, s, k = face_hit(o, dv, face, tri_nodes, nodes, scalar)
             d = t if (exact or np.isnan(depth[py, px])) else depth[py, px]
             if np.isnan(d):
                 d = depth[py, px]
@@ -143,8 +159,10 @@ def composite_layer(ids, depth, origin, direction, tri_nodes, cells, normal, nod
             counts[3] += 1
             last = prev_id[py, px]
             if last != 0:
-                nearer = last if front_to_back else face
-                cell = far_cell(nearer, dv, cells, normal)
+                if front_to_back:
+                    cell = far_cell_of_triangle(last, prev_k[py, px], dv, cells, normal, tri_nodes, nodes)
+                else:
+                    cell = far_cell_of_triangle(face, k, dv, cells, normal, tri_nodes, nodes)
                 if cell >= 0 and cell_active[cell]:
                     norm = math.sqrt(dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2])
                     segment(rgba, py, px, prev_s[py, px], s, abs(d - prev_d[py, px]) * norm, lo, hi, points,
@@ -155,6 +173,7 @@ def composite_layer(ids, depth, origin, direction, tri_nodes, cells, normal, nod
             prev_id[py, px] = face
             prev_d[py, px] = d
             prev_s[py, px] = s
+            prev_k[py, px] = k
 
 
 @dataclass
@@ -181,13 +200,14 @@ class Compositor:
         self._id = np.zeros((h, w), np.uint32)
         self._d = np.zeros((h, w))
         self._s = np.zeros((h, w))
+        self._k = np.zeros((h, w), np.int64)
 
     def add_layer(self, ids: np.ndarray, depth: np.ndarray) -> None:
         """ids (H, W) uint32 (0 = none); depth (H, W) world depth of the stored z."""
         f = self.faces
         composite_layer(ids, depth, self.origin, self.direction, f.tri_nodes, f.cells, f.normal, f.nodes,
                         f.cell_active, self.scalar, self.points, self.lo, self.hi, self.diagonal, self.exact,
-                        self.front_to_back, self._id, self._d, self._s, self.rgba, self.counts)
+                        self.front_to_back, self._id, self._d, self._s, self._k, self.rgba, self.counts)
 
     def stats(self) -> dict:
         return dict(zip(("layers", "segments", "empty_segments", "interpolations"), map(int, self.counts)))

@@ -88,9 +88,19 @@ def _orient(normal, toward):
     return normal * s[:, None]
 
 
+def handedness(dims, xyz) -> float:
+    """+1 for a right-handed block (x_i x x_j . x_k > 0 at most cell corners), -1 for left-handed."""
+    ni, nj, nk = dims
+    x = xyz.reshape(nk, nj, ni, 3)
+    o = x[:-1, :-1, :-1]
+    triple = np.einsum("...i,...i->...", np.cross(x[:-1, :-1, 1:] - o, x[:-1, 1:, :-1] - o), x[1:, :-1, :-1] - o)
+    return 1.0 if np.sum(triple > 0) >= np.sum(triple < 0) else -1.0
+
+
 def _structured_block_faces(dims, xyz_offset, cell_offset, id_offset, nodes):
     """One block's faces: returns (ids, quads (F,4), cells (F,2), normal (F,3))."""
     ni, nj, nk = dims
+    handed = handedness(dims, nodes[xyz_offset:xyz_offset + ni * nj * nk])
 
     def node(i, j, k):
         return xyz_offset + i + ni * (j + nj * k)
@@ -115,15 +125,10 @@ def _structured_block_faces(dims, xyz_offset, cell_offset, id_offset, nodes):
         quads = np.stack([a, b, c, d], axis=1)
         e = step[o]
         cells = np.stack([cell(i - e[0], j - e[1], k - e[2]), cell(i, j, k)], axis=1)
-        n = _quad_normal(nodes, quads)
-        # Reference direction toward the +o side: the next node along o, or away from the previous one.
-        has_next = (i + e[0] < ni) & (j + e[1] < nj) & (k + e[2] < nk)
-        nxt = node(np.minimum(i + e[0], ni - 1), np.minimum(j + e[1], nj - 1), np.minimum(k + e[2], nk - 1))
-        prv = node(np.maximum(i - e[0], 0), np.maximum(j - e[1], 0), np.maximum(k - e[2], 0))
-        centre = nodes[quads].mean(axis=1)
-        ref = np.where(has_next[:, None], nodes[nxt] - centre, centre - nodes[prv])
+        # (c - a) x (d - b) points along +i, -j, +k for o = 0, 1, 2 in a right-handed block.
+        n = _quad_normal(nodes, quads) * (handed * (-1.0 if o == 1 else 1.0))
         ids = structured_id(o, i, j, k, dims, id_offset)
-        out.append((ids, quads, cells, _orient(n, ref)))
+        out.append((ids, quads, cells, n))
     return [np.concatenate(parts) for parts in zip(*out)]
 
 

@@ -48,7 +48,7 @@ import math
 import numpy as np
 from numba import njit
 
-from host.composite import face_hit, far_cell, ray_triangle, segment
+from host.composite import face_hit, far_cell, far_cell_of_triangle, ray_triangle, segment
 
 TOL = 1e-9          # barycentric tolerance of the bounded ray-face test (dimensionless)
 LOOSE_TOL = 1e-3    # rescue tolerance when no face of a cell passes the strict test
@@ -220,21 +220,6 @@ def _face_scalar(face, k, u, v, tri_nodes, scalar):
 
 
 @njit(cache=True)
-def _tri_far_cell(face, k, dvec, tri_nodes, cells, normal, nodes):
-    """`far_cell` with the normal of triangle k (oriented like the face normal): exact on folded quads."""
-    a, b, c = nodes[tri_nodes[face, k, 0]], nodes[tri_nodes[face, k, 1]], nodes[tri_nodes[face, k, 2]]
-    e1x, e1y, e1z = b[0] - a[0], b[1] - a[1], b[2] - a[2]
-    e2x, e2y, e2z = c[0] - a[0], c[1] - a[1], c[2] - a[2]
-    nx, ny, nz = e1y * e2z - e1z * e2y, e1z * e2x - e1x * e2z, e1x * e2y - e1y * e2x
-    if nx * normal[face, 0] + ny * normal[face, 1] + nz * normal[face, 2] < 0.0:
-        nx, ny, nz = -nx, -ny, -nz
-    d = nx * dvec[0] + ny * dvec[1] + nz * dvec[2]
-    if d == 0.0:
-        return far_cell(face, dvec, cells, normal)
-    return cells[face, 1] if d > 0.0 else cells[face, 0]
-
-
-@njit(cache=True)
 def _find_exit(o, dv, cur, entry, entry_k, t_in, cell_ptr, cell_face, twin, tri_nodes, nodes, tol, loose, eps,
                counts):
     """Exit triangle of cell `cur` for a ray that entered through triangle entry_k of face `entry` at t_in.
@@ -279,10 +264,12 @@ def _find_exit(o, dv, cur, entry, entry_k, t_in, cell_ptr, cell_face, twin, tri_
 @njit(cache=True)
 def _find_reentry(o, dv, pix, left, left_k, t_out, cand_ptr, cand_face, tri_nodes, cells, normal, nodes, tol, eps,
                   counts):
-    """Nearest boundary triangle beyond t_out + eps through which the ray enters a cell: (face, k, t, u, v, cell).
+    """Nearest boundary triangle beyond t_out - eps through which the ray enters a cell: (face, k, t, u, v, cell).
 
-    (left, left_k) is the triangle the ray just left by (skipped).  Candidates come from the pixel's
-    list; face = -1 when none.
+    (left, left_k) is the triangle the ray just left by (skipped), and triangles the ray would leave
+    through are skipped too, so an entering triangle at the exit depth itself is found: a boundary
+    face overlapping the exit face in its plane (a seam whose diagonals differ, SPEC §5's mesh defect).
+    Candidates come from the pixel's list; face = -1 when none.
     """
     best_f, best_k, best_t, best_u, best_v, best_c = -1, -1, np.inf, 0.0, 0.0, -1
     for q in range(cand_ptr[pix], cand_ptr[pix + 1]):
@@ -292,9 +279,9 @@ def _find_reentry(o, dv, pix, left, left_k, t_out, cand_ptr, cand_face, tri_node
                 continue
             t, inside, u, v = ray_tri_bounded(o, dv, g, k, tri_nodes, nodes)
             counts[_RE_TESTS] += 1
-            if np.isnan(t) or inside < -tol or not (t > t_out + eps) or t >= best_t:
+            if np.isnan(t) or inside < -tol or not (t > t_out - eps) or t >= best_t:
                 continue
-            c = _tri_far_cell(g, k, dv, tri_nodes, cells, normal, nodes)
+            c = far_cell_of_triangle(g, k, dv, cells, normal, tri_nodes, nodes)
             if c < 0:
                 continue                  # a triangle the ray would leave through: not a re-entry
             best_f, best_k, best_t, best_u, best_v, best_c = g, k, t, u, v, c
@@ -327,9 +314,9 @@ def _cast(origin, direction, first_ids, tri_nodes, cells, normal, nodes, cell_ac
             if not np.isnan(t):
                 entry_k = k
                 s = _face_scalar(face, k, u, v, tri_nodes, scalar)
-                cur = _tri_far_cell(face, k, dv, tri_nodes, cells, normal, nodes)
+                cur = far_cell_of_triangle(face, k, dv, cells, normal, tri_nodes, nodes)
             else:
-                t, s = face_hit(o, dv, face, tri_nodes, nodes, scalar)
+                t, s, _ = face_hit(o, dv, face, tri_nodes, nodes, scalar)
                 cur = far_cell(face, dv, cells, normal)
                 if np.isnan(t):               # parallel to the first face: find the grid by search
                     cur = -1

@@ -2,42 +2,85 @@
 
 Per fragment it looks the program's write flags up in its truth table (microcode.execute),
 which is the program's function exactly; the cycle level executes the program itself.
+
+Coverage and depths are those of hwsim.span_generator, computed incrementally: row and
+column ranges come from setup (hwsim.setup.Setup.rows / cols, equal to `row_range`), the edge
+values are the same exact integers (E_i(px, py) = C_i + A_i px + B_i py), narrow triangles
+test the pixels of their bounding box directly instead of solving each row's span, and the
+depth is the same floating-point expression as `fragment_depth`, so results are bit-identical.
 """
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
 
-from hwsim.span_generator import fragment_depth, row_range, row_span
+from hwsim.span_generator import row_span
 from hwsim.zunit import SET_MODIFIED, WRITE_ID, WRITE_Z, quantize, relation_index
+
+NARROW = 8      # bounding boxes at most this many pixels wide are tested pixel by pixel
 
 
 @njit(cache=True)
-def draw_pass(X, Y, Z, ids, area2, bias, one, table, scale, z_buffer, previous_z, item_buffer):
+def draw_pass(X, Y, Z, ids, area2, bias, rows, cols, one, table, scale, z_buffer, previous_z, item_buffer):
     """Draw every triangle once; returns (fragments, z writes, id writes, modified)."""
     height, width = z_buffer.shape
+    half = one >> 1
     fragments = 0
     z_writes = 0
     id_writes = 0
     modified = False
+    C = np.empty(3, np.int64)
+    A = np.empty(3, np.int64)
+    B = np.empty(3, np.int64)
     for t in range(X.shape[0]):
         if area2[t] == 0:
             continue
-        first, last = row_range(Y, t, one, height)
+        first = max(rows[t, 0], 0)
+        last = min(rows[t, 1], height - 1)
+        x_first = max(cols[t, 0], 0)
+        x_last = min(cols[t, 1], width - 1)
+        if first > last or x_first > x_last:
+            continue
+        for i in range(3):
+            a = (i + 1) % 3
+            b = (i + 2) % 3
+            dx = X[t, b] - X[t, a]
+            dy = Y[t, b] - Y[t, a]
+            C[i] = dx * (half - Y[t, a]) - dy * (half - X[t, a])
+            A[i] = -dy * one
+            B[i] = dx * one
+        b0, b1, b2 = bias[t, 0], bias[t, 1], bias[t, 2]
+        z0, z1, z2 = Z[t, 0], Z[t, 1], Z[t, 2]
+        area = float(area2[t])
+        narrow = x_last - x_first < NARROW
         face = ids[t]
         for py in range(first, last + 1):
-            lo, hi = row_span(X, Y, bias, t, py, one, width)
+            if narrow:
+                lo, hi = x_first, x_last
+            else:
+                lo, hi = row_span(X, Y, bias, t, py, one, width)
+            # e_i - b_i: a centre is covered when all three are >= 0, i.e. their OR has no sign bit
+            e0 = C[0] + B[0] * py + A[0] * lo - b0
+            e1 = C[1] + B[1] * py + A[1] * lo - b1
+            e2 = C[2] + B[2] * py + A[2] * lo - b2
             for px in range(lo, hi + 1):
-                z = quantize(fragment_depth(X, Y, Z, area2, t, px, py, one), scale)
-                zb = z_buffer[py, px]
-                flags = table[relation_index(z, zb, previous_z[py, px])]
-                fragments += 1
-                if flags & WRITE_Z:
-                    z_buffer[py, px] = z
-                    z_writes += 1
-                if flags & WRITE_ID:
-                    item_buffer[py, px] = face
-                    id_writes += 1
-                if flags & SET_MODIFIED:
-                    modified = True
+                if (e0 | e1 | e2) >= 0:
+                    acc = 0.0
+                    acc += float(e0 + b0) * z0
+                    acc += float(e1 + b1) * z1
+                    acc += float(e2 + b2) * z2
+                    z = quantize(acc / area, scale)
+                    flags = table[relation_index(z, z_buffer[py, px], previous_z[py, px])]
+                    fragments += 1
+                    if flags & WRITE_Z:
+                        z_buffer[py, px] = z
+                        z_writes += 1
+                    if flags & WRITE_ID:
+                        item_buffer[py, px] = face
+                        id_writes += 1
+                    if flags & SET_MODIFIED:
+                        modified = True
+                e0 += A[0]
+                e1 += A[1]
+                e2 += A[2]
     return fragments, z_writes, id_writes, modified

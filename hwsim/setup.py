@@ -26,6 +26,8 @@ class Setup:
     area2: np.ndarray    # (T,) int64 doubled signed area, >= 0 after orientation (0 = degenerate)
     bias: np.ndarray     # (T, 3) int64: 0 when edge i (opposite vertex i) is top or left, else 1
     subpixel_bits: int
+    rows: np.ndarray     # (T, 2) int64 first and last pixel row whose centre lies in the y extent (unclipped)
+    cols: np.ndarray     # (T, 2) int64 first and last pixel column likewise in x (unclipped)
 
     @property
     def count(self) -> int:
@@ -48,4 +50,7 @@ def setup_triangles(tris: np.ndarray, subpixel_bits: int) -> Setup:
     dy = np.stack([Y[:, 2] - Y[:, 1], Y[:, 0] - Y[:, 2], Y[:, 1] - Y[:, 0]], axis=1)
     top_left = ((dy == 0) & (dx > 0)) | (dy < 0)
     bias = np.where(top_left, 0, 1).astype(np.int64)
-    return Setup(X, Y, Z, tris["id"].astype(np.uint32), area2, bias, subpixel_bits)
+    half = one >> 1
+    rows = np.stack([-((half - Y.min(axis=1)) // one), (Y.max(axis=1) - half) // one], axis=1)
+    cols = np.stack([-((half - X.min(axis=1)) // one), (X.max(axis=1) - half) // one], axis=1)
+    return Setup(X, Y, Z, tris["id"].astype(np.uint32), area2, bias, subpixel_bits, rows, cols)

@@ -80,7 +80,7 @@ class Unit:
     # -- levels override ----------------------------------------------------------------------
     def _draw(self, index: int) -> PassResult:
         t = self.tris
-        frags, zw, iw, mod = draw_pass(t.X, t.Y, t.Z, t.ids, t.area2, t.bias, self.one, self.table,
+        frags, zw, iw, mod = draw_pass(t.X, t.Y, t.Z, t.ids, t.area2, t.bias, t.rows, t.cols, self.one, self.table,
                                        self.depth.scale, self.z_buffer, self.previous_z, self.item_buffer)
         return PassResult(index, int(frags), int(zw), int(iw), bool(mod), t.count)
 

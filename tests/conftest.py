@@ -23,6 +23,8 @@ def require_data(relpath: str) -> Path:
     """Path of a data file under data_dir(); skips the calling test when it is absent."""
     path = data_dir() / relpath
     if not path.is_file():
+        if os.environ.get("DZSIM_REQUIRE_DATA") == "1":
+            pytest.fail(f"data file {path} not found and DZSIM_REQUIRE_DATA=1 (CI must not skip)")
         pytest.skip(f"data file {path} not found (set DZSIM_DATA to the shared data folder)")
     return path
 
