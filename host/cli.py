@@ -50,10 +50,9 @@ def _bench(args) -> int:
         raise DzsimError(f"--sizes {args.sizes!r}: expected comma-separated integers") from None
     fids = tuple(args.fidelity.split(","))
     for f in fids:
-        if f not in ("functional", "analytic", "cycle"):
+        if f not in ("functional", "functional-raster", "analytic", "cycle"):
             raise DzsimError(f"--fidelity {f!r}: expected functional, analytic or cycle")
-    if "functional" not in fids:
-        fids = ("functional",) + fids
+    fids = tuple(dict.fromkeys(("functional", "functional-raster") + fids))
     result = run_bench(sizes, fids, args.out)
     for r in result["rows"]:
         print(f"{r['size']}x{r['size']} {r['fidelity']:>10}: {r['passes']} passes, {r['fragments']:,} fragments, "

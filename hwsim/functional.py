@@ -23,6 +23,25 @@ NARROW = 8      # bounding boxes at most this many pixels wide are tested pixel 
 @njit(cache=True)
 def draw_pass(X, Y, Z, ids, area2, bias, rows, cols, one, table, scale, z_buffer, previous_z, item_buffer):
     """Draw every triangle once; returns (fragments, z writes, id writes, modified)."""
+    none_i = np.empty(0, np.int64)
+    return _walk(X, Y, Z, ids, area2, bias, rows, cols, one, table, scale, z_buffer, previous_z, item_buffer,
+                 False, none_i, np.empty(0), np.empty(0, np.uint32))
+
+
+@njit(cache=True)
+def rasterize(X, Y, Z, ids, area2, bias, rows, cols, one, scale, width, height, pixel, depth, face):
+    """Fill the frame's fragment stream in draw order (pixel index py * width + px, stored depth, id)
+    instead of comparing: the same walk as `draw_pass`.  Returns the fragment count."""
+    dummy = np.empty((height, width))
+    n, _, _, _ = _walk(X, Y, Z, ids, area2, bias, rows, cols, one, np.zeros(27, np.uint8), scale, dummy, dummy,
+                       np.empty((height, width), np.uint32), True, pixel, depth, face)
+    return n
+
+
+@njit(cache=True)
+def _walk(X, Y, Z, ids, area2, bias, rows, cols, one, table, scale, z_buffer, previous_z, item_buffer,
+          record, pixel, depth, face_out):
+    """Every covered pixel of every triangle, in draw order: compare and write, or record the fragment."""
     height, width = z_buffer.shape
     half = one >> 1
     fragments = 0
@@ -70,6 +89,15 @@ def draw_pass(X, Y, Z, ids, area2, bias, rows, cols, one, table, scale, z_buffer
                     acc += float(e1 + b1) * z1
                     acc += float(e2 + b2) * z2
                     z = quantize(acc / area, scale)
+                    if record:
+                        pixel[fragments] = py * width + px
+                        depth[fragments] = z
+                        face_out[fragments] = face
+                        fragments += 1
+                        e0 += A[0]
+                        e1 += A[1]
+                        e2 += A[2]
+                        continue
                     flags = table[relation_index(z, z_buffer[py, px], previous_z[py, px])]
                     fragments += 1
                     if flags & WRITE_Z:
@@ -84,3 +112,29 @@ def draw_pass(X, Y, Z, ids, area2, bias, rows, cols, one, table, scale, z_buffer
                 e1 += A[1]
                 e2 += A[2]
     return fragments, z_writes, id_writes, modified
+
+
+# The functional unit keeps the frame's fragment stream (pixel, stored depth, id: 16 bytes each)
+# when it fits this many fragments, and replays it every pass instead of rasterizing again.
+FRAGMENT_CACHE_LIMIT = 40_000_000
+
+
+@njit(cache=True)
+def replay_pass(pixel, depth, face, table, z_buffer, previous_z, item_buffer):
+    """One pass over a cached fragment stream (flat buffers); returns like `draw_pass`."""
+    z_writes = 0
+    id_writes = 0
+    modified = False
+    for n in range(pixel.shape[0]):
+        p = pixel[n]
+        z = depth[n]
+        flags = table[relation_index(z, z_buffer[p], previous_z[p])]
+        if flags & WRITE_Z:
+            z_buffer[p] = z
+            z_writes += 1
+        if flags & WRITE_ID:
+            item_buffer[p] = face[n]
+            id_writes += 1
+        if flags & SET_MODIFIED:
+            modified = True
+    return pixel.shape[0], z_writes, id_writes, modified

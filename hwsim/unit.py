@@ -13,7 +13,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hwsim.config import HardwareConfig
-from hwsim.functional import draw_pass
+from hwsim.functional import FRAGMENT_CACHE_LIMIT, draw_pass, rasterize, replay_pass
+from hwsim.span_generator import span_counts
 from hwsim.memory import encode_rgb
 from hwsim.setup import Setup, setup_triangles
 from hwsim.zunit import DepthFormat
@@ -39,6 +40,7 @@ class Unit:
     """Base: frame memories, the program and the resident triangles; subclasses draw."""
 
     fidelity = "functional"
+    fragment_cache_limit = FRAGMENT_CACHE_LIMIT    # fragments; 0 = rasterize every pass
 
     def __init__(self, config: HardwareConfig, program: Program, width: int, height: int,
                  z_bits, subpixel_bits: int = 16):
@@ -62,6 +64,7 @@ class Unit:
         self.tris = setup_triangles(triangles, self.subpixel_bits)
         self.previous_z.fill(self.depth.start_values(self.program.order)[0])
         self.passes = []
+        self._stream = None
 
     def start_pass(self) -> PassResult:
         """Swap previous_z and z_buffer (after the first pass), clear, draw every face once."""
@@ -78,8 +81,28 @@ class Unit:
         return encode_rgb(self.item_buffer, 3 if self.id_bits <= 24 else 4), self.z_buffer.copy()
 
     # -- levels override ----------------------------------------------------------------------
+    def _fragment_stream(self):
+        """The frame's fragments (pixel, stored depth, id) in draw order, or None when over the cache limit."""
+        if self._stream is None:
+            t = self.tris
+            n = int(span_counts(t.X, t.Y, t.bias, t.area2, self.width, self.height, self.one)[1].sum())
+            if n > self.fragment_cache_limit:
+                self._stream = False
+            else:
+                pixel, depth, face = np.empty(n, np.int64), np.empty(n), np.empty(n, np.uint32)
+                rasterize(t.X, t.Y, t.Z, t.ids, t.area2, t.bias, t.rows, t.cols, self.one, self.depth.scale,
+                          self.width, self.height, pixel, depth, face)
+                self._stream = (pixel, depth, face)
+        return self._stream or None
+
     def _draw(self, index: int) -> PassResult:
+        """Functional pass: replay the cached fragment stream (rasterized once per frame), else draw."""
         t = self.tris
+        stream = self._fragment_stream()
+        if stream is not None:
+            frags, zw, iw, mod = replay_pass(*stream, self.table, self.z_buffer.reshape(-1),
+                                             self.previous_z.reshape(-1), self.item_buffer.reshape(-1))
+            return PassResult(index, int(frags), int(zw), int(iw), bool(mod), t.count)
         frags, zw, iw, mod = draw_pass(t.X, t.Y, t.Z, t.ids, t.area2, t.bias, t.rows, t.cols, self.one, self.table,
                                        self.depth.scale, self.z_buffer, self.previous_z, self.item_buffer)
         return PassResult(index, int(frags), int(zw), int(iw), bool(mod), t.count)

@@ -66,7 +66,8 @@ def execute(code, z, zb, pz):
 
 @njit(cache=True, inline="always")
 def _rel(a, b):
-    return 0 if a < b else (1 if a == b else 2)
+    """0 when a < b, 1 when a == b, 2 when a > b (branch-free)."""
+    return int(a >= b) + int(a > b)
 
 
 @njit(cache=True, inline="always")

@@ -139,3 +139,20 @@ def test_a_user_program_changes_the_images():
     t["id"] = [1, 2]
     _, layers = _layers(t, 10, 10, "float", program=assemble(src, "le.mc"))
     assert set(np.unique(layers[0][0])) == {0, 2}
+
+
+@pytest.mark.parametrize("z_bits", ["float", 16])
+def test_fragment_stream_replay_equals_rasterizing_every_pass(z_bits):
+    w, h = 40, 36
+    tris = _scene_tris("spherical_shell", 2, w, h, dims=(5, 9, 5))
+    runs = []
+    for limit in (None, 0):
+        unit = Unit(load_config(), builtin_program("double_z_back_to_front"), w, h, z_bits)
+        if limit is not None:
+            unit.fragment_cache_limit = limit
+        out = []
+        passes = run_peel(_Prepared(tris), unit, on_layer=lambda k, ids, z: out.append((ids.copy(), z.copy())))
+        runs.append((passes, out))
+    (pa, la), (pb, lb) = runs
+    assert [(p.fragments, p.z_writes, p.id_writes) for p in pa] == [(p.fragments, p.z_writes, p.id_writes) for p in pb]
+    assert all((a[0] == b[0]).all() and (a[1] == b[1]).all() for a, b in zip(la, lb))
