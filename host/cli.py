@@ -34,11 +34,36 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("-o", "--output", help="also write the image, .exr")
     s.add_argument("--fidelity", choices=("analytic", "cycle"), default="cycle")
     s.add_argument("--quiet", action="store_true", help="no progress line")
+    o = sub.add_parser("ordering", help="the paper's claim: Double Z ordering time vs ray-casting cell stepping")
+    o.add_argument("scene", nargs="?", help="scene TOML (omit for the built-in default scene)")
+    o.add_argument("--hw", help="hardware preset or TOML")
+    o.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="hardware override")
+    o.add_argument("--cpu", help="CPU cost model preset or TOML (default cpu1991)")
+    o.add_argument("--fidelity", choices=("analytic", "cycle"), default="analytic")
+    o.add_argument("--json", help="write the comparison here")
+
     b = sub.add_parser("bench", help="time the simulator on Blunt Fin; writes perf_reports/bench/")
     b.add_argument("--sizes", default="256,512", help="image sizes, comma separated (default 256,512)")
     b.add_argument("--fidelity", default="functional", help="comma separated: functional,analytic,cycle")
     b.add_argument("--out", default="perf_reports/bench", help="output folder")
+
+    w = sub.add_parser("sweep", help="run a sweep file's points in parallel into one CSV (resumable)")
+    w.add_argument("sweep", help="sweep TOML (see README, Sweeps)")
+    w.add_argument("--jobs", type=int, help="local worker processes (default: all cores; 1 = in this process)")
+    w.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster (distributed scheduler address)")
+    w.add_argument("--out", help="CSV path (default: NAME.csv beside the sweep file); journal: OUT with .jsonl")
+    w.add_argument("--retry-errors", action="store_true", help="run again the journal's points that failed")
+    w.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
+
+
+def _sweep(args) -> int:
+    from host.sweep import run_sweep
+    r = run_sweep(args.sweep, jobs=args.jobs, scheduler=args.scheduler, out=args.out, quiet=args.quiet,
+                  retry_errors=args.retry_errors)
+    print(f"dzsim: {r.csv}: {r.points} points ({r.ran} run, {r.skipped} from the journal, {r.errors} with errors"
+          f"{f', {r.missing} not run' if r.missing else ''}), {r.seconds:.1f} s", file=sys.stderr)
+    return 1 if r.missing else 0
 
 
 def _bench(args) -> int:
@@ -57,6 +82,19 @@ def _bench(args) -> int:
     for r in result["rows"]:
         print(f"{r['size']}x{r['size']} {r['fidelity']:>10}: {r['passes']} passes, {r['fragments']:,} fragments, "
               f"{r['fragments_per_second'] / 1e6:.1f} M fragments/s, wall {r['wall_seconds']:.2f} s")
+    return 0
+
+
+def _ordering(args) -> int:
+    from host.ordering import describe, load_cpu, ordering_comparison
+    from host.output import write_json
+    from host.render import _check_out
+    from host.scene import load_scene
+    _check_out(args.json, ".json", "--json")
+    r = ordering_comparison(load_scene(args.scene), args.hw, args.set, args.fidelity, load_cpu(args.cpu))
+    if args.json:
+        write_json(args.json, r)
+    print(describe(r))
     return 0
 
 
@@ -95,7 +133,7 @@ def _simulate(args) -> int:
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     try:
-        return {"render": _render, "simulate": _simulate, "bench": _bench}[args.command](args)
+        return {"render": _render, "simulate": _simulate, "bench": _bench, "sweep": _sweep, "ordering": _ordering}[args.command](args)
     except UserError as e:
         print(f"dzsim: error: {e}", file=sys.stderr)
         return 2

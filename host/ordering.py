@@ -1,0 +1,84 @@
+"""The paper's ordering argument, measured: Double Z ordering time against ray-casting stepping.
+
+Uselton 1991: "Assume that the work in a ray casting implementation like [Garr90] is roughly
+evenly split between the ray stepping from cell to cell and the data interpolation and shading
+calculations.  We estimate the time spent generating the front-to-back ordering to be less
+than one tenth of its previous value so the time required to produce similar images would be
+only slightly more than half that previously required."
+
+For one scene this renders twice and counts:
+- the reference ray caster (host.raycast): exit and re-entry tests (stepping), interpolations
+  and segments (interpolation and shading);
+- the Double Z Item Buffer at a timed fidelity: the unit's simulated seconds for all passes
+  including bus transfer and readback (the ordering), and the host's decodes, interpolations
+  and segments (host.composite counters).
+Operation counts become seconds through a CPU cost model (host/presets/cpu1991.toml): the
+ray caster and the Double Z host run on the same era's CPU, the ordering on the simulated unit.
+"""
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+from host.errors import DzsimError
+from host.render import run_scene
+from host.scene import Scene
+
+CPU_DIR = Path(__file__).resolve().parent / "presets"
+
+
+def load_cpu(spec: str | None = None) -> dict:
+    path = CPU_DIR / f"{spec or 'cpu1991'}.toml"
+    if spec and not path.exists():
+        path = Path(spec)
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except (OSError, tomllib.TOMLDecodeError) as e:
+        raise DzsimError(f"{path}: cannot read the CPU cost model ({e})") from None
+
+
+def ordering_comparison(scene: Scene, hw: str | None = None, overrides=(), fidelity: str = "analytic",
+                        cpu: dict | None = None) -> dict:
+    """Both methods on one scene under the cost model; all times in seconds."""
+    cpu = cpu or load_cpu()
+    rate = float(cpu["flops_per_second"])
+    _, ray = run_scene(scene, method="raycast", hw=hw, overrides=overrides, progress=False)
+    _, peel = run_scene(scene, fidelity=fidelity, hw=hw, overrides=overrides, progress=False)
+    rc = ray["raycast"]
+    comp = peel["composite"]
+    stepping = (rc["exit_tests"] * cpu["flops_per_exit_test"] +
+                rc["reentry_tests"] * cpu["flops_per_reentry_test"]) / rate
+    ray_shading = (rc["interpolations"] * cpu["flops_per_interpolation"] +
+                   rc["segments"] * cpu["flops_per_segment"]) / rate
+    ordering = float(peel.get("frame_seconds", peel["simulated_seconds"]))   # readback included
+    decode = comp["layers"] * cpu["flops_per_layer_decode"] / rate
+    dz_shading = (comp["interpolations"] * cpu["flops_per_interpolation"] +
+                  comp["segments"] * cpu["flops_per_segment"]) / rate
+    ray_total = stepping + ray_shading
+    dz_total = ordering + decode + dz_shading
+    return {
+        "scene": scene.path,
+        "cpu": cpu.get("name", "cpu"),
+        "hardware": peel["hardware"]["name"],
+        "fidelity": fidelity,
+        "passes": peel["passes"],
+        "raycast": {"stepping_seconds": stepping, "interpolation_shading_seconds": ray_shading,
+                    "total_seconds": ray_total, "stepping_share": stepping / ray_total if ray_total else 0.0,
+                    "counters": rc},
+        "double_z": {"ordering_seconds": ordering, "decode_seconds": decode,
+                     "interpolation_shading_seconds": dz_shading, "total_seconds": dz_total,
+                     "cycles": peel.get("cycles"), "polys_per_second": peel.get("polys_per_second"),
+                     "composite": comp},
+        "ordering_over_stepping": ordering / stepping if stepping else float("inf"),
+        "total_over_raycast": dz_total / ray_total if ray_total else float("inf"),
+        "total_over_raycast_without_decode": (ordering + dz_shading) / ray_total if ray_total else float("inf"),
+    }
+
+
+def describe(r: dict) -> str:
+    rc, dz = r["raycast"], r["double_z"]
+    return (f"{Path(r['scene']).name}: ray casting {rc['total_seconds']:.3g} s (stepping {rc['stepping_share']:.0%} of it); "
+            f"Double Z ordering {dz['ordering_seconds']:.3g} s over {r['passes']} passes = "
+            f"{r['ordering_over_stepping']:.3f} of stepping (paper: < 0.1); total {dz['total_seconds']:.3g} s = "
+            f"{r['total_over_raycast']:.2f} of ray casting (paper: slightly more than 0.5)")
