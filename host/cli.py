@@ -21,7 +21,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--png", nargs="?", const="", help="also write a PNG preview (default: OUTPUT with .png)")
     r.add_argument("--method", choices=("peel", "raycast"), default="peel",
                    help="peel: the Double Z Item Buffer; raycast: the reference ray caster")
-    r.add_argument("--fidelity", choices=("functional", "analytic", "cycle"), default="functional")
+    r.add_argument("--fidelity", choices=("functional", "layers", "analytic", "cycle"), default="functional")
     r.add_argument("--hw", help="hardware preset or TOML (default: the scene's [hardware] or ws1991)")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="hardware override")
     r.add_argument("--quiet", action="store_true", help="no progress line")

@@ -2,6 +2,7 @@
 
 Every fidelity level implements `Unit`:
   functional  images only (truth-table peel, no timing)
+  layers      (hwsim.layers) the same layers from one per-pixel sort, no timing
   analytic    (hwsim.analytic) the functional images plus cycles from a closed-form model
   cycle       (hwsim.pipeline) the program executed per fragment in a cycle-by-cycle pipeline
 so the host drives any of them the same way.  `make_unit` picks one by name.
@@ -112,7 +113,7 @@ class Unit:
         return {}
 
 
-FIDELITIES = ("functional", "analytic", "cycle")
+FIDELITIES = ("functional", "layers", "analytic", "cycle")
 
 
 def make_unit(fidelity: str, config: HardwareConfig, program: Program, width: int, height: int,
@@ -120,6 +121,8 @@ def make_unit(fidelity: str, config: HardwareConfig, program: Program, width: in
     """The unit at a fidelity level (functional | analytic | cycle)."""
     if fidelity == "functional":
         cls = Unit
+    elif fidelity == "layers":
+        from hwsim.layers import LayersUnit as cls
     elif fidelity == "analytic":
         from hwsim.analytic import AnalyticUnit as cls
     elif fidelity == "cycle":

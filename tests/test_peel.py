@@ -156,3 +156,28 @@ def test_fragment_stream_replay_equals_rasterizing_every_pass(z_bits):
     (pa, la), (pb, lb) = runs
     assert [(p.fragments, p.z_writes, p.id_writes) for p in pa] == [(p.fragments, p.z_writes, p.id_writes) for p in pb]
     assert all((a[0] == b[0]).all() and (a[1] == b[1]).all() for a, b in zip(la, lb))
+
+
+@pytest.mark.parametrize("z_bits", ["float", 16, 24])
+@pytest.mark.parametrize("order", ["front_to_back", "back_to_front"])
+@pytest.mark.parametrize("name", ["warped_box", "spherical_shell"])
+def test_sorted_layers_level_gives_the_peels_layers(name, order, z_bits):
+    from hwsim.layers import LayersUnit
+    w, h = 40, 36
+    tris = _scene_tris(name, 5, w, h, dims=(5, 9, 6))
+    _, peel = _layers(tris, w, h, z_bits, order)
+    unit = LayersUnit(load_config(), builtin_program(f"double_z_{order}"), w, h, z_bits)
+    fast = []
+    passes = run_peel(_Prepared(tris), unit, on_layer=lambda k, ids, z: fast.append((ids.copy(), z.copy())))
+    assert len(fast) == len(peel)
+    for (ia, za), (ib, zb) in zip(peel, fast):
+        assert (ia == ib).all() and (za == zb).all()
+    if name == "spherical_shell":
+        assert unit.dropped_ties > 0          # the seam's coincident faces tie
+
+
+def test_sorted_layers_level_refuses_other_programs():
+    from hwsim.layers import LayersUnit
+    from microcode.errors import UserError
+    with pytest.raises(UserError, match="double-Z function"):
+        LayersUnit(load_config(), builtin_program("classic"), 8, 8, 24)
