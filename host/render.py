@@ -100,6 +100,8 @@ def _peel_stats(prepared, unit, passes, comp) -> dict:
     }
     if prepared.faces is not None:
         stats["seam_faces"] = prepared.faces.seam_faces
+    if hasattr(unit, "dropped_ties"):
+        stats["dropped_ties"] = int(unit.dropped_ties)     # fragments the strict compare drops (layers level)
     if comp is not None:
         stats["composite"] = comp.stats()
     timing = unit.timing_summary()

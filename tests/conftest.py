@@ -72,3 +72,22 @@ def psnr(a, b) -> float:
 
 
 ALL_DATA = tuple(DATA_GRIDS)
+
+
+def write_plot3d(path, xyz, dims, iblank=None):
+    """A whole-file big-endian PLOT3D grid (the shared data's layout) from (N, 3) nodes, i fastest."""
+    import numpy as np
+    with open(path, "wb") as f:
+        np.array(dims, ">i4").tofile(f)
+        for c in range(3):
+            np.asarray(xyz[:, c], ">f4").tofile(f)
+        if iblank is not None:
+            np.asarray(iblank, ">i4").tofile(f)
+    return path
+
+
+def box_nodes(dims, spacing=(1.0, 1.0, 1.0)):
+    import numpy as np
+    ni, nj, nk = dims
+    k, j, i = np.meshgrid(np.arange(nk), np.arange(nj), np.arange(ni), indexing="ij")
+    return np.stack([i.ravel() * spacing[0], j.ravel() * spacing[1], k.ravel() * spacing[2]], axis=1).astype(float)
