@@ -21,8 +21,30 @@ SCHEMA_PRESET = "ws1991"
 # when numeric unless they appear in ZERO_OK.
 RANGES: dict[str, tuple[float | None, float | None]] = {
     "memory.id_bits": (8, 32),
+    # timing model (hwsim/README.md): counts and FIFO depths are whole blocks, at least one
+    "host.command_fifo_depth": (1, 1 << 20),
+    "setup.fifo_depth": (1, 1 << 20),
+    "span_gen.fifo_depth": (1, 1 << 20),
+    "zunit.fragment_fifo_depth": (1, 1 << 20),
+    "setup.cycles_per_triangle": (1, 1 << 20),
+    "span_gen.cycles_per_span": (1, 1 << 20),
+    "zunit.raster_units": (1, 256),
+    "zunit.pixels_per_clock": (None, 1.0),          # > 0; the fragment unit takes at most 1 per clock
+    "memory.banks_x": (1, 4096),
+    "memory.banks_y": (1, 4096),
+    "memory.bank_width_bits": (8, 4096),
+    "microcode.comparators": (1, 64),
+    "microcode.logic_units": (1, 64),
+    "microcode.z_ports": (1, 64),
+    "microcode.previous_z_ports": (0, 64),          # 0: previous_Z shares the Z_buffer port
+    "microcode.id_ports": (1, 64),
+    "microcode.flag_units": (1, 64),
+    "microcode.iterators": (1, 64),
 }
-ZERO_OK: set[str] = set()
+# Delays that may be 0 (an idealised gate or wire), and the "0 = default" triangle size.
+ZERO_OK: set[str] = {"host.triangle_bytes", "zunit.and_delay_ns", "zunit.write_enable_ns",
+                     "zunit.memory_read_ns", "zunit.z_iterate_ns", "zunit.register_overhead_ns",
+                     "memory.rmw_turnaround_ns"}
 
 
 class ConfigError(UserError):
@@ -171,3 +193,14 @@ def check_consistency(cfg: HardwareConfig) -> None:
     unit = cfg.values.get("unit", "hardwired")
     if unit not in ("microcoded", "hardwired"):
         raise ConfigError(f"{cfg.source}: unit = {unit!r}; expected \"microcoded\" or \"hardwired\"")
+    v = cfg.values
+    try:
+        tri = v["host"]["triangle_bytes"]
+        banks = v["memory"]["banks_x"] * v["memory"]["banks_y"]
+    except (KeyError, TypeError):
+        return                                  # a schema without the timing blocks
+    if 0 < tri < 4:
+        raise ConfigError(f"{cfg.source}: host.triangle_bytes = {tri} is smaller than a face id; "
+                          f"use 0 for the triangle record or at least 4")
+    if banks > 1 << 16:
+        raise ConfigError(f"{cfg.source}: memory.banks_x * memory.banks_y = {banks} banks; at most 65536")

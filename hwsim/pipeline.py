@@ -1,0 +1,584 @@
+"""Cycle level of the unit: the raster pipeline simulated clock by clock in one numba kernel.
+
+Blocks (in pipeline order) and what passes between them:
+
+  host bus / display list --cmd FIFO--> setup --setup FIFO--> span generator
+      --span FIFO (one per raster unit)--> Z iterator --fragment FIFO--> fragment unit <--> memory
+
+  bus          triangles arrive at host.bus_bytes_per_s (triangle record bytes each); with
+               host.display_list the bus is paid in the frame's first pass only and later passes
+               are fed from the resident list at one triangle per clock.
+  setup        setup.cycles_per_triangle per triangle; drops degenerate / off-image triangles.
+  span_gen     edge walking: span_gen.cycles_per_span per row in the triangle's y extent,
+               coverage from hwsim.span_generator.row_range / row_span (the exact rule); a
+               span is sent to the raster units whose pixels (px mod units) it contains.
+  iterator     per raster unit: the unit's pixels of each span, zunit.pixels_per_clock, the
+               fragment's depth from span_generator.fragment_depth and zunit.quantize.
+  fragment     per raster unit: one fragment every `issue_interval` clocks (1 hardwired, the
+               program's micro-cycles when microcoded); reads its Z_buffer (and previous_Z)
+               word, EXECUTES the micro-program (microcode.execute.execute) and writes where
+               the program says.
+  memory       z_buffer, previous_z and item_buffer, each banks_x x banks_y banks interleaved
+               by pixel (bank = px mod banks_x + banks_x (py mod banks_y)), or one shared bank
+               set (memory.shared_banks).  A read holds its bank read_cycles; a fragment that
+               writes Z holds the Z bank as a read-modify-write until its write ends
+               (max(read + turnaround, decision latency) + write); an id write holds its bank
+               from the decision for write_cycles.  A fragment issues only when its banks are
+               free; otherwise it stalls (memory_bandwidth, or rmw_turnaround when the bank is
+               held by a read-modify-write).  Holding the bank through the write also makes a
+               later read of the same pixel wait for the write: the read-after-write hazard.
+
+Within a clock, blocks are evaluated from the fragment unit back to the bus, so a FIFO slot
+freed in a clock can be refilled in the same clock and data moves at most one block per
+clock.  Each pixel belongs to one raster unit and each unit works in order, so per pixel the
+fragments are applied in the functional order: the images are bit-identical to the
+functional peel (hwsim.functional.draw_pass).
+
+`execute_mode`: "every" runs microcode.execute.execute on every fragment; "memo" (default)
+runs it on a fragment whose (z, Z_buffer, previous_Z) order relation has not yet occurred in
+the pass and replays those flags for later fragments with the same relation.  Both are exact
+(a program of this ISA is a function of those order relations, see microcode.execute); the
+memo only saves host time (execute allocates its register file on every call).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from llvmlite import ir
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
+
+from hwsim import fifo, stats
+from hwsim.span_generator import fragment_depth, row_range, row_span
+from hwsim.timing import derive_timing, readback_bytes, summarize, triangle_bytes
+from hwsim.unit import PassResult, Unit
+from hwsim.zunit import SET_MODIFIED, WRITE_ID, WRITE_Z, quantize, relation_index
+from microcode.execute import execute
+
+# Counter indices (checked against hwsim.stats.INDEX below).
+C_PASS_CYCLES = 0
+C_BUS_TRIS, C_BUS_BYTES, C_BUS_BUSY, C_BUS_FULL, C_DL_TRIS = 1, 2, 3, 4, 5
+C_SU_TRIS, C_SU_CULLED, C_SU_BUSY, C_SU_FULL, C_SU_EMPTY = 6, 7, 8, 9, 10
+C_SG_TRIS, C_SG_ROWS, C_SG_SPANS, C_SG_BUSY, C_SG_FULL, C_SG_EMPTY = 11, 12, 13, 14, 15, 16
+C_IT_SPANS, C_IT_FRAGS, C_IT_FULL, C_IT_EMPTY = 17, 18, 19, 20
+C_ZU_FRAGS, C_ZU_CMP, C_ZU_LOGIC, C_ZU_ZW, C_ZU_IW, C_ZU_BUSY = 21, 22, 23, 24, 25, 26
+C_ZU_EMPTY, C_ZU_MEM, C_ZU_RMW = 27, 28, 29
+C_BY_ITER, C_BY_SPAN, C_BY_SETUP, C_BY_BUS, C_BY_FILL = 30, 31, 32, 33, 34
+C_MZ_READS, C_MZ_BREAD, C_MZ_WRITES, C_MZ_BWRITE, C_MZ_BUSY = 35, 36, 37, 38, 39
+C_MP_READS, C_MP_BREAD, C_MP_BUSY = 40, 41, 42
+C_MI_WRITES, C_MI_BWRITE, C_MI_BUSY = 43, 44, 45
+assert stats.INDEX["zunit.stall_cycles.rmw_turnaround"] == C_ZU_RMW
+assert stats.INDEX["memory.item_buffer.busy_cycles"] == C_MI_BUSY == stats.N_COUNTERS - 1
+assert stats.INDEX["zunit.starved_by.fill_drain"] == C_BY_FILL and stats.INDEX["memory.z_buffer.reads"] == C_MZ_READS
+
+# Integer parameter slots of the kernel.
+(P_UNITS, P_ISSUE, P_DECIDE, P_RD_Z, P_WR_Z, P_WR_ID, P_TURN, P_READS_PZ, P_BX, P_BY, P_SHARED,
+ P_SETUP, P_SPAN, P_CMD_D, P_SETUP_D, P_SPAN_D, P_FRAG_D, P_BUS_PASS, P_MEMO, P_NCMP, P_NLOGIC,
+ P_ZBYTES, P_IDBYTES, P_MAXCYC) = range(24)
+N_IP = 24
+F_BUS_BPC, F_TRI_BYTES, F_PPC = 0, 1, 2
+
+
+
+@intrinsic
+def prefetch2d(typingctx, arr, i, j):
+    """Host-side cache hint: prefetch arr[i, j] (no effect on the simulated machine)."""
+    sig = types.void(arr, i, j)
+
+    def codegen(context, builder, signature, args):
+        aryty = signature.args[0]
+        ary = context.make_array(aryty)(context, builder, args[0])
+        ptr = cgutils.get_item_pointer(context, builder, aryty, ary, [args[1], args[2]], wraparound=False)
+        i8p = ir.IntType(8).as_pointer()
+        i32 = ir.IntType(32)
+        fnty = ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32])
+        fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.prefetch.p0i8")
+        builder.call(fn, [builder.bitcast(ptr, i8p), i32(1), i32(3), i32(1)])
+        return context.get_dummy_value()
+    return sig, codegen
+
+
+# Batch helpers: numba charges an atomic incref / decref per array argument on every call of a
+# function with array arguments inside a kernel this size, so the kernel calls the span
+# generator's functions through these once per triangle / per span, not per row / per fragment.
+@njit(cache=True)
+def triangle_rows(X, Y, bias, t, one, width, height, lo_out, hi_out):
+    """Edge walk of triangle t: first row and row count; lo_out/hi_out[k] = span of row first + k."""
+    first, last = row_range(Y, t, one, height)
+    n = 0
+    for py in range(first, last + 1):
+        lo, hi = row_span(X, Y, bias, t, py, one, width)
+        lo_out[n] = lo
+        hi_out[n] = hi
+        n += 1
+    return first, n
+
+
+@njit(cache=True)
+def prefetch_triangle(X, Y, t, one, width, height, z_buffer, previous_z, item_buffer):
+    """Host cache hint when setup takes triangle t: the frame-memory lines its rows will touch."""
+    first, last = row_range(Y, t, one, height)
+    x0 = min(max(min(X[t, 0], X[t, 1], X[t, 2]) // one, 0), width - 1)
+    x1 = min(max(max(X[t, 0], X[t, 1], X[t, 2]) // one, 0), width - 1)
+    for py in range(first, last + 1):
+        prefetch2d(z_buffer, py, x0)
+        prefetch2d(z_buffer, py, x1)
+        prefetch2d(previous_z, py, x0)
+        prefetch2d(previous_z, py, x1)
+        prefetch2d(item_buffer, py, x0)
+
+
+@njit(cache=True)
+def span_depths(X, Y, Z, area2, t, py, px0, hi, step, one, scale, out, u):
+    """Z iterator: stored depths of pixels px0, px0 + step, ... <= hi of row py into out[u, :]."""
+    n = 0
+    for px in range(px0, hi + 1, step):
+        out[u, n] = quantize(fragment_depth(X, Y, Z, area2, t, px, py, one), scale)
+        n += 1
+    return n
+
+
+@njit(cache=True)
+def _no_rows(Y, t, one, height):
+    first, last = row_range(Y, t, one, height)
+    return first > last
+
+
+@njit(cache=True)
+def run_pass(X, Y, Z, ids, area2, bias, one, code, scale, z_buffer, previous_z, item_buffer, ip, fp, counters):
+    """Simulate one pass clock by clock; updates the frame memories and `counters` in place.
+
+    Returns (fragments, z writes, id writes, modified).
+    """
+    T = X.shape[0]
+    height, width = z_buffer.shape
+    U = ip[P_UNITS]
+    issue = ip[P_ISSUE]
+    decide = ip[P_DECIDE]
+    rd_z = ip[P_RD_Z]
+    wr_z = ip[P_WR_Z]
+    wr_id = ip[P_WR_ID]
+    turn = ip[P_TURN]
+    reads_pz = ip[P_READS_PZ] != 0
+    bx = ip[P_BX]
+    by = ip[P_BY]
+    shared = ip[P_SHARED] != 0
+    setup_cycles = ip[P_SETUP]
+    span_cycles = ip[P_SPAN]
+    bus_pass = ip[P_BUS_PASS] != 0
+    memo_on = ip[P_MEMO] != 0
+    ncmp = ip[P_NCMP]
+    nlogic = ip[P_NLOGIC]
+    zbytes = ip[P_ZBYTES]
+    idbytes = ip[P_IDBYTES]
+    max_cycles = ip[P_MAXCYC]
+    bus_bpc = fp[F_BUS_BPC]
+    tri_bytes = fp[F_TRI_BYTES]
+    ppc = fp[F_PPC]
+
+    nb = bx * by
+    # bank reservations of the three memories (row 0 z_buffer, 1 previous_z, 2 item buffer; all
+    # row 0 when shared): busy[m, b] = first clock bank b is free, kind[m, b] = 1 when held by a write
+    busy = np.zeros((3, nb), np.int64)
+    kind = np.zeros((3, nb), np.int8)
+    mp = 0 if shared else 1
+    mi = 0 if shared else 2
+
+    cmd_depth = ip[P_CMD_D]
+    set_depth = ip[P_SETUP_D]
+    span_depth = ip[P_SPAN_D]
+    frag_depth = ip[P_FRAG_D]
+    cmd_buf = np.zeros(cmd_depth, np.int64)          # triangle indices
+    cmd_st = np.zeros(2, np.int64)                   # [head, count]
+    set_buf = np.zeros(set_depth, np.int64)
+    set_st = np.zeros(2, np.int64)
+    span_buf = np.zeros((U, ip[P_SPAN_D], 4), np.int64)
+    span_st = np.zeros((U, 2), np.int64)
+    frag_buf = np.zeros((U, ip[P_FRAG_D], 4), np.int64)
+    frag_z = np.zeros((U, ip[P_FRAG_D]))
+    frag_st = np.zeros((U, 2), np.int64)
+
+    it_active = np.zeros(U, np.bool_)
+    it_t = np.zeros(U, np.int64)
+    it_py = np.zeros(U, np.int64)
+    it_px = np.zeros(U, np.int64)
+    it_hi = np.zeros(U, np.int64)
+    it_credit = np.zeros(U)
+    it_k = np.zeros(U, np.int64)                     # next pixel of the span (index into it_z)
+    it_z = np.zeros((U, width // U + 2))             # the span's depths, from the Z iterator
+    row_lo = np.zeros(height + 1, np.int64)          # the span generator's current triangle rows
+    row_hi = np.zeros(height + 1, np.int64)
+    next_issue = np.zeros(U, np.int64)
+    head_flags = np.full(U, -1, np.int64)  # cached flags of the unit's head fragment while it stalls
+    memo = np.full(27, -1, np.int64)
+
+    su_tri = -1
+    su_rem = 0
+    su_cull = False
+    sg_tri = -1
+    sg_py = 0
+    sg_last = -1
+    sg_first = 0
+    sg_timer = 0
+    sg_pending = False
+    sg_t = 0
+    sg_row = 0
+    sg_lo = 0
+    sg_hi = 0
+    bus_next = 0
+    bus_credit = 0.0
+
+    fragments = 0
+    z_writes = 0
+    id_writes = 0
+    modified = False
+    last_done = 0
+    now = 0
+    while True:
+        # ---- fragment units ---------------------------------------------------------------------
+        for u in range(U):
+            if now < next_issue[u]:
+                continue
+            if frag_st[u, 1] == 0:
+                counters[C_ZU_EMPTY] += 1
+                if it_active[u] or span_st[u, 1] > 0:
+                    counters[C_BY_ITER] += 1
+                elif sg_tri >= 0 or sg_pending or set_st[1] > 0:
+                    counters[C_BY_SPAN] += 1
+                elif su_tri >= 0 or cmd_st[1] > 0:
+                    counters[C_BY_SETUP] += 1
+                elif bus_next < T:
+                    counters[C_BY_BUS] += 1
+                else:
+                    counters[C_BY_FILL] += 1
+                continue
+            slot = frag_st[u, 0]
+            px = frag_buf[u, slot, 1]
+            py = frag_buf[u, slot, 2]
+            z = frag_z[u, slot]
+            flags = head_flags[u]
+            if flags < 0:
+                zb = z_buffer[py, px]
+                pz = previous_z[py, px]
+                if memo_on:
+                    rel = relation_index(z, zb, pz if reads_pz else np.inf)
+                    flags = memo[rel]
+                    if flags < 0:
+                        flags = np.int64(execute(code, z, zb, pz))
+                        memo[rel] = flags
+                else:
+                    flags = np.int64(execute(code, z, zb, pz))
+                head_flags[u] = flags
+            wz = (flags & WRITE_Z) != 0
+            wid = (flags & WRITE_ID) != 0
+            b = px % bx + bx * (py % by)
+            blocked = -1                            # kind of the bank that blocks, -1 = none
+            if busy[0, b] > now:
+                blocked = kind[0, b]
+            elif reads_pz and not shared and busy[mp, b] > now:
+                blocked = kind[mp, b]
+            elif wid and not shared and busy[mi, b] > now + decide:
+                blocked = kind[mi, b]
+            if blocked >= 0:
+                if blocked == 1:
+                    counters[C_ZU_RMW] += 1
+                else:
+                    counters[C_ZU_MEM] += 1
+                continue
+            # issue: reads now, the program's decision after `decide` clocks, writes after that
+            rd = rd_z * 2 if (shared and reads_pz) else rd_z
+            if wz:
+                end = now + max(rd + turn, decide) + wr_z
+                if shared and wid:
+                    end += wr_id
+                kind[0, b] = 1
+            elif shared and wid:
+                end = now + max(rd + turn, decide) + wr_id
+                kind[0, b] = 1
+            else:
+                end = now + rd
+                kind[0, b] = 0
+            busy[0, b] = end
+            counters[C_MZ_BUSY] += end - now
+            if end > last_done:
+                last_done = end
+            if reads_pz and not shared:
+                busy[mp, b] = now + rd_z
+                kind[mp, b] = 0
+                counters[C_MP_BUSY] += rd_z
+            if wid and not shared:
+                start = max(busy[mi, b], now + decide)
+                busy[mi, b] = start + wr_id
+                kind[mi, b] = 1
+                counters[C_MI_BUSY] += wr_id
+                if start + wr_id > last_done:
+                    last_done = start + wr_id
+            if wz:
+                z_buffer[py, px] = z
+                z_writes += 1
+            if wid:
+                item_buffer[py, px] = ids[frag_buf[u, slot, 0]]
+                id_writes += 1
+            if flags & SET_MODIFIED:
+                modified = True
+            fragments += 1
+            head_flags[u] = -1
+            next_issue[u] = now + issue
+            frag_st[u, 0] = fifo.next_head(slot, frag_depth)
+            frag_st[u, 1] -= 1
+            if now + decide > last_done:
+                last_done = now + decide
+
+        # ---- Z iterators ----------------------------------------------------------------------------
+        for u in range(U):
+            if not it_active[u]:
+                if span_st[u, 1] == 0:
+                    counters[C_IT_EMPTY] += 1
+                    continue
+                s = span_st[u, 0]
+                span_st[u, 0] = fifo.next_head(s, span_depth)
+                span_st[u, 1] -= 1
+                t = span_buf[u, s, 0]
+                lo = span_buf[u, s, 2]
+                it_t[u] = t
+                it_py[u] = span_buf[u, s, 1]
+                it_px[u] = lo + (u - lo) % U
+                it_hi[u] = span_buf[u, s, 3]
+                it_k[u] = 0
+                span_depths(X, Y, Z, area2, t, it_py[u], it_px[u], it_hi[u], U, one, scale, it_z, u)
+                it_active[u] = True
+                counters[C_IT_SPANS] += 1
+            if frag_st[u, 1] >= frag_depth:
+                counters[C_IT_FULL] += 1
+                continue
+            c = it_credit[u] + ppc
+            if c >= 1.0:
+                c -= 1.0
+                t = it_t[u]
+                px = it_px[u]
+                py = it_py[u]
+                slot = fifo.tail_slot(frag_st[u, 0], frag_st[u, 1], frag_depth)
+                frag_st[u, 1] += 1
+                frag_buf[u, slot, 0] = t
+                frag_buf[u, slot, 1] = px
+                frag_buf[u, slot, 2] = py
+                frag_z[u, slot] = it_z[u, it_k[u]]
+                it_k[u] += 1
+                counters[C_IT_FRAGS] += 1
+                it_px[u] = px + U
+                if px + U > it_hi[u]:
+                    it_active[u] = False
+            it_credit[u] = min(c, 1.0)
+
+        # ---- span generator -------------------------------------------------------------------------
+        if sg_pending:
+            ok = True
+            n_to = U if sg_hi - sg_lo + 1 >= U else sg_hi - sg_lo + 1
+            for k in range(n_to):
+                u = (sg_lo + k) % U
+                if span_st[u, 1] >= span_depth:
+                    ok = False
+            if ok:
+                for k in range(n_to):
+                    u = (sg_lo + k) % U
+                    s = fifo.tail_slot(span_st[u, 0], span_st[u, 1], span_depth)
+                    span_st[u, 1] += 1
+                    span_buf[u, s, 0] = sg_t
+                    span_buf[u, s, 1] = sg_row
+                    span_buf[u, s, 2] = sg_lo
+                    span_buf[u, s, 3] = sg_hi
+                sg_pending = False
+                counters[C_SG_SPANS] += 1
+            else:
+                counters[C_SG_FULL] += 1
+        if not sg_pending:
+            if sg_tri < 0:
+                if set_st[1] > 0:
+                    sg_tri = set_buf[set_st[0]]
+                    set_st[0] = fifo.next_head(set_st[0], set_depth)
+                    set_st[1] -= 1
+                    sg_first, sg_n = triangle_rows(X, Y, bias, sg_tri, one, width, height, row_lo, row_hi)
+                    sg_py = sg_first
+                    sg_last = sg_first + sg_n - 1
+                    sg_timer = 0
+                    counters[C_SG_TRIS] += 1
+                else:
+                    counters[C_SG_EMPTY] += 1
+            if sg_tri >= 0:
+                sg_timer += 1
+                counters[C_SG_BUSY] += 1
+                if sg_timer >= span_cycles:
+                    counters[C_SG_ROWS] += 1
+                    lo = row_lo[sg_py - sg_first]
+                    hi = row_hi[sg_py - sg_first]
+                    if lo <= hi:
+                        sg_pending = True
+                        sg_t = sg_tri
+                        sg_row = sg_py
+                        sg_lo = lo
+                        sg_hi = hi
+                    sg_py += 1
+                    sg_timer = 0
+                    if sg_py > sg_last:
+                        sg_tri = -1
+
+        # ---- setup ----------------------------------------------------------------------------------
+        if su_tri < 0:
+            if cmd_st[1] > 0:
+                su_tri = cmd_buf[cmd_st[0]]
+                cmd_st[0] = fifo.next_head(cmd_st[0], cmd_depth)
+                cmd_st[1] -= 1
+                su_rem = setup_cycles
+                counters[C_SU_TRIS] += 1
+                su_cull = area2[su_tri] == 0 or _no_rows(Y, su_tri, one, height)
+                if not su_cull:
+                    prefetch_triangle(X, Y, su_tri, one, width, height, z_buffer, previous_z, item_buffer)
+            else:
+                counters[C_SU_EMPTY] += 1
+        if su_tri >= 0:
+            if su_rem > 0:
+                su_rem -= 1
+                counters[C_SU_BUSY] += 1
+            if su_rem == 0:
+                if su_cull:
+                    counters[C_SU_CULLED] += 1
+                    su_tri = -1
+                elif set_st[1] < set_depth:
+                    set_buf[fifo.tail_slot(set_st[0], set_st[1], set_depth)] = su_tri
+                    set_st[1] += 1
+                    su_tri = -1
+                else:
+                    counters[C_SU_FULL] += 1
+
+        # ---- host bus / display list ----------------------------------------------------------------
+        if bus_next < T:
+            if bus_pass:
+                if bus_credit < tri_bytes:
+                    bus_credit += bus_bpc
+                    counters[C_BUS_BUSY] += 1
+                if bus_credit >= tri_bytes:
+                    if cmd_st[1] < cmd_depth:
+                        cmd_buf[fifo.tail_slot(cmd_st[0], cmd_st[1], cmd_depth)] = bus_next
+                        cmd_st[1] += 1
+                        bus_next += 1
+                        bus_credit -= tri_bytes
+                        counters[C_BUS_TRIS] += 1
+                    else:
+                        counters[C_BUS_FULL] += 1
+            elif cmd_st[1] < cmd_depth:
+                cmd_buf[fifo.tail_slot(cmd_st[0], cmd_st[1], cmd_depth)] = bus_next
+                cmd_st[1] += 1
+                bus_next += 1
+                counters[C_DL_TRIS] += 1
+
+        now += 1
+        if bus_next == T and cmd_st[1] == 0 and su_tri < 0 and set_st[1] == 0 and sg_tri < 0 and not sg_pending:
+            idle = True
+            for u in range(U):
+                if it_active[u] or span_st[u, 1] > 0 or frag_st[u, 1] > 0:
+                    idle = False
+                    break
+            if idle:
+                break
+        if now > max_cycles:
+            break
+
+    counters[C_PASS_CYCLES] += max(now, last_done)
+    counters[C_BUS_BYTES] += np.int64(counters[C_BUS_TRIS] * tri_bytes) if bus_pass else 0
+    counters[C_ZU_FRAGS] += fragments
+    counters[C_ZU_CMP] += fragments * ncmp
+    counters[C_ZU_LOGIC] += fragments * nlogic
+    counters[C_ZU_ZW] += z_writes
+    counters[C_ZU_IW] += id_writes
+    counters[C_ZU_BUSY] += fragments * issue
+    counters[C_MZ_READS] += fragments
+    counters[C_MZ_BREAD] += fragments * zbytes
+    counters[C_MZ_WRITES] += z_writes
+    counters[C_MZ_BWRITE] += z_writes * zbytes
+    if reads_pz:
+        counters[C_MP_READS] += fragments
+        counters[C_MP_BREAD] += fragments * zbytes
+    counters[C_MI_WRITES] += id_writes
+    counters[C_MI_BWRITE] += id_writes * idbytes
+    return fragments, z_writes, id_writes, modified
+
+
+def kernel_params(config, program, timing, depth, bus_pass: bool, memo: bool, width: int, height: int,
+                  n_triangles: int):
+    """(ip, fp) parameter arrays of `run_pass` for a config / program / pass."""
+    ip = np.zeros(N_IP, np.int64)
+    ip[P_UNITS] = int(config.get("zunit.raster_units"))
+    ip[P_ISSUE] = timing.issue_interval
+    ip[P_DECIDE] = timing.decision_latency
+    ip[P_RD_Z] = timing.read_cycles_z
+    ip[P_WR_Z] = timing.write_cycles_z
+    ip[P_WR_ID] = timing.write_cycles_id
+    ip[P_TURN] = timing.turnaround
+    ip[P_READS_PZ] = int(program.reads_previous_z)
+    ip[P_BX] = int(config.get("memory.banks_x"))
+    ip[P_BY] = int(config.get("memory.banks_y"))
+    ip[P_SHARED] = int(bool(config.get("memory.shared_banks")))
+    ip[P_SETUP] = int(config.get("setup.cycles_per_triangle"))
+    ip[P_SPAN] = int(config.get("span_gen.cycles_per_span"))
+    ip[P_CMD_D] = int(config.get("host.command_fifo_depth"))
+    ip[P_SETUP_D] = int(config.get("setup.fifo_depth"))
+    ip[P_SPAN_D] = int(config.get("span_gen.fifo_depth"))
+    ip[P_FRAG_D] = int(config.get("zunit.fragment_fifo_depth"))
+    ip[P_BUS_PASS] = int(bus_pass)
+    ip[P_MEMO] = int(memo)
+    ip[P_NCMP] = sum(op.kind == "compare" for w in program.words for op in w)
+    ip[P_NLOGIC] = sum(op.kind == "logic" for w in program.words for op in w)
+    ip[P_ZBYTES] = depth.word_bytes
+    ip[P_IDBYTES] = (int(config.get("memory.id_bits")) + 7) // 8
+    fp = np.zeros(3)
+    fp[F_BUS_BPC] = float(config.get("host.bus_bytes_per_s")) * timing.period_ns * 1e-9
+    fp[F_TRI_BYTES] = float(triangle_bytes(config))
+    fp[F_PPC] = float(config.get("zunit.pixels_per_clock"))
+    # safety bound: far more clocks than any pass can need (a stuck kernel ends instead of hanging)
+    per_tri = fp[F_TRI_BYTES] / fp[F_BUS_BPC] + ip[P_SETUP] + 4096 * ip[P_SPAN]
+    ip[P_MAXCYC] = int(min(2 ** 62, 1000 + n_triangles * per_tri * 4
+                           + 64 * width * height * (timing.issue_interval + timing.fragment_latency + 16)))
+    return ip, fp
+
+
+def host_pass_cycles(config, timing, depth, width: int, height: int) -> tuple[int, int, int]:
+    """(readback bytes, readback clocks, clear clocks) of one pass, paid outside the pipeline."""
+    rb = readback_bytes(config, width, height, "float" if depth.bits == 0 else depth.bits)
+    bus_bpc = float(config.get("host.bus_bytes_per_s")) * timing.period_ns * 1e-9
+    clear = math.ceil(width * height / float(config.get("memory.clear_pixels_per_clock")))
+    return rb, math.ceil(rb / bus_bpc), clear
+
+
+class CycleUnit(Unit):
+    """The unit simulated clock by clock (hwsim.pipeline.run_pass), images from the program itself."""
+
+    fidelity = "cycle"
+    execute_mode = "memo"           # "every": run microcode.execute.execute on every fragment
+
+    def __init__(self, config, program, width, height, z_bits, subpixel_bits=16):
+        super().__init__(config, program, width, height, z_bits, subpixel_bits)
+        self.timing = derive_timing(config, program, z_bits)
+
+    def _draw(self, index: int) -> PassResult:
+        t = self.tris
+        bus_pass = index == 0 or not bool(self.config.get("host.display_list"))
+        ip, fp = kernel_params(self.config, self.program, self.timing, self.depth, bus_pass,
+                               self.execute_mode != "every", self.width, self.height, t.count)
+        counters = np.zeros(stats.N_COUNTERS, np.int64)
+        frags, zw, iw, mod = run_pass(t.X, t.Y, t.Z, t.ids, t.area2, t.bias, self.one, self.program.code,
+                                      self.depth.scale, self.z_buffer, self.previous_z, self.item_buffer,
+                                      ip, fp, counters)
+        if counters[C_PASS_CYCLES] > ip[P_MAXCYC]:
+            raise RuntimeError(f"cycle kernel did not drain within {ip[P_MAXCYC]} clocks (pass {index})")
+        out = stats.to_dict(counters)
+        rb, rb_cycles, clear = host_pass_cycles(self.config, self.timing, self.depth, self.width, self.height)
+        out["readback.bytes"] = rb
+        out["readback.cycles"] = rb_cycles
+        out["clear.cycles"] = clear
+        return PassResult(index, int(frags), int(zw), int(iw), bool(mod), t.count,
+                          int(counters[C_PASS_CYCLES]), out)
+
+    def timing_summary(self) -> dict:
+        return summarize(self.timing, self.passes, self.config)
