@@ -52,6 +52,10 @@ class LayerWriter:
 def run_scene(scene: Scene, *, method: str = "peel", fidelity: str = "functional", hw: str | None = None,
               overrides=(), layers_dir=None, progress: bool | None = None) -> tuple[np.ndarray, dict]:
     """Render a scene; returns (premultiplied RGBA (H, W, 4), stats dict).  Writes only the layer folder."""
+    if scene.is_mixed:      # surfaces, primitives, several grids, overset keys (README "Additional uses")
+        from host.multigrid import run_mixed_scene
+        return run_mixed_scene(scene, method=method, fidelity=fidelity, hw=hw, overrides=overrides,
+                               layers_dir=layers_dir, progress=progress)
     t0 = time.perf_counter()
     config = resolve_config(scene, hw, overrides)
     program = resolve_program(scene)

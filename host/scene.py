@@ -45,6 +45,8 @@ RENDER_DEFAULTS = dict(order="front_to_back", z_bits=24, thickness="zbuffer", de
 DEFAULT_POINTS = ((0.0, 0.0, 0.0, 0.0, 0.0), (1.0, 1.0, 0.8, 0.6, 8.0))
 GRID_KEYS = {"file", "q", "scalar", "synthetic", "dims"}
 SOUP_KEYS = {"synthetic", "count", "pixels", "seed"}
+USES_GRID_KEYS = ("priority", "iblank", "translate", "scale")     # README "Additional uses"
+USES_RENDER_KEYS = {"transparency": "full", "discard_irrelevant": True}
 
 
 @dataclass(frozen=True)
@@ -57,6 +59,15 @@ class GridSpec:
     scalar: str | None = None
     synthetic: str | None = None
     keys: dict = field(default_factory=dict)    # generator keys (dims included)
+    # Additional uses (README "Additional uses"): overset priority, a separate IBLANK file, a placement.
+    priority: int | None = None     # higher wins where grids overlap; None = 0 (ties: first listed wins)
+    iblank: Path | None = None      # .npy or text file of one integer per node (PLOT3D IBLANK convention)
+    translate: tuple[float, float, float] | None = None
+    scale: float | None = None
+
+    @property
+    def has_uses_keys(self) -> bool:
+        return any(v is not None for v in (self.priority, self.iblank, self.translate, self.scale))
 
 
 @dataclass(frozen=True)
@@ -69,6 +80,14 @@ class Scene:
     transfer_points: tuple[tuple[float, float, float, float, float], ...]
     render: dict
     hardware: str | None
+    surfaces: tuple = ()            # host.surfaces.SurfaceSpec, [[surfaces]] (README "Additional uses")
+    primitives: tuple = ()          # host.primitives.PrimitiveSpec, [[primitives]]
+
+    @property
+    def is_mixed(self) -> bool:
+        """A scene for the additional-uses path: surfaces, primitives, several grids or overset keys."""
+        return bool(self.surfaces or self.primitives or len(self.grids) > 1
+                    or any(g.has_uses_keys for g in self.grids))
 
     @property
     def is_soup(self) -> bool:
@@ -110,6 +129,11 @@ def _unknown(table: dict, allowed, where: str):
 def _grid(table: dict, where: str, base: Path) -> GridSpec:
     if not isinstance(table, dict):
         raise DzsimError(f"{where}: should be a table")
+    if table.get("synthetic") != "triangle_soup" and any(k in table for k in USES_GRID_KEYS):
+        from host.multigrid import parse_grid_uses_keys
+        extra = parse_grid_uses_keys({k: table[k] for k in USES_GRID_KEYS if k in table}, where, base)
+        spec = _grid({k: v for k, v in table.items() if k not in USES_GRID_KEYS}, where, base)
+        return replace(spec, **extra)
     synthetic = _get(table, "synthetic", str, None, where)
     if synthetic == "triangle_soup":
         _unknown(table, SOUP_KEYS, where)
@@ -144,7 +168,7 @@ def parse_scene(text: str, path: str = "<built-in default scene>", base_dir: Pat
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise DzsimError(f"{path}: not valid TOML ({e})") from None
-    _unknown(doc, {"grid", "grids", "camera", "transfer", "render", "hardware"}, name)
+    _unknown(doc, {"grid", "grids", "camera", "transfer", "render", "hardware", "surfaces", "primitives"}, name)
     if "grid" in doc and "grids" in doc:
         raise DzsimError(f"{name}: give [grid] or [[grids]], not both")
     if "grid" in doc:
@@ -153,6 +177,8 @@ def parse_scene(text: str, path: str = "<built-in default scene>", base_dir: Pat
         if not isinstance(doc["grids"], list) or not doc["grids"]:
             raise DzsimError(f"{name} [[grids]]: should be one or more tables")
         grids = tuple(_grid(t, f"{name} [[grids]] #{n + 1}", base) for n, t in enumerate(doc["grids"]))
+    elif "surfaces" in doc or "primitives" in doc:
+        grids = ()                  # a polygon scene (README "Additional uses")
     else:
         raise DzsimError(f"{name}: no [grid] table; a scene needs a grid")
     if any(g.synthetic == "triangle_soup" for g in grids) and len(grids) > 1:
@@ -198,7 +224,7 @@ def parse_scene(text: str, path: str = "<built-in default scene>", base_dir: Pat
 
     ren = doc.get("render", {})
     w = f"{name} [render]"
-    _unknown(ren, RENDER_DEFAULTS, w)
+    _unknown(ren, RENDER_DEFAULTS | USES_RENDER_KEYS, w)
     render = {}
     for k, v in RENDER_DEFAULTS.items():
         render[k] = ren.get(k, v)
@@ -220,11 +246,26 @@ def parse_scene(text: str, path: str = "<built-in default scene>", base_dir: Pat
     if not 4 <= render["subpixel_bits"] <= 16:
         raise DzsimError(f"{w}: subpixel_bits = {render['subpixel_bits']} should be between 4 and 16")
 
+    if "transparency" in ren:
+        render["transparency"] = _choice(ren["transparency"], ("full", "optimized"), "transparency", w)
+    if "discard_irrelevant" in ren:
+        render["discard_irrelevant"] = _get(ren, "discard_irrelevant", bool, True, w)
+
     hw = doc.get("hardware", {})
     w = f"{name} [hardware]"
     _unknown(hw, {"config"}, w)
     hardware = _get(hw, "config", str, None, w)
-    return Scene(str(path), base, grids, camera, rng, points, render, hardware)
+    surfaces = primitives = ()
+    if "surfaces" in doc or "primitives" in doc:
+        from host.primitives import parse_primitives
+        from host.surfaces import parse_surfaces
+        surfaces = parse_surfaces(doc.get("surfaces"), name, base)
+        primitives = parse_primitives(doc.get("primitives"), name, base)
+    scene = Scene(str(path), base, grids, camera, rng, points, render, hardware, surfaces, primitives)
+    if scene.is_mixed:
+        from host.multigrid import check_mixed_scene
+        check_mixed_scene(scene)
+    return scene
 
 
 def load_scene(path: str | Path | None) -> Scene:
