@@ -4,7 +4,7 @@ Sweep file (TOML; relative paths are relative to the sweep file's folder)::
 
     name = "zbits_vs_and_delay"                  # optional; default: the sweep file's stem
     scenes = ["../bluntfin.toml", "default"]     # scene files, or "default" = the built-in scene
-    fidelity = ["functional"]                    # functional | analytic | cycle (default ["functional"])
+    fidelity = ["functional"]                    # hwsim.unit.FIDELITIES: functional | layers | analytic | cycle
     hardware = "ws1991"                          # optional base preset or hardware TOML for all points
 
     [vary]                                       # the cartesian product of these lists
@@ -80,7 +80,10 @@ import numpy as np
 from host.errors import DzsimError
 from host.scene import CAMERA_DEFAULTS, DEFAULT_SCENE, RENDER_DEFAULTS, parse_scene
 
-FIDELITIES = ("functional", "analytic", "cycle")
+try:                                   # the unit's own list, so new levels (layers, ...) are knobs too
+    from hwsim.unit import FIDELITIES
+except ImportError:                    # pragma: no cover
+    FIDELITIES = ("functional", "analytic", "cycle")
 TOP_KEYS = ("name", "scenes", "fidelity", "hardware", "vary", "points")
 REFERENCE_RENDER = {"z_bits": "float", "thickness": "exact", "depth_margin": 0.0}
 # Stats that change from run to run; tests compare rows without them.

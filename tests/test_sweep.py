@@ -246,15 +246,17 @@ def test_timed_fidelities_when_built(sweep_dir, tmp_path):
                              if importlib.util.find_spec(mod) is not None]
     if len(fids) == 1:
         pytest.skip("neither hwsim.analytic nor hwsim.pipeline exists yet")
+    untimed = ["layers"] if importlib.util.find_spec("hwsim.layers") is not None else []
     sweep = tmp_path / "timed.toml"
-    sweep.write_text(f'scenes = ["{sweep_dir / "scenes" / "box.toml"}"]\nfidelity = {json.dumps(fids)}\n')
+    sweep.write_text(f'scenes = ["{sweep_dir / "scenes" / "box.toml"}"]\nfidelity = {json.dumps(fids + untimed)}\n')
     result = run_sweep(sweep, jobs=1, quiet=True)
     rows = _rows(result.csv)
-    assert [r["fidelity"] for r in rows] == fids
+    assert [r["fidelity"] for r in rows] == fids + untimed
     assert all(not r["error"] for r in rows), [r["error"] for r in rows]
-    for r in rows[1:]:
+    for r in rows[1:len(fids)]:
         assert float(r["cycles"]) > 0 and float(r["clock_hz"]) > 0
-        assert r["rmse"] == rows[0]["rmse"]          # the timed levels draw the functional images
+    for r in rows[1:]:
+        assert r["rmse"] == rows[0]["rmse"]          # every level draws the functional images
 
 
 def test_toml_writer_round_trips():
