@@ -122,3 +122,42 @@ def test_bad_multigrid_scenes_are_one_line_errors(case, expect, tmp_path, capsys
     p.write_text(body + "[camera]\nwidth = 16\nheight = 16\n")
     code, err = cli(["render", p, "-o", tmp_path / "o.exr", "--stats", tmp_path / "s.json", "--png"], capsys)
     assert_clean_failure(code, err, tmp_path, expect)
+
+
+SCENES = ["uses_transparency", "uses_multigrid", "uses_overset", "uses_beam"]
+
+
+@pytest.mark.parametrize("name", SCENES)
+def test_example_scenes_match_the_sorted_reference(name):
+    from dataclasses import replace
+    from pathlib import Path
+    from host.scene import load_scene
+    from uses_helpers import reference
+    path = Path(__file__).resolve().parents[1] / "scenes" / f"{name}.toml"
+    s = load_scene(path)
+    if s.grids and s.grids[0].file is not None:
+        from conftest import require_data
+        require_data("bluntfin/bluntfinxyz.bin")
+    s = replace(s, camera={**s.camera, "width": 40, "height": 40}).with_render(z_bits="float")
+    img, stats = render(s)
+    assert img[..., 3].max() > 0.05
+    assert psnr(img, reference(s)) >= 50.0
+    if s.surfaces:
+        opt, _ = render(s.with_render(transparency="optimized"))
+        assert psnr(opt, img) >= 60.0
+
+
+def test_mixed_scenes_through_render_and_simulate(tmp_path, capsys):
+    import json
+    from pathlib import Path
+    scenes = Path(__file__).resolve().parents[1] / "scenes"
+    code, err = cli(["render", scenes / "uses_transparency.toml", "-o", tmp_path / "t.exr", "--stats",
+                     tmp_path / "t.json", "--layers", tmp_path / "L", "--quiet"], capsys)
+    assert code == 0, err
+    stats = json.loads((tmp_path / "t.json").read_text())
+    assert stats["uses"]["transparency"] == "full" and len(list((tmp_path / "L").iterdir())) == stats["passes"]
+    code, err = cli(["simulate", scenes / "uses_overset.toml", "--fidelity", "analytic", "--stats",
+                     tmp_path / "o.json", "--quiet"], capsys)
+    assert code == 0, err
+    stats = json.loads((tmp_path / "o.json").read_text())
+    assert stats["cycles"] > 0 and stats["uses"]["faces_discarded"] > 0
