@@ -147,8 +147,12 @@ def _no_rows(Y, t, one, height):
 
 
 @njit(cache=True)
-def run_pass(X, Y, Z, ids, area2, bias, one, code, scale, z_buffer, previous_z, item_buffer, ip, fp, counters):
+def run_pass(X, Y, Z, ids, area2, bias, one, code, scale, z_buffer, previous_z, item_buffer, ip, fp, counters,
+             cover):
     """Simulate one pass clock by clock; updates the frame memories and `counters` in place.
+
+    `cover`: an (H, W) int32 array to count the fragments the fragment units execute per pixel
+    (the cycle path's coverage, for tests), or any other shape to record nothing.
 
     Returns (fragments, z writes, id writes, modified).
     """
@@ -178,6 +182,7 @@ def run_pass(X, Y, Z, ids, area2, bias, one, code, scale, z_buffer, previous_z, 
     tri_bytes = fp[F_TRI_BYTES]
     ppc = fp[F_PPC]
 
+    record = cover.shape[0] == height and cover.shape[1] == width
     nb = bx * by
     # bank reservations of the three memories (row 0 z_buffer, 1 previous_z, 2 item buffer; all
     # row 0 when shared): busy[m, b] = first clock bank b is free, kind[m, b] = 1 when held by a write
@@ -324,6 +329,8 @@ def run_pass(X, Y, Z, ids, area2, bias, one, code, scale, z_buffer, previous_z, 
             if flags & SET_MODIFIED:
                 modified = True
             fragments += 1
+            if record:
+                cover[py, px] += 1
             head_flags[u] = -1
             next_issue[u] = now + issue
             frag_st[u, 0] = fifo.next_head(slot, frag_depth)
@@ -556,10 +563,12 @@ class CycleUnit(Unit):
 
     fidelity = "cycle"
     execute_mode = "memo"           # "every": run microcode.execute.execute on every fragment
+    record_coverage = False         # True: self.coverage[pass] = per-pixel fragment counts (tests)
 
     def __init__(self, config, program, width, height, z_bits, subpixel_bits=16):
         super().__init__(config, program, width, height, z_bits, subpixel_bits)
         self.timing = derive_timing(config, program, z_bits)
+        self.coverage: list = []
 
     def _draw(self, index: int) -> PassResult:
         t = self.tris
@@ -567,12 +576,15 @@ class CycleUnit(Unit):
         ip, fp = kernel_params(self.config, self.program, self.timing, self.depth, bus_pass,
                                self.execute_mode != "every", self.width, self.height, t.count)
         counters = np.zeros(stats.N_COUNTERS, np.int64)
+        cover = np.zeros((self.height, self.width), np.int32) if self.record_coverage else np.zeros((0, 0), np.int32)
         frags, zw, iw, mod = run_pass(t.X, t.Y, t.Z, t.ids, t.area2, t.bias, self.one, self.program.code,
                                       self.depth.scale, self.z_buffer, self.previous_z, self.item_buffer,
-                                      ip, fp, counters)
+                                      ip, fp, counters, cover)
         if counters[C_PASS_CYCLES] > ip[P_MAXCYC]:
             raise RuntimeError(f"cycle kernel did not drain within {ip[P_MAXCYC]} clocks (pass {index})")
         out = stats.to_dict(counters)
+        if self.record_coverage:
+            self.coverage.append(cover)
         rb, rb_cycles, clear = host_pass_cycles(self.config, self.timing, self.depth, self.width, self.height)
         out["readback.bytes"] = rb
         out["readback.cycles"] = rb_cycles

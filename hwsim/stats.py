@@ -63,6 +63,12 @@ EXTRA: tuple[tuple[str, str, str], ...] = (
     ("readback.bytes", "bytes", "id (and Z) image bytes read back to the host after the pass"),
     ("readback.cycles", "cycles", "clocks the readback took over the host bus (after the pass, not overlapped)"),
     ("clear.cycles", "cycles", "clocks to clear Z_buffer and the item buffer before the pass"),
+    ("analytic.stage_cycles.bus", "cycles", "analytic model: busy clocks of the bus (or display list)"),
+    ("analytic.stage_cycles.setup", "cycles", "analytic model: busy clocks of setup"),
+    ("analytic.stage_cycles.span_gen", "cycles", "analytic model: busy clocks of the span generator"),
+    ("analytic.stage_cycles.iterator", "cycles", "analytic model: busy clocks of the busiest Z iterator"),
+    ("analytic.stage_cycles.fragment", "cycles", "analytic model: busy clocks of the busiest fragment unit"),
+    ("analytic.stage_cycles.memory", "cycles", "analytic model: clocks the busiest bank is held"),
 )
 
 INDEX = {name: i for i, (name, _, _) in enumerate(COUNTERS)}

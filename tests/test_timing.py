@@ -1,0 +1,130 @@
+"""Clock period and per-fragment cost from the program and the config (hwsim.timing, SPEC §7)."""
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from hwsim.config import ConfigError, load_config
+from hwsim.timing import derive_timing, readback_bytes, triangle_bytes
+from microcode.assembler import assemble, builtin_program
+
+CLASSIC = builtin_program("classic")
+FTB = builtin_program("double_z_front_to_back")
+BTF = builtin_program("double_z_back_to_front")
+
+
+def cfg(preset="ws1991", *sets):
+    return load_config(preset, list(sets))
+
+
+def test_hardwired_compare_stage_sets_the_period_from_the_program():
+    c = cfg()
+    reg, cmp_, and_, we = (c.get(f"zunit.{k}") for k in ("register_overhead_ns", "compare_ns", "and_delay_ns",
+                                                         "write_enable_ns"))
+    classic = derive_timing(c, CLASSIC)
+    dz = derive_timing(c, FTB)
+    assert classic.critical_stage == dz.critical_stage == "compare"
+    assert classic.period_ns == pytest.approx(reg + cmp_ + we)
+    assert dz.period_ns == pytest.approx(reg + cmp_ + and_ + we)
+    assert derive_timing(c, BTF).period_ns == dz.period_ns
+    assert classic.issue_interval == dz.issue_interval == 1
+
+
+def test_two_chained_logic_ops_add_two_and_delays():
+    prog = assemble(".order front_to_back\nrdz zb ; rdp pz ; step\nclt c0, z, zb ; cgt c1, z, pz\n"
+                    "and c2, c0, c1\nnot c3, c2\nnot c4, c3\nwrz c4 ; wri c4 ; mod c4\n", "chain.mc")
+    c = cfg()
+    assert derive_timing(c, prog).period_ns == pytest.approx(derive_timing(c, CLASSIC).period_ns
+                                                             + 3 * c.get("zunit.and_delay_ns"))
+
+
+def test_and_delay_zero_gives_the_classic_period():
+    c = cfg("ws1991", "zunit.and_delay_ns=0")
+    assert derive_timing(c, FTB).period_ns == derive_timing(c, CLASSIC).period_ns
+
+
+def test_pipelined_and_keeps_the_classic_period_and_adds_a_cycle_of_latency():
+    plain = cfg()
+    piped = cfg("ws1991", "zunit.pipelined_and=true")
+    t0, t1 = derive_timing(plain, FTB), derive_timing(piped, FTB)
+    assert t1.period_ns == derive_timing(plain, CLASSIC).period_ns < t0.period_ns
+    assert "logic" in t1.stages and "logic" not in t0.stages
+    assert t1.decision_latency == t0.decision_latency + 1
+    assert t1.fragment_latency == t0.fragment_latency + 1
+    # the classic program has no logic op: nothing moves
+    assert derive_timing(piped, CLASSIC) == derive_timing(plain, CLASSIC)
+
+
+def test_pipelined_and_stage_sets_the_period_when_it_is_slowest():
+    c = cfg("ws1991", "zunit.pipelined_and=true", "zunit.and_delay_ns=30")
+    t = derive_timing(c, FTB)
+    assert t.critical_stage == "logic"
+    assert t.period_ns == pytest.approx(c.get("zunit.register_overhead_ns") + 30 + c.get("zunit.write_enable_ns"))
+
+
+def test_and_delay_sweep_period_is_non_decreasing():
+    periods = [derive_timing(cfg("ws1991", f"zunit.and_delay_ns={d}"), FTB).period_ns
+               for d in (0, 1, 2.5, 5, 6.5, 10, 20)]
+    assert periods == sorted(periods) and periods[-1] > periods[0]
+
+
+def test_microcoded_cycles_per_fragment_are_the_words():
+    c = cfg("ws1991_microcoded")
+    assert derive_timing(c, CLASSIC).word_cycles == (1, 1, 1)
+    assert derive_timing(c, CLASSIC).cycles_per_fragment == 3
+    assert derive_timing(c, FTB).cycles_per_fragment == 4
+    assert derive_timing(c, FTB).period_ns == pytest.approx(1e9 / c.get("microcode.clock_hz"))
+    assert derive_timing(c, FTB).critical_stage == "microsequencer"
+
+
+def test_microcoded_resource_limits_split_words():
+    one_cmp = derive_timing(cfg("ws1991_microcoded", "microcode.comparators=1"), FTB)
+    assert one_cmp.word_cycles == (1, 2, 1, 1)
+    shared_port = derive_timing(cfg("ws1991_microcoded", "microcode.previous_z_ports=0"), FTB)
+    assert shared_port.word_cycles == (2, 1, 1, 1)
+    assert derive_timing(cfg("ws1991_microcoded", "microcode.previous_z_ports=0"), CLASSIC).word_cycles == (1, 1, 1)
+
+
+def test_memory_cycles_round_up_to_whole_clocks():
+    c = cfg()
+    t = derive_timing(c, CLASSIC, 24)
+    p = t.period_ns
+    assert t.read_cycles_z == math.ceil(c.get("memory.read_ns") / p)
+    assert t.read_latency == math.ceil(c.get("memory.read_latency_ns") / p)
+    assert t.turnaround == math.ceil(c.get("memory.rmw_turnaround_ns") / p)
+    # a 32-bit word over a 16-bit bank takes two beats
+    narrow = derive_timing(cfg("ws1991", "memory.bank_width_bits=16"), CLASSIC, 32)
+    assert narrow.read_cycles_z == 2 * t.read_cycles_z
+
+
+def test_triangle_and_readback_bytes():
+    assert triangle_bytes(cfg("ws1991", "host.triangle_bytes=0")) == 76
+    assert triangle_bytes(cfg()) == 40
+    assert readback_bytes(cfg(), 64, 32, 24) == 64 * 32 * (3 + 3)
+    assert readback_bytes(cfg("ws1991", "host.readback_z=false"), 64, 32, "float") == 64 * 32 * 3
+    assert readback_bytes(cfg("ws1991", "memory.id_bits=32"), 10, 10, 16) == 100 * (4 + 2)
+
+
+@pytest.mark.parametrize("override, words", [
+    ("zunit.no_such_key=1", "unknown hardware key"),
+    ("setup.fifo_depth=0", "out of range"),
+    ("zunit.fragment_fifo_depth=0", "out of range"),
+    ("host.bus_bytes_per_s=0", "greater than 0"),
+    ("memory.read_ns=0", "greater than 0"),
+    ("memory.id_bits=7", "out of range"),
+    ("zunit.pixels_per_clock=1.5", "out of range"),
+    ("unit=\"vector\"", "expected"),
+])
+def test_bad_configs_are_one_line_config_errors(override, words):
+    with pytest.raises(ConfigError) as e:
+        load_config("ws1991", [override])
+    msg = str(e.value)
+    assert words in msg and "\n" not in msg
+
+
+def test_presets_load_and_satisfy_the_schema():
+    for name in ("ws1991", "ws1991_microcoded", "modern"):
+        c = load_config(name)
+        assert c.name == name
+        derive_timing(c, FTB)
