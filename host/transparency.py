@@ -10,6 +10,8 @@ back-to-front ordered rendering of transparent polygons can generate the correct
    glDrawPixels into a depth buffer: W x H words, counted in the stats) and peels the transparent
    polygons only with the back-to-front double-Z program: the first pass finds the farthest
    transparent polygon in front of the opaque one, each later pass the next nearer one.
+   (At the `layers` fidelity, which sorts fragments instead of reading previous_Z, the host
+   drops the layers at or behind the opaque depth instead; same image, more passes.)
 3. Each layer is composited over the opaque colour: C = a rgb + (1 - a) C, A = a + (1 - a) A.
 
 The full ordering (`transparency = "full"`, host.multigrid) peels every polygon front to back
@@ -23,6 +25,7 @@ from host.faces import decode_rgb
 from host.multigrid import KIND_COLOUR
 from microcode.assembler import builtin_program
 
+UNBOUNDED_LEVELS = ("layers",)      # unit levels whose passes do not start from the unit's previous_Z
 TIMED_SUMS = ("cycles", "simulated_seconds", "frame_cycles", "frame_seconds", "triangles_total",
               "fragments_total", "bus_bytes")
 
@@ -68,7 +71,8 @@ def run_optimized(mp, config, fidelity, writer=None, bar=None) -> tuple[np.ndarr
     h, w = p.height, p.width
     rgba = np.zeros((h, w, 4))
     # 1. the opaque polygons, one classic pass
-    ua = build_unit(p, config, builtin_program("classic"), fidelity)
+    # (the layers level takes only double-Z programs: its opaque pass runs at the functional level)
+    ua = build_unit(p, config, builtin_program("classic"), "functional" if fidelity in UNBOUNDED_LEVELS else fidelity)
     ua.load_faces(tris[opaque])
     ra = ua.start_pass()
     rgb, stored = ua.read_back()
@@ -82,7 +86,12 @@ def run_optimized(mp, config, fidelity, writer=None, bar=None) -> tuple[np.ndarr
     # 2. the transparent polygons, back to front, bounded by the opaque depth
     ub = build_unit(p, config, builtin_program("double_z_back_to_front"), fidelity)
     ub.load_faces(tris[transparent])
-    ub.previous_z[...] = stored                     # host depth write: the bound (yon where no opaque)
+    # The bound: a host depth write into previous_Z (yon where no opaque polygon).  A level that
+    # derives its layers without reading previous_Z (the layers level) cannot take it; there the
+    # host drops the layers at or behind the opaque depth instead, and the peel runs its passes.
+    bound = "host_discard" if ub.fidelity in UNBOUNDED_LEVELS else "previous_z"
+    if bound == "previous_z":
+        ub.previous_z[...] = stored
     passes = []
     layers = blends = 0
     while True:
@@ -97,6 +106,8 @@ def run_optimized(mp, config, fidelity, writer=None, bar=None) -> tuple[np.ndarr
         if not r.modified:
             break
         m = ids > 0
+        if bound == "host_discard":
+            m &= z < stored
         layers += int(m.sum())
         c = mt.colours[np.maximum(mt.owner[ids], 0)]
         a = np.where(m, c[..., 3], 0.0)
@@ -125,7 +136,8 @@ def run_optimized(mp, config, fidelity, writer=None, bar=None) -> tuple[np.ndarr
             "transparent_triangles": int(transparent.sum()),
             "opaque_passes": 1,
             "transparent_passes": len(passes),
-            "host_depth_write_bytes": int(h * w * ub.depth.word_bytes),
+            "bound": bound,
+            "host_depth_write_bytes": int(h * w * ub.depth.word_bytes) if bound == "previous_z" else 0,
         },
     }
     ta, tb = ua.timing_summary(), ub.timing_summary()

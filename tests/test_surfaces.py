@@ -111,3 +111,15 @@ def test_bad_surfaces_are_one_line_errors(body, expect, tmp_path, capsys):
     p.write_text(body + "[camera]\nwidth = 16\nheight = 16\n")
     code, err = cli(["render", p, "-o", tmp_path / "o.exr", "--stats", tmp_path / "s.json"], capsys)
     assert_clean_failure(code, err, tmp_path, expect)
+
+
+def test_every_unit_level_gives_the_same_optimized_image():
+    from hwsim.unit import FIDELITIES
+    s = scene(SURFACES, w=32, h=32).with_render(transparency="optimized")
+    base, bstats = render(s)
+    for fid in FIDELITIES:
+        img, stats = render(s, fidelity=fid)
+        assert psnr(img, base) >= 60.0, fid
+        bound = stats["transparency"]["bound"]
+        assert bound == ("host_discard" if fid == "layers" else "previous_z")
+        assert stats["passes"] >= bstats["passes"]
