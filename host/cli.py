@@ -42,6 +42,13 @@ def _parser() -> argparse.ArgumentParser:
     o.add_argument("--fidelity", choices=("analytic", "cycle"), default="analytic")
     o.add_argument("--json", help="write the comparison here")
 
+    rp = sub.add_parser("report", help="write a throughput report to perf_reports/NAME/ (Markdown, PNG, CSV)")
+    rp.add_argument("--name", default="report", help="report folder name under --out (default: report)")
+    rp.add_argument("--out", default="perf_reports", help="parent folder (default: perf_reports)")
+    rp.add_argument("--size", type=int, default=128, help="image size for the data-set sections (default 128)")
+    rp.add_argument("--quick", action="store_true", help="fewer points per section (a smoke run)")
+    rp.add_argument("--sections", default="", help="comma-separated section numbers to run (default: all)")
+
     b = sub.add_parser("bench", help="time the simulator on Blunt Fin; writes perf_reports/bench/")
     b.add_argument("--sizes", default="256,512", help="image sizes, comma separated (default 256,512)")
     b.add_argument("--fidelity", default="functional", help="comma separated: functional,analytic,cycle")
@@ -98,6 +105,18 @@ def _ordering(args) -> int:
     return 0
 
 
+def _report(args) -> int:
+    from host.errors import DzsimError
+    from host.report import run_report
+    try:
+        only = tuple(int(x) for x in args.sections.split(",") if x.strip())
+    except ValueError:
+        raise DzsimError(f"--sections {args.sections!r}: expected comma-separated section numbers") from None
+    path = run_report(args.name, args.out, args.size, args.quick, only)
+    print(f"dzsim: {path / 'report.md'}", file=sys.stderr)
+    return 0
+
+
 def _render(args) -> int:
     from host.render import _check_out, run_scene, write_outputs
     from host.scene import load_scene
@@ -133,7 +152,8 @@ def _simulate(args) -> int:
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     try:
-        return {"render": _render, "simulate": _simulate, "bench": _bench, "sweep": _sweep, "ordering": _ordering}[args.command](args)
+        return {"render": _render, "simulate": _simulate, "bench": _bench, "sweep": _sweep, "ordering": _ordering,
+                "report": _report}[args.command](args)
     except UserError as e:
         print(f"dzsim: error: {e}", file=sys.stderr)
         return 2

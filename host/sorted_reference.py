@@ -19,10 +19,32 @@ from host.composite import transfer
 
 
 @njit(cache=True)
-def _hits(o, d, tri, nodes, tri_id, out_t, out_id, out_k, out_s, scalar, tri_k):
-    """All triangle hits along the ray (t > 0), unsorted; returns the count (capped at len(out_t))."""
+def _candidates(x0, x1, y0, y1, width, height):
+    """Per-pixel lists (CSR) of the triangles whose padded screen bounding box holds the pixel centre."""
+    count = np.zeros(width * height + 1, np.int64)
+    for j in range(x0.shape[0]):
+        for py in range(max(y0[j], 0), min(y1[j], height - 1) + 1):
+            for px in range(max(x0[j], 0), min(x1[j], width - 1) + 1):
+                count[py * width + px + 1] += 1
+    for p in range(width * height):
+        count[p + 1] += count[p]
+    fill = count[:-1].copy()
+    cand = np.empty(count[-1], np.int64)
+    for j in range(x0.shape[0]):
+        for py in range(max(y0[j], 0), min(y1[j], height - 1) + 1):
+            for px in range(max(x0[j], 0), min(x1[j], width - 1) + 1):
+                cand[fill[py * width + px]] = j
+                fill[py * width + px] += 1
+    return count, cand
+
+
+@njit(cache=True)
+def _hits(o, d, cand, start, stop, tri, nodes, tri_id, out_t, out_id, out_k, out_s, scalar, tri_k):
+    """All hits along the ray (t > 0) of the candidate triangles cand[start:stop], unsorted; returns the
+    count (capped at len(out_t))."""
     n = 0
-    for j in range(tri.shape[0]):
+    for q in range(start, stop):
+        j = cand[q]
         p0, p1, p2 = nodes[tri[j, 0]], nodes[tri[j, 1]], nodes[tri[j, 2]]
         e1 = p1 - p0
         e2 = p2 - p0
@@ -66,7 +88,7 @@ def _tri_far(face, k, d, cells, normal, tri_nodes, nodes):
 @njit(cache=True, parallel=True)
 def _reference(origin, direction, tri, tri_id, tri_k, nodes, scalar, kind, owner, tri_nodes, cells, normal,
                cell_active, cell_grid, win_order, colours, reg_points, reg_npoints, reg_lohi, reg_value, points,
-               lo, hi, diagonal, cap, rgba):
+               lo, hi, diagonal, cap, cand_ptr, cand, rgba):
     height, width = origin.shape[0], origin.shape[1]
     G = win_order.shape[0]
     R = reg_npoints.shape[0]
@@ -86,7 +108,9 @@ def _reference(origin, direction, tri, tri_id, tri_k, nodes, scalar, kind, owner
             o = origin[py, px]
             d = direction[py, px]
             norm = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
-            n0 = _hits(o, d, tri, nodes, tri_id, ht, hid, hk, hs, scalar, tri_k)
+            pix = py * width + px
+            n0 = _hits(o, d, cand, cand_ptr[pix], cand_ptr[pix + 1], tri, nodes, tri_id, ht, hid, hk, hs, scalar,
+                       tri_k)
             order = np.argsort(ht[:n0], kind="mergesort")
             # drop the second hit of one face (a ray through a quad's diagonal hits both triangles)
             t_s = np.empty(n0)
@@ -207,9 +231,17 @@ def reference_image(mp, cap: int = 4096) -> np.ndarray:
     origin, direction = p.camera.rays()
     pts, npts, lohi, value = region_arrays(mt.regions, p.transfer_lo, p.transfer_hi)
     rgba = np.zeros((p.height, p.width, 4))
+    # Cull by screen-space bounding box (padded by a pixel); the hits themselves stay exact 3-D tests.
+    x, y, _ = p.camera.project(t.nodes)
+    tk = tri[keep]
+    xs, ys = x[tk], y[tk]
+    cand_ptr, cand = _candidates(np.floor(xs.min(axis=1) - 1.5).astype(np.int64),
+                                 np.ceil(xs.max(axis=1) + 0.5).astype(np.int64),
+                                 np.floor(ys.min(axis=1) - 1.5).astype(np.int64),
+                                 np.ceil(ys.max(axis=1) + 0.5).astype(np.int64), p.width, p.height)
     _reference(origin, direction, tri[keep], tri_id[keep], tri_k[keep], t.nodes, p.scalar, mt.kind, mt.owner,
                t.tri_nodes, t.cells, t.normal, t.cell_active,
                mt.cell_grid if len(mt.cell_grid) else np.zeros(1, np.int32), mt.win_order,
                mt.colours if len(mt.colours) else np.zeros((1, 4)), pts, npts, lohi, value, p.transfer_points,
-               p.transfer_lo, p.transfer_hi, mp.diagonal, cap, rgba)
+               p.transfer_lo, p.transfer_hi, mp.diagonal, cap, cand_ptr, cand, rgba)
     return rgba

@@ -38,7 +38,8 @@ def _both(scene, **kw):
 
 
 def test_coincident_grids_tie_and_the_strict_compare_drops_one(tmp_path):
-    base = synthetic_scene("warped_box", "dims = [5, 5, 5]", CAM, dict(z_bits=24))
+    # grid 2 lies wholly inside grid 1, so the overset rule would discard it: keep its faces to make them tie
+    base = synthetic_scene("warped_box", "dims = [5, 5, 5]", CAM, dict(z_bits=24, discard_irrelevant=False))
     twice = base.replace('[grid]\nsynthetic = "warped_box"\ndims = [5, 5, 5]\n',
                          '[[grids]]\nsynthetic = "warped_box"\ndims = [5, 5, 5]\n'
                          '[[grids]]\nsynthetic = "warped_box"\ndims = [5, 5, 5]\n')
