@@ -21,7 +21,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--png", nargs="?", const="", help="also write a PNG preview (default: OUTPUT with .png)")
     r.add_argument("--method", choices=("peel", "raycast"), default="peel",
                    help="peel: the Double Z Item Buffer; raycast: the reference ray caster")
-    r.add_argument("--fidelity", choices=("functional", "layers", "analytic", "cycle"), default="functional")
+    r.add_argument("--fidelity", choices=("functional", "layers", "analytic", "cycle", "auto"), default="functional",
+                   help="functional (default), layers, analytic, cycle, or auto: the cheapest exact one")
     r.add_argument("--hw", help="hardware preset or TOML (default: the scene's [hardware] or ws1991)")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="hardware override")
     r.add_argument("--quiet", action="store_true", help="no progress line")
@@ -32,7 +33,10 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="hardware override")
     s.add_argument("--stats", required=True, help="write stats JSON here")
     s.add_argument("-o", "--output", help="also write the image, .exr")
-    s.add_argument("--fidelity", choices=("analytic", "cycle"), default="cycle")
+    s.add_argument("--fidelity", choices=("analytic", "cycle", "auto"), default="cycle",
+                   help="cycle (default), analytic, or auto: the cheapest level within --tolerance")
+    s.add_argument("--tolerance", type=float, default=0.05,
+                   help="auto: largest relative error of cycles against the cycle level (default 0.05)")
     s.add_argument("--quiet", action="store_true", help="no progress line")
     o = sub.add_parser("ordering", help="the paper's claim: Double Z ordering time vs ray-casting cell stepping")
     o.add_argument("scene", nargs="?", help="scene TOML (omit for the built-in default scene)")
@@ -142,8 +146,11 @@ def _simulate(args) -> int:
     _check_out(args.output, ".exr", "-o")
     _check_out(args.stats, ".json", "--stats")
     scene = load_scene(args.scene)
+    if not args.tolerance >= 0:
+        from host.errors import DzsimError
+        raise DzsimError(f"--tolerance {args.tolerance}: expected a relative error >= 0")
     image, stats = run_scene(scene, fidelity=args.fidelity, hw=args.hw, overrides=args.set,
-                             progress=False if args.quiet else None)
+                             progress=False if args.quiet else None, timed=True, tolerance=args.tolerance)
     write_outputs(image, stats, args.output, args.stats)
     print(summary(stats))
     return 0

@@ -13,6 +13,7 @@ from host.driver import (Progress, build_unit, compositor_for, prepare, resolve_
                          run_peel)
 from host.errors import DzsimError
 from host.scene import Scene
+from hwsim.unit import choose_fidelity
 
 
 def _check_out(path: str | Path | None, suffix: str, what: str) -> None:
@@ -50,8 +51,13 @@ class LayerWriter:
 
 
 def run_scene(scene: Scene, *, method: str = "peel", fidelity: str = "functional", hw: str | None = None,
-              overrides=(), layers_dir=None, progress: bool | None = None) -> tuple[np.ndarray, dict]:
-    """Render a scene; returns (premultiplied RGBA (H, W, 4), stats dict).  Writes only the layer folder."""
+              overrides=(), layers_dir=None, progress: bool | None = None, timed: bool = False,
+              tolerance: float = 0.05) -> tuple[np.ndarray, dict]:
+    """Render a scene; returns (premultiplied RGBA (H, W, 4), stats dict).  Writes only the layer folder.
+
+    fidelity "auto" picks the cheapest level (hwsim/fidelity.toml) that gives images and, when `timed`,
+    whole-frame cycles within `tolerance` (relative) of the cycle level.
+    """
     if scene.is_mixed:      # surfaces, primitives, several grids, overset keys (README "Additional uses")
         from host.multigrid import run_mixed_scene
         return run_mixed_scene(scene, method=method, fidelity=fidelity, hw=hw, overrides=overrides,
@@ -59,6 +65,8 @@ def run_scene(scene: Scene, *, method: str = "peel", fidelity: str = "functional
     t0 = time.perf_counter()
     config = resolve_config(scene, hw, overrides)
     program = resolve_program(scene)
+    if fidelity == "auto":
+        fidelity = choose_fidelity(timed, str(config.values.get("unit", "hardwired")), tolerance)
     prepared = prepare(scene, config)
     t_prep = time.perf_counter() - t0
     bar = Progress(f"dzsim {Path(scene.path).name}", progress)

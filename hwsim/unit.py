@@ -130,3 +130,22 @@ def make_unit(fidelity: str, config: HardwareConfig, program: Program, width: in
     else:
         raise ValueError(f"unknown fidelity {fidelity!r}; expected one of {', '.join(FIDELITIES)}")
     return cls(config, program, width, height, z_bits, subpixel_bits)
+
+
+def fidelity_levels() -> dict:
+    """hwsim/fidelity.toml: each level's image exactness and cycle error bound, cheapest first."""
+    import tomllib
+    from pathlib import Path
+    with open(Path(__file__).resolve().parent / "fidelity.toml", "rb") as f:
+        return tomllib.load(f)
+
+
+def choose_fidelity(needs_timing: bool, unit_kind: str, tolerance: float) -> str:
+    """`auto`: the cheapest level giving images (and cycles within `tolerance`, relative, if timed)."""
+    for name, level in fidelity_levels().items():
+        if not needs_timing:
+            return name
+        bound = level.get("cycles_error", {}).get(unit_kind)
+        if bound is not None and bound <= tolerance:
+            return name
+    return "cycle"
