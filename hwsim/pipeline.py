@@ -104,14 +104,24 @@ def prefetch2d(typingctx, arr, i, j):
 # function with array arguments inside a kernel this size, so the kernel calls the span
 # generator's functions through these once per triangle / per span, not per row / per fragment.
 @njit(cache=True)
-def triangle_rows(X, Y, bias, t, one, width, height, lo_out, hi_out):
-    """Edge walk of triangle t: first row and row count; lo_out/hi_out[k] = span of row first + k."""
+def triangle_rows(X, Y, Z, area2, bias, t, one, width, height, scale, lo_out, hi_out, off_out, z_out):
+    """Edge walk of triangle t and its fragments' stored depths (the span generator's and Z
+    iterator's arithmetic for the whole triangle in one call).
+
+    Returns (first row, row count); row first + k spans lo_out[k]..hi_out[k] (empty when lo > hi)
+    and its pixels' depths are z_out[off_out[k] + (px - lo_out[k])].
+    """
     first, last = row_range(Y, t, one, height)
     n = 0
+    m = 0
     for py in range(first, last + 1):
         lo, hi = row_span(X, Y, bias, t, py, one, width)
         lo_out[n] = lo
         hi_out[n] = hi
+        off_out[n] = m
+        for px in range(lo, hi + 1):
+            z_out[m] = quantize(fragment_depth(X, Y, Z, area2, t, px, py, one), scale)
+            m += 1
         n += 1
     return first, n
 
@@ -128,16 +138,6 @@ def prefetch_triangle(X, Y, t, one, width, height, z_buffer, previous_z, item_bu
         prefetch2d(previous_z, py, x0)
         prefetch2d(previous_z, py, x1)
         prefetch2d(item_buffer, py, x0)
-
-
-@njit(cache=True)
-def span_depths(X, Y, Z, area2, t, py, px0, hi, step, one, scale, out, u):
-    """Z iterator: stored depths of pixels px0, px0 + step, ... <= hi of row py into out[u, :]."""
-    n = 0
-    for px in range(px0, hi + 1, step):
-        out[u, n] = quantize(fragment_depth(X, Y, Z, area2, t, px, py, one), scale)
-        n += 1
-    return n
 
 
 @njit(cache=True)
@@ -183,6 +183,20 @@ def run_pass(X, Y, Z, ids, area2, bias, one, code, scale, z_buffer, previous_z, 
     ppc = fp[F_PPC]
 
     record = cover.shape[0] == height and cover.shape[1] == width
+    # lookup tables instead of integer division in the per-clock code (64-bit idiv is slow)
+    bank_x = np.empty(width, np.int64)             # px mod banks_x
+    unit_of = np.empty(width + U, np.int64)        # px mod raster_units
+    for px in range(width + U):
+        unit_of[px] = px % U
+        if px < width:
+            bank_x[px] = px % bx
+    bank_y = np.empty(height, np.int64)            # banks_x (py mod banks_y)
+    for py in range(height):
+        bank_y[py] = bx * (py % by)
+    first_of = np.empty((U, U), np.int64)          # first_of[u, lo mod U]: offset of unit u's first pixel
+    for u in range(U):
+        for r in range(U):
+            first_of[u, r] = (u - r) % U
     nb = bx * by
     # bank reservations of the three memories (row 0 z_buffer, 1 previous_z, 2 item buffer; all
     # row 0 when shared): busy[m, b] = first clock bank b is free, kind[m, b] = 1 when held by a write
@@ -211,10 +225,13 @@ def run_pass(X, Y, Z, ids, area2, bias, one, code, scale, z_buffer, previous_z, 
     it_px = np.zeros(U, np.int64)
     it_hi = np.zeros(U, np.int64)
     it_credit = np.zeros(U)
-    it_k = np.zeros(U, np.int64)                     # next pixel of the span (index into it_z)
-    it_z = np.zeros((U, width // U + 2))             # the span's depths, from the Z iterator
+    it_k = np.zeros(U, np.int64)                     # next pixel of the span (index into span_z)
+    it_s = np.zeros(U, np.int64)                     # FIFO slot of the span being iterated
+    span_z = np.zeros((U, ip[P_SPAN_D], width // U + 2))   # each queued span's depths for its unit
     row_lo = np.zeros(height + 1, np.int64)          # the span generator's current triangle rows
     row_hi = np.zeros(height + 1, np.int64)
+    row_off = np.zeros(height + 1, np.int64)
+    tri_z = np.zeros(width * height + 1)
     next_issue = np.zeros(U, np.int64)
     head_flags = np.full(U, -1, np.int64)  # cached flags of the unit's head fragment while it stalls
     memo = np.full(27, -1, np.int64)
@@ -226,6 +243,7 @@ def run_pass(X, Y, Z, ids, area2, bias, one, code, scale, z_buffer, previous_z, 
     sg_py = 0
     sg_last = -1
     sg_first = 0
+    sg_off = 0
     sg_timer = 0
     sg_pending = False
     sg_t = 0
@@ -278,7 +296,7 @@ def run_pass(X, Y, Z, ids, area2, bias, one, code, scale, z_buffer, previous_z, 
                 head_flags[u] = flags
             wz = (flags & WRITE_Z) != 0
             wid = (flags & WRITE_ID) != 0
-            b = px % bx + bx * (py % by)
+            b = bank_x[px] + bank_y[py]
             blocked = -1                            # kind of the bank that blocks, -1 = none
             if busy[0, b] > now:
                 blocked = kind[0, b]
@@ -344,17 +362,15 @@ def run_pass(X, Y, Z, ids, area2, bias, one, code, scale, z_buffer, previous_z, 
                 if span_st[u, 1] == 0:
                     counters[C_IT_EMPTY] += 1
                     continue
-                s = span_st[u, 0]
-                span_st[u, 0] = fifo.next_head(s, span_depth)
-                span_st[u, 1] -= 1
+                s = span_st[u, 0]                    # the head span stays queued until iterated
+                it_s[u] = s
                 t = span_buf[u, s, 0]
                 lo = span_buf[u, s, 2]
                 it_t[u] = t
                 it_py[u] = span_buf[u, s, 1]
-                it_px[u] = lo + (u - lo) % U
+                it_px[u] = lo + first_of[u, unit_of[lo]]
                 it_hi[u] = span_buf[u, s, 3]
                 it_k[u] = 0
-                span_depths(X, Y, Z, area2, t, it_py[u], it_px[u], it_hi[u], U, one, scale, it_z, u)
                 it_active[u] = True
                 counters[C_IT_SPANS] += 1
             if frag_st[u, 1] >= frag_depth:
@@ -371,12 +387,14 @@ def run_pass(X, Y, Z, ids, area2, bias, one, code, scale, z_buffer, previous_z, 
                 frag_buf[u, slot, 0] = t
                 frag_buf[u, slot, 1] = px
                 frag_buf[u, slot, 2] = py
-                frag_z[u, slot] = it_z[u, it_k[u]]
+                frag_z[u, slot] = span_z[u, it_s[u], it_k[u]]
                 it_k[u] += 1
                 counters[C_IT_FRAGS] += 1
                 it_px[u] = px + U
                 if px + U > it_hi[u]:
                     it_active[u] = False
+                    span_st[u, 0] = fifo.next_head(it_s[u], span_depth)
+                    span_st[u, 1] -= 1
             it_credit[u] = min(c, 1.0)
 
         # ---- span generator -------------------------------------------------------------------------
@@ -384,18 +402,22 @@ def run_pass(X, Y, Z, ids, area2, bias, one, code, scale, z_buffer, previous_z, 
             ok = True
             n_to = U if sg_hi - sg_lo + 1 >= U else sg_hi - sg_lo + 1
             for k in range(n_to):
-                u = (sg_lo + k) % U
+                u = unit_of[sg_lo + k]
                 if span_st[u, 1] >= span_depth:
                     ok = False
             if ok:
                 for k in range(n_to):
-                    u = (sg_lo + k) % U
+                    u = unit_of[sg_lo + k]
                     s = fifo.tail_slot(span_st[u, 0], span_st[u, 1], span_depth)
                     span_st[u, 1] += 1
                     span_buf[u, s, 0] = sg_t
                     span_buf[u, s, 1] = sg_row
                     span_buf[u, s, 2] = sg_lo
                     span_buf[u, s, 3] = sg_hi
+                    j = 0
+                    for px in range(sg_lo + first_of[u, unit_of[sg_lo]], sg_hi + 1, U):
+                        span_z[u, s, j] = tri_z[sg_off + px - sg_lo]
+                        j += 1
                 sg_pending = False
                 counters[C_SG_SPANS] += 1
             else:
@@ -406,7 +428,8 @@ def run_pass(X, Y, Z, ids, area2, bias, one, code, scale, z_buffer, previous_z, 
                     sg_tri = set_buf[set_st[0]]
                     set_st[0] = fifo.next_head(set_st[0], set_depth)
                     set_st[1] -= 1
-                    sg_first, sg_n = triangle_rows(X, Y, bias, sg_tri, one, width, height, row_lo, row_hi)
+                    sg_first, sg_n = triangle_rows(X, Y, Z, area2, bias, sg_tri, one, width, height, scale,
+                                                   row_lo, row_hi, row_off, tri_z)
                     sg_py = sg_first
                     sg_last = sg_first + sg_n - 1
                     sg_timer = 0
@@ -426,6 +449,7 @@ def run_pass(X, Y, Z, ids, area2, bias, one, code, scale, z_buffer, previous_z, 
                         sg_row = sg_py
                         sg_lo = lo
                         sg_hi = hi
+                        sg_off = row_off[sg_py - sg_first]
                     sg_py += 1
                     sg_timer = 0
                     if sg_py > sg_last:
@@ -491,6 +515,60 @@ def run_pass(X, Y, Z, ids, area2, bias, one, code, scale, z_buffer, previous_z, 
                 break
         if now > max_cycles:
             break
+
+        # ---- fast-forward: when everything below setup is empty and idle, and setup / the bus
+        # only count down, the next clocks differ only in their counters; add them at once.
+        if set_st[1] == 0 and sg_tri < 0 and not sg_pending:
+            quiet = True
+            for u in range(U):
+                if it_active[u] or span_st[u, 1] > 0 or frag_st[u, 1] > 0 or next_issue[u] > now:
+                    quiet = False
+                    break
+            if quiet:
+                k = max_cycles
+                if su_tri >= 0:
+                    k = su_rem - 1 if su_rem > 1 else 0
+                elif cmd_st[1] > 0:
+                    k = 0
+                bus_state = 0                            # 0 done, 1 accumulating, 2 blocked
+                if bus_next < T:
+                    if not bus_pass:
+                        bus_state = 2
+                        if cmd_st[1] < cmd_depth:
+                            k = 0
+                    elif bus_credit >= tri_bytes:
+                        bus_state = 2
+                        if cmd_st[1] < cmd_depth:
+                            k = 0
+                    else:
+                        bus_state = 1
+                        kb = np.int64((tri_bytes - bus_credit) / bus_bpc) - 1
+                        if kb < k:
+                            k = kb
+                if k > max_cycles - now:
+                    k = max_cycles - now
+                if k > 0:
+                    now += k
+                    counters[C_ZU_EMPTY] += U * k
+                    counters[C_IT_EMPTY] += U * k
+                    if su_tri >= 0 or cmd_st[1] > 0:
+                        counters[C_BY_SETUP] += U * k
+                    elif bus_next < T:
+                        counters[C_BY_BUS] += U * k
+                    else:
+                        counters[C_BY_FILL] += U * k
+                    counters[C_SG_EMPTY] += k
+                    if su_tri >= 0:
+                        su_rem -= k
+                        counters[C_SU_BUSY] += k
+                    else:
+                        counters[C_SU_EMPTY] += k
+                    if bus_state == 1:
+                        for _ in range(k):               # same float sums as clock by clock
+                            bus_credit += bus_bpc
+                        counters[C_BUS_BUSY] += k
+                    elif bus_state == 2 and bus_pass:
+                        counters[C_BUS_FULL] += k
 
     counters[C_PASS_CYCLES] += max(now, last_done)
     counters[C_BUS_BYTES] += np.int64(counters[C_BUS_TRIS] * tri_bytes) if bus_pass else 0
