@@ -251,7 +251,12 @@ def unstructured_faces(grid: UnstructuredGrid) -> FaceTable:
 
 def face_table(grids) -> FaceTable:
     """One table for a list of grids: ids and nodes numbered consecutively across grids (SPEC §1)."""
-    tables = [structured_faces(g) if isinstance(g, StructuredGrid) else unstructured_faces(g) for g in grids]
+    return merge_tables([structured_faces(g) if isinstance(g, StructuredGrid) else unstructured_faces(g)
+                         for g in grids])
+
+
+def merge_tables(tables: list[FaceTable]) -> FaceTable:
+    """Concatenate face tables: ids, nodes and cells of each follow the previous tables'."""
     if len(tables) == 1:
         return tables[0]
     node_off = cell_off = 0

@@ -37,7 +37,7 @@ from numba import njit
 
 from host.composite import blend, face_hit, far_cell_of_triangle, transfer
 from host.errors import DzsimError
-from host.faces import FaceTable, check_id_capacity, face_table
+from host.faces import FaceTable, check_id_capacity, face_table, merge_tables
 from host.grid import StructuredBlock, StructuredGrid, UnstructuredGrid
 from host.surfaces import integer, number, vector
 
@@ -145,25 +145,6 @@ class MixedTable:
     streamed: np.ndarray = field(default=None)    # (n_ids,) bool: the ids streamed to the unit
 
 
-def _merge(tables):
-    if len(tables) == 1:
-        return tables[0]
-    node_off = cell_off = 0
-    valid, tri, cells, normal, active = [np.zeros(1, bool)], [np.full((1, 2, 3), -1)], [np.full((1, 2), -1)], \
-        [np.zeros((1, 3))], []
-    for t in tables:
-        valid.append(t.valid[1:])
-        tri.append(np.where(t.tri_nodes[1:] >= 0, t.tri_nodes[1:] + node_off, -1))
-        cells.append(np.where(t.cells[1:] >= 0, t.cells[1:] + cell_off, -1))
-        normal.append(t.normal[1:])
-        active.append(t.cell_active)
-        node_off += len(t.nodes)
-        cell_off += len(t.cell_active)
-    return FaceTable(np.concatenate(valid), np.concatenate(tri), np.concatenate(cells), np.concatenate(normal),
-                     np.concatenate([t.nodes for t in tables]), np.concatenate(active),
-                     sum(t.seam_faces for t in tables))
-
-
 def build_table(scene, grids, iblanks) -> MixedTable:
     """Grids, surfaces and primitives into one id space (README "Additional uses" §ids)."""
     from host.primitives import primitive_mesh
@@ -178,7 +159,7 @@ def build_table(scene, grids, iblanks) -> MixedTable:
         grid_ids.append((next_id, next_id + t.n_ids - 2))
         next_id += t.n_ids - 1
         cell_grid.append(np.full(len(t.cell_active), g, np.int32))
-    base = _merge(tables) if tables else FaceTable(np.zeros(1, bool), np.full((1, 2, 3), -1), np.full((1, 2), -1),
+    base = merge_tables(tables) if tables else FaceTable(np.zeros(1, bool), np.full((1, 2, 3), -1), np.full((1, 2), -1),
                                                    np.zeros((1, 3)), np.zeros((0, 3)), np.zeros(0, bool))
     blanked = int((~base.cell_active).sum())
     # Items: one id per triangle, ranges checked for overlaps.

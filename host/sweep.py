@@ -218,20 +218,13 @@ def _check_knob(where: str, knob: str, value, schema: dict) -> None:
             raise DzsimError(f"{where}: knob {knob!r}: expected grid.KEY for a generator key or grid.scalar "
                              f"(file, q and synthetic are not knobs: sweep over scenes instead)")
     elif prefix == "hardware":
-        if rest not in schema:
-            near = [k for k in schema if k.split(".")[-1] == rest.split(".")[-1]]
-            hint = f" (did you mean hardware.{near[0]}?)" if near else ""
-            raise DzsimError(f"{where}: unknown hardware key {knob!r}{hint}")
-        want = schema[rest]
-        if isinstance(want, bool) or isinstance(value, bool):
-            ok = isinstance(want, bool) and isinstance(value, bool)
-        elif isinstance(want, float):
-            ok = isinstance(value, (int, float))
-        else:
-            ok = type(value) is type(want)
-        if not ok:
-            raise DzsimError(f"{where}: {knob} = {value!r} should be {type(want).__name__} "
-                             f"(like the ws1991 value {want!r})")
+        from hwsim.config import ConfigError, check_value
+        if isinstance(value, (int, float)) and not isinstance(value, bool) and rest in schema:
+            return                 # numeric ranges are checked per point: an impossible value is an error row
+        try:
+            check_value(rest, value, schema, where)
+        except ConfigError as e:
+            raise DzsimError(str(e).replace(f"key {rest!r}", f"key {knob!r}")) from None
     else:
         raise DzsimError(f"{where}: unknown knob {knob!r}; expected render.KEY, camera.KEY, grid.KEY, "
                          f"hardware.BLOCK.KEY, scene, fidelity or hardware")

@@ -110,7 +110,8 @@ def _flat(node: dict, prefix: str = "") -> dict:
     return out
 
 
-def _check_value(key: str, value, schema: dict, where: str):
+def check_value(key: str, value, schema: dict, where: str):
+    """A hardware key's value checked against the schema (type, range); returns it (ints widened to float)."""
     if key not in schema:
         near = [k for k in schema if k.split(".")[-1] == key.split(".")[-1]]
         hint = f" (did you mean {near[0]}?)" if near else ""
@@ -179,10 +180,10 @@ def load_config(spec: str | None = None, overrides: list[str] | tuple = (), base
     else:
         values = copy.deepcopy(schema_values)
     for key, value in _flat(user).items():
-        _set(values, key, _check_value(key, value, schema, str(path)))
+        _set(values, key, check_value(key, value, schema, str(path)))
     for text in overrides:
         key, value = parse_override(text)
-        _set(values, key, _check_value(key, value, schema, f"--set {text}"))
+        _set(values, key, check_value(key, value, schema, f"--set {text}"))
     cfg = HardwareConfig(str(values.get("name", path.stem)), values, str(path))
     check_consistency(cfg)
     return cfg

@@ -55,7 +55,7 @@ from hwsim.span_generator import fragment_depth, row_range, row_span
 from hwsim.timing import derive_timing, readback_bytes, summarize, triangle_bytes
 from hwsim.unit import PassResult, Unit
 from hwsim.zunit import SET_MODIFIED, WRITE_ID, WRITE_Z, quantize, relation_index
-from microcode.execute import execute
+from microcode.execute import execute_regs
 
 # Counter indices (checked against hwsim.stats.INDEX below).
 C_PASS_CYCLES = 0
@@ -235,6 +235,8 @@ def run_pass(X, Y, Z, ids, area2, bias, one, code, scale, z_buffer, previous_z, 
     next_issue = np.zeros(U, np.int64)
     head_flags = np.full(U, -1, np.int64)  # cached flags of the unit's head fragment while it stalls
     memo = np.full(27, -1, np.int64)
+    dreg = np.empty(3)                    # the fragment unit's register file, reused
+    creg = np.zeros(8, np.bool_)
 
     su_tri = -1
     su_rem = 0
@@ -289,10 +291,10 @@ def run_pass(X, Y, Z, ids, area2, bias, one, code, scale, z_buffer, previous_z, 
                     rel = relation_index(z, zb, pz if reads_pz else np.inf)
                     flags = memo[rel]
                     if flags < 0:
-                        flags = np.int64(execute(code, z, zb, pz))
+                        flags = np.int64(execute_regs(code, z, zb, pz, dreg, creg))
                         memo[rel] = flags
                 else:
-                    flags = np.int64(execute(code, z, zb, pz))
+                    flags = np.int64(execute_regs(code, z, zb, pz, dreg, creg))
                 head_flags[u] = flags
             wz = (flags & WRITE_Z) != 0
             wid = (flags & WRITE_ID) != 0

@@ -24,11 +24,17 @@ WRITE_Z, WRITE_ID, SET_MODIFIED = 1, 2, 4
 @njit(cache=True)
 def execute(code, z, zb, pz):
     """Run `code` ((n, 4) int32) on one fragment; returns the write flags (uint8)."""
-    d = np.empty(3)
+    return execute_regs(code, z, zb, pz, np.empty(3), np.zeros(8, np.bool_))
+
+
+@njit(cache=True)
+def execute_regs(code, z, zb, pz, d, c):
+    """`execute` with the register file passed in: d (3,) float64 depth registers, c (8,) bool condition
+    bits, both overwritten (a kernel allocates them once, not per fragment)."""
     d[0] = z
     d[1] = np.inf
     d[2] = np.inf
-    c = np.zeros(8, np.bool_)
+    c[:] = False
     flags = 0
     for n in range(code.shape[0]):
         op, a, b, e = code[n, 0], code[n, 1], code[n, 2], code[n, 3]

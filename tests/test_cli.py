@@ -61,9 +61,10 @@ def test_render_writes_exr_png_stats_and_layers(tmp_path, capsys):
 
 
 def test_default_scene_console_script(tmp_path):
-    exe = shutil.which("dzsim")
+    from pathlib import Path
+    exe = shutil.which("dzsim", path=str(Path(sys.executable).parent)) or shutil.which("dzsim")
     if exe is None:
-        pytest.skip("dzsim console script not installed")
+        pytest.skip("dzsim console script not installed beside this Python")
     r = subprocess.run([exe, "render", "-o", tmp_path / "d.exr", "--quiet"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "d.exr").exists()
