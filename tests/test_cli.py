@@ -172,3 +172,12 @@ def test_module_entry_point_runs(tmp_path):
     r = subprocess.run([sys.executable, "-m", "host.cli", "render", "/nonexistent.toml", "-o", tmp_path / "x.exr"],
                        capture_output=True, text=True)
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "nonexistent.toml" in r.stderr
+
+
+def test_outputs_get_the_usual_permissions(tmp_path, capsys):
+    import os
+    scene = _scene(tmp_path, '[grid]\nsynthetic = "warped_box"\ndims = [3, 3, 3]\n')
+    assert main(["render", str(scene), "-o", str(tmp_path / "a.exr"), "--quiet"]) == 0
+    umask = os.umask(0)
+    os.umask(umask)
+    assert (tmp_path / "a.exr").stat().st_mode & 0o777 == 0o666 & ~umask
