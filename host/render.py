@@ -1,6 +1,7 @@
 """`dzsim render` and `dzsim simulate`: a scene in, an image, layer dumps and stats out."""
 from __future__ import annotations
 
+import os
 import shutil
 import tempfile
 import time
@@ -44,6 +45,9 @@ class LayerWriter:
     def commit(self) -> None:
         if self.target.exists():
             self.target.rmdir()
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(self.tmp, 0o777 & ~umask)         # mkdtemp makes 0700
         self.tmp.rename(self.target)
 
     def discard(self) -> None:
