@@ -307,23 +307,25 @@ def section_accuracy(rep: Report) -> None:
                                  "rmse": float(np.sqrt(np.mean((ref - img) ** 2))), "passes": s["passes"],
                                  "simulated_seconds": s["frame_seconds"], "wall_seconds": s["wall_seconds"]})
     rep.table_csv("accuracy.csv", rows)
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
-    for ax, xkey, xlabel in ((axes[0], "simulated_seconds", "simulated time per image (s, ws1991)"),
-                             (axes[1], "wall_seconds", "host wall time per image (s)")):
-        for bits, mark in ((16, "v"), (24, "o"), (32, "s"), ("float", "*")):
-            r = [x for x in rows if x["z_bits"] == bits]
-            ax.scatter([x[xkey] for x in r], [x["psnr_db"] for x in r], marker=mark, label=f"z_bits {bits}", s=22)
-        pts = sorted(rows, key=lambda x: x[xkey])
-        front, best = [], -1.0
-        for x in pts:
-            if x["psnr_db"] > best:
-                front.append(x)
-                best = x["psnr_db"]
-        ax.plot([x[xkey] for x in front], [x["psnr_db"] for x in front], "k-", lw=1, label="Pareto front")
-        ax.set_xlabel(xlabel)
-        ax.set_ylabel("PSNR against float z, exact thickness (dB, capped at 200)")
-        ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=8)
+    fig, axes = plt.subplots(len(names), 2, figsize=(11, 4.2 * len(names)), squeeze=False)
+    for row, name in enumerate(names):
+        for ax, xkey, xlabel in ((axes[row, 0], "simulated_seconds", "simulated time per image (s, ws1991)"),
+                                 (axes[row, 1], "wall_seconds", "host wall time per image (s)")):
+            mine = [x for x in rows if x["scene"] == name]
+            for bits, mark in ((16, "v"), (24, "o"), (32, "s"), ("float", "*")):
+                r = [x for x in mine if x["z_bits"] == bits]
+                ax.scatter([x[xkey] for x in r], [x["psnr_db"] for x in r], marker=mark, label=f"z_bits {bits}", s=22)
+            front, best = [], -1.0
+            for x in sorted(mine, key=lambda x: x[xkey]):
+                if x["psnr_db"] > best:
+                    front.append(x)
+                    best = x["psnr_db"]
+            ax.plot([x[xkey] for x in front], [x["psnr_db"] for x in front], "k-", lw=1, label="Pareto front")
+            ax.set_title(name, fontsize=10)
+            ax.set_xlabel(xlabel)
+            ax.set_ylabel("PSNR vs float z, exact thickness (dB, cap 200)")
+            ax.grid(alpha=0.3)
+        axes[row, 0].legend(fontsize=8)
     rep.section("4. Speed against accuracy",
                 "Each point renders a data set at one setting of `z_bits` x `depth_margin` (the paper's advice: "
                 "hug the grid) x `thickness`, at the analytic level (its images are the peel's, bit for bit), "
@@ -332,7 +334,7 @@ def section_accuracy(rep: Report) -> None:
                 "one (fewer passes, faster, less accurate). Exact thickness re-intersects each face on the host and "
                 "removes the thickness error but not the dropped layers.")
     rep.figure("accuracy.png", fig, "PSNR (dB) against simulated time (left) and host wall time (right) for every "
-               "z_bits / depth_margin / thickness setting on Blunt Fin and Combustor; the line is the Pareto front")
+               "z_bits / depth_margin / thickness setting, one row per data set; the line is each row's Pareto front")
     worst = {}
     for x in rows:
         k = (x["scene"], x["z_bits"])
@@ -440,6 +442,16 @@ def section_ordering(rep: Report) -> None:
                      "dz_ordering_s": r["double_z"]["ordering_seconds"], "dz_decode_s": r["double_z"]["decode_seconds"],
                      "dz_interp_shading_s": r["double_z"]["interpolation_shading_seconds"],
                      "ordering_over_stepping": r["ordering_over_stepping"], "total_over_raycast": r["total_over_raycast"]})
+    sizes = [128, 256, 512] if not rep.quick else [64, 128]
+    for size in sizes:
+        r = ordering_comparison(data_scene("Blunt Fin", size), cpu=cpu)
+        rows.append({"scene": f"Blunt Fin {size}x{size}", "passes": r["passes"],
+                     "ray_stepping_s": r["raycast"]["stepping_seconds"],
+                     "ray_interp_shading_s": r["raycast"]["interpolation_shading_seconds"],
+                     "stepping_share": r["raycast"]["stepping_share"],
+                     "dz_ordering_s": r["double_z"]["ordering_seconds"], "dz_decode_s": r["double_z"]["decode_seconds"],
+                     "dz_interp_shading_s": r["double_z"]["interpolation_shading_seconds"],
+                     "ordering_over_stepping": r["ordering_over_stepping"], "total_over_raycast": r["total_over_raycast"]})
     rep.table_csv("ordering.csv", rows)
     rep.section("7. Ordering against ray casting (Garrity 1990)",
                 f"The reference ray caster (`host/raycast.py`) counts its stepping work (ray-triangle exit and "
@@ -450,7 +462,10 @@ def section_ordering(rep: Report) -> None:
                 f"{cpu['flops_per_interpolation']:.0f} per interpolation, {cpu['flops_per_segment']:.0f} per "
                 f"segment); the ordering itself is the ws1991 unit's simulated time for all passes with readback. "
                 "The paper assumed stepping is about half of ray casting and that the hardware ordering costs "
-                "under a tenth of it; what the model says is in the table, whether it agrees or not.")
+                "under a tenth of it; what the model says is in the table, whether it agrees or not. The unit's "
+                "time is set by faces x passes (it draws every face every pass, nearly independent of the image "
+                "size), the ray caster's by pixels x cells crossed, so the ratio falls as the image grows: the "
+                "last rows repeat Blunt Fin at three image sizes.")
     rep.markdown_table(["scene", "passes", "ray stepping s", "ray interp+shading s", "stepping share",
                         "DZ ordering s", "DZ decode s", "ordering / stepping (paper < 0.1)",
                         "DZ total / ray casting (paper ~0.5)"],
@@ -471,9 +486,27 @@ def section_stability(rep: Report) -> None:
                 "the reference ray caster. PSNR is against the float-z, exact-thickness peel; 'ties dropped' counts "
                 "fragments the strict compare drops because their stored depth equals an earlier layer's.")
     rep.markdown_table(["case", "peel float vs ray (dB)", "peel 24-bit (dB)", "peel 16-bit (dB)", "ties dropped 16-bit",
-                        "finite", "outcome"],
+                        "finite", "outcome", "which method fails where"],
                        [[r["case"], r["psnr_float_vs_ray"], r["psnr_24"], r["psnr_16"], r["dropped_ties_16"],
-                         r["finite"], r["outcome"]] for r in rows])
+                         r["finite"], r["outcome"], _verdict(r)] for r in rows])
+
+
+def _verdict(r: dict) -> str:
+    """A reading of one stability row: which method loses what (bounds as in tests/test_stability.py)."""
+    if r["outcome"] != "ok":
+        return "both refuse the input with the same one-line error (checked before either runs)"
+    worst = min(float(r["psnr_16"]), float(r["psnr_24"]))
+    ray = float(r["psnr_float_vs_ray"])
+    parts = []
+    if ray < 60:
+        parts.append("peel and ray caster differ (mesh defect: overlapping seam faces tie in the peel and "
+                     "drop a layer; the ray caster re-enters through the overlapping face)")
+    if r["dropped_ties_16"] not in ("-", 0):
+        parts.append(f"the peel at 16-bit z drops {r['dropped_ties_16']} tied fragments (faces within one Z "
+                     "step), the ray caster has no Z quantization")
+    if not parts:
+        parts.append("neither fails" + (" (fixed-point z only rounds thickness)" if worst < 150 else ""))
+    return "; ".join(parts)
 
 
 # --- 9: additional uses ---------------------------------------------------------------------------
@@ -484,8 +517,10 @@ def section_uses(rep: Report) -> None:
     r = uses_report.run(min(rep.size, 96), rep.dir / "uses", ("analytic",))
     text = uses_report.markdown(r)
     rep.section("9. The paper's additional uses")
-    rep.md += [line.replace("](", "](uses/") if line.startswith("![") else line
-               for line in text.splitlines() if not line.startswith("# ")] + [""]
+    lines = [line for line in text.splitlines() if not line.startswith("# ") and not line.startswith("Generated by")]
+    rep.md += ["Computed by this run (`host/uses_report.py`, 96 x 96 or the report size if smaller, float z)."]
+    rep.md += ["#" + line if line.startswith("## ") else (line.replace("](", "](uses/") if line.startswith("![") else line)
+               for line in lines] + [""]
 
 
 SECTIONS = (section_argument, section_polygon_size, section_grid_size, section_accuracy, section_memory,
