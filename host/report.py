@@ -433,25 +433,18 @@ def section_ordering(rep: Report) -> None:
     cpu = load_cpu()
     rows = []
     names = list(DATA_SCENES) if not rep.quick else ["Blunt Fin"]
+    def row(label, r):
+        return {"scene": label, "passes": r["passes"], "ray_stepping_s": r["raycast"]["stepping_seconds"],
+                "ray_interp_shading_s": r["raycast"]["interpolation_shading_seconds"],
+                "stepping_share": r["raycast"]["stepping_share"],
+                "dz_ordering_s": r["double_z"]["ordering_seconds"], "dz_decode_s": r["double_z"]["decode_seconds"],
+                "dz_interp_shading_s": r["double_z"]["interpolation_shading_seconds"],
+                "ordering_over_stepping": r["ordering_over_stepping"], "total_over_raycast": r["total_over_raycast"]}
+
     for name in names:
-        r = ordering_comparison(data_scene(name, rep.size), cpu=cpu)
-        rows.append({"scene": name, "passes": r["passes"],
-                     "ray_stepping_s": r["raycast"]["stepping_seconds"],
-                     "ray_interp_shading_s": r["raycast"]["interpolation_shading_seconds"],
-                     "stepping_share": r["raycast"]["stepping_share"],
-                     "dz_ordering_s": r["double_z"]["ordering_seconds"], "dz_decode_s": r["double_z"]["decode_seconds"],
-                     "dz_interp_shading_s": r["double_z"]["interpolation_shading_seconds"],
-                     "ordering_over_stepping": r["ordering_over_stepping"], "total_over_raycast": r["total_over_raycast"]})
-    sizes = [128, 256, 512] if not rep.quick else [64, 128]
-    for size in sizes:
-        r = ordering_comparison(data_scene("Blunt Fin", size), cpu=cpu)
-        rows.append({"scene": f"Blunt Fin {size}x{size}", "passes": r["passes"],
-                     "ray_stepping_s": r["raycast"]["stepping_seconds"],
-                     "ray_interp_shading_s": r["raycast"]["interpolation_shading_seconds"],
-                     "stepping_share": r["raycast"]["stepping_share"],
-                     "dz_ordering_s": r["double_z"]["ordering_seconds"], "dz_decode_s": r["double_z"]["decode_seconds"],
-                     "dz_interp_shading_s": r["double_z"]["interpolation_shading_seconds"],
-                     "ordering_over_stepping": r["ordering_over_stepping"], "total_over_raycast": r["total_over_raycast"]})
+        rows.append(row(name, ordering_comparison(data_scene(name, rep.size), cpu=cpu)))
+    for size in [128, 256, 512] if not rep.quick else [64, 128]:
+        rows.append(row(f"Blunt Fin {size}x{size}", ordering_comparison(data_scene("Blunt Fin", size), cpu=cpu)))
     rep.table_csv("ordering.csv", rows)
     rep.section("7. Ordering against ray casting (Garrity 1990)",
                 f"The reference ray caster (`host/raycast.py`) counts its stepping work (ray-triangle exit and "

@@ -79,6 +79,7 @@ import numpy as np
 
 from host.errors import DzsimError
 from host.scene import CAMERA_DEFAULTS, DEFAULT_SCENE, RENDER_DEFAULTS, parse_scene
+from hwsim.config import flatten
 
 try:                                   # the unit's own list, so new levels (layers, ...) are knobs too
     from hwsim.unit import FIDELITIES
@@ -486,20 +487,9 @@ def execute_task(task: dict) -> dict:
         if task["kind"] == "point":
             out["stats"] = flatten_stats(stats)
             hw = stats.get("hardware", {}).get("values", {})
-            out["hardware"] = {k: _scalar(v) for k, v in _flat(hw).items()}
+            out["hardware"] = {k: _scalar(v) for k, v in flatten(hw).items()}
     except Exception as e:        # noqa: BLE001 - one bad point must not stop a sweep
         out["error"] = _one_line(e)
-    return out
-
-
-def _flat(node: dict, prefix: str = "") -> dict:
-    out = {}
-    for k, v in node.items():
-        key = f"{prefix}.{k}" if prefix else k
-        if isinstance(v, dict):
-            out.update(_flat(v, key))
-        else:
-            out[key] = v
     return out
 
 

@@ -70,17 +70,7 @@ class HardwareConfig:
 
     def flat(self) -> dict:
         """{'block.key': value} for every leaf, for stats and sweep tables."""
-        out = {}
-
-        def walk(prefix, node):
-            for k, v in node.items():
-                key = f"{prefix}.{k}" if prefix else k
-                if isinstance(v, dict):
-                    walk(key, v)
-                else:
-                    out[key] = v
-        walk("", self.values)
-        return out
+        return flatten(self.values)
 
 
 def presets() -> list[str]:
@@ -99,12 +89,13 @@ def _read_toml(path: Path, what: str) -> dict:
         raise ConfigError(f"{path}: cannot read {what} ({e.strerror})") from None
 
 
-def _flat(node: dict, prefix: str = "") -> dict:
+def flatten(node: dict, prefix: str = "") -> dict:
+    """Nested tables -> {'block.key': value} for every leaf."""
     out = {}
     for k, v in node.items():
         key = f"{prefix}.{k}" if prefix else k
         if isinstance(v, dict):
-            out.update(_flat(v, key))
+            out.update(flatten(v, key))
         else:
             out[key] = v
     return out
@@ -160,7 +151,7 @@ def load_config(spec: str | None = None, overrides: list[str] | tuple = (), base
                 where: str = "hardware config") -> HardwareConfig:
     """Resolve a preset name or TOML path, then apply `--set` overrides (checked against the schema)."""
     schema_values = _read_toml(PRESET_DIR / f"{SCHEMA_PRESET}.toml", "preset")
-    schema = _flat(schema_values)
+    schema = flatten(schema_values)
     spec = spec or SCHEMA_PRESET
     if spec in presets():
         path = PRESET_DIR / f"{spec}.toml"
@@ -179,7 +170,7 @@ def load_config(spec: str | None = None, overrides: list[str] | tuple = (), base
         values = _read_toml(PRESET_DIR / f"{base_name}.toml", "preset")
     else:
         values = copy.deepcopy(schema_values)
-    for key, value in _flat(user).items():
+    for key, value in flatten(user).items():
         _set(values, key, check_value(key, value, schema, str(path)))
     for text in overrides:
         key, value = parse_override(text)

@@ -279,7 +279,7 @@ def test_default_scene_and_the_example_sweep(tmp_path):
     require_data("bluntfin/bluntfinxyz.bin")
     require_data("combustor/combxyz.bin")
     points = load_sweep(example).points               # checks every point; loads the grids
-    assert len(points) == 48 and {p.knobs["scene"] for p in points} == {"../bluntfin.toml", "../combustor.toml"}
+    assert len(points) == 64 and {p.knobs["scene"] for p in points} == {"../bluntfin.toml", "../combustor.toml"}
 
 
 BAD = {
