@@ -38,7 +38,7 @@ from numba import njit
 from host.composite import blend, face_hit, far_cell_of_triangle, transfer
 from host.errors import DzsimError
 from host.faces import FaceTable, check_id_capacity, face_table, merge_tables
-from host.grid import StructuredBlock, StructuredGrid, UnstructuredGrid
+from host.grid import StructuredGrid, UnstructuredGrid
 from host.surfaces import integer, number, vector
 
 KIND_NONE, KIND_GRID, KIND_COLOUR, KIND_REGION = 0, 1, 2, 3
@@ -571,43 +571,28 @@ def uses_record(mp: MixedPrepared) -> dict:
     }
 
 
-def run_mixed_scene(scene, *, method="peel", fidelity="functional", hw=None, overrides=(), layers_dir=None,
-                    progress=None):
-    """run_scene for mixed scenes: the same outputs and stats, plus a `uses` section."""
+def render_mixed(scene, config, program, method, fidelity, writer, bar):
+    """The body of `host.render.run_scene` for mixed scenes: the same outputs and stats, plus `uses`."""
     import time
-    from host.driver import Progress, build_unit, resolve_config, resolve_program, run_peel
-    from host.render import LayerWriter, _peel_stats
+    from host.driver import build_unit, run_peel
+    from host.render import _peel_stats
     t0 = time.perf_counter()
-    config = resolve_config(scene, hw, overrides)
-    program = resolve_program(scene)
     mp = prepare_mixed(scene, config)
     t_prep = time.perf_counter() - t0
-    bar = Progress(f"dzsim {Path(scene.path).name}", progress)
-    writer = LayerWriter(layers_dir) if layers_dir is not None else None
-    try:
-        if method == "raycast":
-            from host.sorted_reference import reference_image
-            image = reference_image(mp)
-            stats = {"method": "sorted_reference", "faces": mp.total_faces}
-        elif scene.render.get("transparency") == "optimized":
-            from host.transparency import run_optimized
-            image, stats = run_optimized(mp, config, fidelity, writer, bar)
-        else:
-            unit = build_unit(mp.prepared, config, program, fidelity)
-            stack = LayerStack(mp, unit.program.order == "back_to_front")
-            passes = run_peel(mp.prepared, unit, stack, writer, bar)
-            image = stack.finish()
-            stats = _peel_stats(mp.prepared, unit, passes, stack)
-        if writer is not None:
-            writer.commit()
-    except BaseException:
-        if writer is not None:
-            writer.discard()
-        raise
-    finally:
-        bar.close()
+    if method == "raycast":
+        from host.sorted_reference import reference_image
+        image = reference_image(mp)
+        stats = {"method": "sorted_reference", "faces": mp.total_faces}
+    elif scene.render.get("transparency") == "optimized":
+        from host.transparency import run_optimized
+        image, stats = run_optimized(mp, config, fidelity, writer, bar)
+    else:
+        unit = build_unit(mp.prepared, config, program, fidelity)
+        stack = LayerStack(mp, unit.program.order == "back_to_front")
+        passes = run_peel(mp.prepared, unit, stack, writer, bar)
+        image = stack.finish()
+        stats = _peel_stats(mp.prepared, unit, passes, stack)
     stats["uses"] = uses_record(mp)
-    stats["wall_seconds"] = time.perf_counter() - t0
     stats["prepare_seconds"] = t_prep
     p = mp.prepared
     stats["scene"] = {"path": scene.path, "camera": scene.camera, "render": scene.render,
@@ -619,7 +604,4 @@ def run_mixed_scene(scene, *, method="peel", fidelity="functional", hw=None, ove
                       "surfaces": [s.where for s in scene.surfaces],
                       "primitives": [q.where for q in scene.primitives],
                       "hither": p.camera.hither, "yon": p.camera.yon}
-    stats["hardware"] = {"name": config.name, "source": config.source, "values": config.values}
-    if not np.all(np.isfinite(image)):
-        raise DzsimError(f"{scene.path}: the render produced non-finite pixels (a bug: please report it)")
     return image, stats

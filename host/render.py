@@ -62,28 +62,19 @@ def run_scene(scene: Scene, *, method: str = "peel", fidelity: str = "functional
     fidelity "auto" picks the cheapest level (hwsim/fidelity.toml) that gives images and, when `timed`,
     whole-frame cycles within `tolerance` (relative) of the cycle level.
     """
-    if scene.is_mixed:      # surfaces, primitives, several grids, overset keys (README "Additional uses")
-        from host.multigrid import run_mixed_scene
-        return run_mixed_scene(scene, method=method, fidelity=fidelity, hw=hw, overrides=overrides,
-                               layers_dir=layers_dir, progress=progress)
     t0 = time.perf_counter()
     config = resolve_config(scene, hw, overrides)
     program = resolve_program(scene)
     if fidelity == "auto":
         fidelity = choose_fidelity(timed, str(config.values.get("unit", "hardwired")), tolerance)
-    prepared = prepare(scene, config)
-    t_prep = time.perf_counter() - t0
+    if scene.is_mixed:      # surfaces, primitives, several grids, overset keys (README "Additional uses")
+        from host.multigrid import render_mixed as body
+    else:
+        body = _render_grid
     bar = Progress(f"dzsim {Path(scene.path).name}", progress)
     writer = LayerWriter(layers_dir) if layers_dir is not None else None
     try:
-        if method == "raycast":
-            image, stats = _raycast(prepared, config, fidelity, bar)
-        else:
-            unit = build_unit(prepared, config, program, fidelity)
-            comp = compositor_for(prepared)
-            passes = run_peel(prepared, unit, comp, writer, bar)
-            image = comp.rgba if comp is not None else np.zeros((prepared.height, prepared.width, 4))
-            stats = _peel_stats(prepared, unit, passes, comp)
+        image, stats = body(scene, config, program, method, fidelity, writer, bar)
         if writer is not None:
             writer.commit()
     except BaseException:
@@ -93,11 +84,27 @@ def run_scene(scene: Scene, *, method: str = "peel", fidelity: str = "functional
     finally:
         bar.close()
     stats["wall_seconds"] = time.perf_counter() - t0
-    stats["prepare_seconds"] = t_prep
-    stats["scene"] = _scene_record(scene, prepared)
     stats["hardware"] = {"name": config.name, "source": config.source, "values": config.values}
     if not np.all(np.isfinite(image)):
         raise DzsimError(f"{scene.path}: the render produced non-finite pixels (a bug: please report it)")
+    return image, stats
+
+
+def _render_grid(scene, config, program, method, fidelity, writer, bar) -> tuple[np.ndarray, dict]:
+    """The body of `run_scene` for a scene of one grid (or the triangle soup)."""
+    t0 = time.perf_counter()
+    prepared = prepare(scene, config)
+    t_prep = time.perf_counter() - t0
+    if method == "raycast":
+        image, stats = _raycast(prepared, config, fidelity, bar)
+    else:
+        unit = build_unit(prepared, config, program, fidelity)
+        comp = compositor_for(prepared)
+        passes = run_peel(prepared, unit, comp, writer, bar)
+        image = comp.rgba if comp is not None else np.zeros((prepared.height, prepared.width, 4))
+        stats = _peel_stats(prepared, unit, passes, comp)
+    stats["prepare_seconds"] = t_prep
+    stats["scene"] = _scene_record(scene, prepared)
     return image, stats
 
 

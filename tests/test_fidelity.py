@@ -35,3 +35,11 @@ def test_auto_meets_its_tolerance(name, hw, tolerance):
     assert got["fidelity"] == ("analytic" if tolerance >= 0.05 else "cycle")
     assert abs(got["cycles"] - ref["cycles"]) <= tolerance * ref["cycles"]
     assert (img == ref_img).all()
+
+
+def test_auto_works_on_mixed_scenes_too():
+    from pathlib import Path
+    from host.scene import load_scene
+    scene = load_scene(Path(__file__).resolve().parents[1] / "scenes" / "uses_transparency.toml")
+    _, got = run_scene(scene, fidelity="auto", timed=True, progress=False)
+    assert got["fidelity"] == "analytic" and got["cycles"] > 0 and "uses" in got
