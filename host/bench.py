@@ -7,7 +7,6 @@ unit on the same scene and gives the cycle/functional wall-time ratio.
 """
 from __future__ import annotations
 
-import os
 import platform
 import time
 from dataclasses import replace
@@ -15,6 +14,7 @@ from pathlib import Path
 
 from host.driver import build_unit, compositor_for, prepare, resolve_config, resolve_program
 from host.errors import DzsimError
+from host.loaders import data_dir
 from host.output import atomic_path, write_json
 from host.scene import parse_scene
 
@@ -32,11 +32,6 @@ fov = 35.0
 range = [0.2, 5.0]
 points = [[0.0, 0.1, 0.2, 0.8, 0.0], [0.6, 1.0, 0.9, 0.3, 6.0], [1.0, 1.0, 0.2, 0.1, 20.0]]
 """
-
-
-def data_dir() -> Path:
-    env = os.environ.get("DZSIM_DATA")
-    return Path(env) if env else Path(__file__).resolve().parents[2] / "shared" / "data"
 
 
 def _timed_render(scene, fidelity: str) -> dict:

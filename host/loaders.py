@@ -1,12 +1,21 @@
 """Load the grids a scene names, check them, and give their node scalars."""
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 import numpy as np
 
 from host.errors import DzsimError
 from host.fields import node_scalar
-from host.grid import StructuredGrid, UnstructuredGrid
+from host.grid import StructuredGrid
 from host.scene import GridSpec
+
+
+def data_dir() -> Path:
+    """The shared data sets: $DZSIM_DATA, else shared/data beside the repository."""
+    env = os.environ.get("DZSIM_DATA")
+    return Path(env) if env else Path(__file__).resolve().parents[2] / "shared" / "data"
 
 
 def load_grid(spec: GridSpec):

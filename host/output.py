@@ -83,6 +83,12 @@ def write_png(path, rgba: np.ndarray) -> None:
         imsave(tmp, img, format="png")
 
 
+def psnr(a, b) -> float:
+    """Peak signal-to-noise ratio in dB of two images with peak 1 (inf when identical)."""
+    mse = float(np.mean((np.asarray(a, np.float64) - np.asarray(b, np.float64)) ** 2))
+    return float("inf") if mse == 0 else 10.0 * float(np.log10(1.0 / mse))
+
+
 def write_json(path, data: dict) -> None:
     with atomic_path(path, ".json") as tmp:
         with open(tmp, "w") as f:

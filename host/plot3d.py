@@ -233,3 +233,13 @@ def load_plot3d(xyz_path, q_path=None) -> StructuredGrid:
     blocks = tuple(StructuredBlock(dims, xyz, iblank, q, header)
                    for (dims, xyz, iblank), (_, q, header) in zip(grid, sol))
     return StructuredGrid(blocks, str(xyz_path))
+
+
+def write_plot3d(path, xyz: np.ndarray, dims, iblank=None) -> None:
+    """A whole-file, big-endian, 4-byte PLOT3D grid (the shared data's layout) from (N, 3) nodes, i fastest."""
+    with open(path, "wb") as f:
+        np.array(dims, ">i4").tofile(f)
+        for c in range(3):
+            np.asarray(xyz[:, c], ">f4").tofile(f)
+        if iblank is not None:
+            np.asarray(iblank, ">i4").tofile(f)

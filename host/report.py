@@ -16,18 +16,17 @@ running the model now, from the presets and the shared data sets (DZSIM_DATA):
 from __future__ import annotations
 
 import csv
-import math
-import os
 import shutil
 import sys
 import tempfile
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from host.errors import DzsimError
+from host.loaders import data_dir
+from host.output import psnr
 from host.render import run_scene
 from host.scene import parse_scene
 
@@ -43,16 +42,6 @@ DATA_SCENES = {
     "Post (tets)": ('file = "{d}/oxygen_post/post.vtk"\nscalar = "Pressure"', ""),
 }
 TRANSFER = "points = [[0.0, 0.1, 0.2, 0.8, 0.0], [0.5, 0.3, 0.8, 0.5, 4.0], [1.0, 1.0, 0.5, 0.2, 12.0]]\n"
-
-
-def data_dir() -> Path:
-    env = os.environ.get("DZSIM_DATA")
-    return Path(env) if env else HERE.parents[1] / "shared" / "data"
-
-
-def psnr(a, b) -> float:
-    mse = float(np.mean((np.asarray(a, np.float64) - np.asarray(b, np.float64)) ** 2))
-    return math.inf if mse == 0 else 10.0 * math.log10(1.0 / mse)
 
 
 def data_scene(name: str, size: int, render: str = "", projection: str = "perspective"):

@@ -7,32 +7,20 @@ finite, and the outcome: "ok", or the one-line error for cases that must be erro
 """
 from __future__ import annotations
 
-import math
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from host.errors import DzsimError
+from host.loaders import data_dir as shared_data_dir
+from host.output import psnr
+from host.plot3d import write_plot3d
 from host.render import run_scene
 from host.scene import parse_scene
+from host.synthetic import box_nodes
 
 TRANSFER = '[transfer]\npoints = [[0.0, 0.2, 0.4, 0.9, 2.0], [1.0, 1.0, 0.6, 0.2, 6.0]]\n'
-
-
-def _plot3d(path: Path, xyz: np.ndarray, dims, iblank=None) -> None:
-    with open(path, "wb") as f:
-        np.array(dims, ">i4").tofile(f)
-        for c in range(3):
-            np.asarray(xyz[:, c], ">f4").tofile(f)
-        if iblank is not None:
-            np.asarray(iblank, ">i4").tofile(f)
-
-
-def _box(dims):
-    ni, nj, nk = dims
-    k, j, i = np.meshgrid(np.arange(nk), np.arange(nj), np.arange(ni), indexing="ij")
-    return np.stack([i.ravel(), j.ravel(), k.ravel()], axis=1).astype(float)
 
 
 def _camera(**kw) -> str:
@@ -42,7 +30,7 @@ def _camera(**kw) -> str:
 
 def _file_case(folder: Path, xyz, dims, iblank=None, **cam) -> tuple[str, Path]:
     folder.mkdir(parents=True, exist_ok=True)
-    _plot3d(folder / "g.bin", xyz, dims, iblank)
+    write_plot3d(folder / "g.bin", xyz, dims, iblank)
     return '[grid]\nfile = "g.bin"\nscalar = "x"\n' + _camera(**cam) + TRANSFER, folder
 
 
@@ -52,20 +40,20 @@ def cases(folder: Path, data_dir: Path | None = None) -> dict[str, tuple[str, Pa
     box5 = '[grid]\nsynthetic = "warped_box"\ndims = [5, 5, 5]\n'
     out["coincident grids (every face tied)"] = (box5.replace("[grid]", "[[grids]]") * 2 + _camera() + TRANSFER +
                                                   "[render]\ndiscard_irrelevant = false\n", folder)
-    thin = _box((4, 4, 6))
+    thin = box_nodes((4, 4, 6))
     thin[:, 2] = np.where(thin[:, 2] >= 3, thin[:, 2] - 1 + 5e-6, thin[:, 2])
     out["cells thinner than one Z step"] = _file_case(folder / "thin", thin, (4, 4, 6), azimuth=10.0, elevation=60.0)
     out["hole and concave boundary (C shell)"] = ('[grid]\nsynthetic = "spherical_shell"\ndims = [5, 19, 9]\n'
                                                  'sweep = 270.0\n' + _camera(projection="perspective") + TRANSFER,
                                                  folder)
-    out["perspective, eye close (fov 150)"] = _file_case(folder / "eye", _box((5, 5, 5)), (5, 5, 5),
+    out["perspective, eye close (fov 150)"] = _file_case(folder / "eye", box_nodes((5, 5, 5)), (5, 5, 5),
                                                          projection="perspective", fov=150.0)
-    flat = _box((5, 4, 4))
+    flat = box_nodes((5, 4, 4))
     flat[:, 0] = np.where(flat[:, 0] >= 3, flat[:, 0] - 1, flat[:, 0])
     out["zero-volume cells"] = _file_case(folder / "flat", flat, (5, 4, 4))
-    out["single cell"] = _file_case(folder / "one", _box((2, 2, 2)), (2, 2, 2), azimuth=0.0, elevation=0.0)
-    out["every cell blanked (empty)"] = _file_case(folder / "blank", _box((4, 4, 4)), (4, 4, 4), np.zeros(64, int))
-    inv = _box((4, 4, 4))
+    out["single cell"] = _file_case(folder / "one", box_nodes((2, 2, 2)), (2, 2, 2), azimuth=0.0, elevation=0.0)
+    out["every cell blanked (empty)"] = _file_case(folder / "blank", box_nodes((4, 4, 4)), (4, 4, 4), np.zeros(64, int))
+    inv = box_nodes((4, 4, 4))
     i = np.arange(len(inv)) % 4
     inv[i == 1, 0], inv[i == 2, 0] = 2.0, 1.0
     out["inverted cells (must be an error)"] = _file_case(folder / "inv", inv, (4, 4, 4))
@@ -78,16 +66,10 @@ def cases(folder: Path, data_dir: Path | None = None) -> dict[str, tuple[str, Pa
     return out
 
 
-def _psnr(a, b) -> float:
-    mse = float(np.mean((a - b) ** 2))
-    return math.inf if mse == 0 else 10 * math.log10(1 / mse)
-
-
 def run_cases(data_dir: Path | None = None) -> list[dict]:
-    from host.report import data_dir as default_data
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        for name, (text, folder) in cases(Path(tmp), data_dir or default_data()).items():
+        for name, (text, folder) in cases(Path(tmp), data_dir or shared_data_dir()).items():
             row = {"case": name}
             try:
                 scene = parse_scene(text, str(folder / "case.toml"))
@@ -96,8 +78,8 @@ def run_cases(data_dir: Path | None = None) -> list[dict]:
                 ray, _ = run_scene(scene.with_render(z_bits="float"), method="raycast", progress=False)
                 p24, _ = run_scene(scene.with_render(z_bits=24), progress=False)
                 p16, s16 = run_scene(scene.with_render(z_bits=16), fidelity="layers", progress=False)
-                row.update(psnr_float_vs_ray=f"{_psnr(peel, ray):.1f}", psnr_24=f"{_psnr(ref, p24):.1f}",
-                           psnr_16=f"{_psnr(ref, p16):.1f}", dropped_ties_16=s16.get("dropped_ties", 0),
+                row.update(psnr_float_vs_ray=f"{psnr(peel, ray):.1f}", psnr_24=f"{psnr(ref, p24):.1f}",
+                           psnr_16=f"{psnr(ref, p16):.1f}", dropped_ties_16=s16.get("dropped_ties", 0),
                            finite=bool(all(np.isfinite(x).all() for x in (ref, peel, ray, p24, p16))), outcome="ok")
             except DzsimError as e:
                 row.update(psnr_float_vs_ray="-", psnr_24="-", psnr_16="-", dropped_ties_16="-", finite="-",

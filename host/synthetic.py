@@ -288,3 +288,10 @@ def make(name: str, keys: dict, where: str) -> StructuredGrid | UnstructuredGrid
         raise DzsimError(f"{where}: unknown synthetic grid '{name}', expected one of: "
                          f"{', '.join(GENERATORS)} (or triangle_soup)")
     return GENERATORS[name](**_validated(_BASE[name], keys, where))
+
+
+def box_nodes(dims, spacing=(1.0, 1.0, 1.0)) -> np.ndarray:
+    """(N, 3) nodes of an axis-aligned lattice with node dims (ni, nj, nk), i fastest."""
+    ni, nj, nk = dims
+    k, j, i = np.meshgrid(np.arange(nk), np.arange(nj), np.arange(ni), indexing="ij")
+    return np.stack([i.ravel() * spacing[0], j.ravel() * spacing[1], k.ravel() * spacing[2]], axis=1).astype(float)

@@ -15,17 +15,12 @@ import math
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
 
+from host.output import psnr
 from host.render import run_scene
 from host.scene import load_scene
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def psnr(a, b) -> float:
-    mse = float(np.mean((a - b) ** 2))
-    return math.inf if mse == 0 else 10 * math.log10(1 / mse)
 
 
 def _row(stats) -> dict:

@@ -13,10 +13,10 @@ if _REPO not in sys.path:
     sys.path.insert(0, _REPO)
 
 
-def data_dir() -> Path:
-    """The shared data folder: $DZSIM_DATA, else shared/data beside the repository."""
-    env = os.environ.get("DZSIM_DATA")
-    return Path(env) if env else Path(__file__).resolve().parents[2] / "shared" / "data"
+from host.loaders import data_dir  # noqa: E402,F401  (the shared data folder: $DZSIM_DATA or ../shared/data)
+from host.output import psnr  # noqa: E402,F401
+from host.plot3d import write_plot3d  # noqa: E402,F401
+from host.synthetic import box_nodes  # noqa: E402,F401
 
 
 def require_data(relpath: str) -> Path:
@@ -64,30 +64,7 @@ def _tables(camera, render) -> str:
     return out
 
 
-def psnr(a, b) -> float:
-    """Peak signal-to-noise ratio in dB of two RGBA images with peak 1 (inf when identical)."""
-    import numpy as np
-    mse = float(np.mean((np.asarray(a, np.float64) - np.asarray(b, np.float64)) ** 2))
-    return float("inf") if mse == 0 else 10.0 * np.log10(1.0 / mse)
-
 
 ALL_DATA = tuple(DATA_GRIDS)
 
 
-def write_plot3d(path, xyz, dims, iblank=None):
-    """A whole-file big-endian PLOT3D grid (the shared data's layout) from (N, 3) nodes, i fastest."""
-    import numpy as np
-    with open(path, "wb") as f:
-        np.array(dims, ">i4").tofile(f)
-        for c in range(3):
-            np.asarray(xyz[:, c], ">f4").tofile(f)
-        if iblank is not None:
-            np.asarray(iblank, ">i4").tofile(f)
-    return path
-
-
-def box_nodes(dims, spacing=(1.0, 1.0, 1.0)):
-    import numpy as np
-    ni, nj, nk = dims
-    k, j, i = np.meshgrid(np.arange(nk), np.arange(nj), np.arange(ni), indexing="ij")
-    return np.stack([i.ravel() * spacing[0], j.ravel() * spacing[1], k.ravel() * spacing[2]], axis=1).astype(float)

@@ -6,24 +6,10 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import data_scene, require_data
+from conftest import box_nodes, require_data, write_plot3d
 
 from host.cli import main
 from host.output import read_exr
-
-
-def _plot3d(path, xyz, dims):
-    ni, nj, nk = dims
-    with open(path, "wb") as f:
-        np.array(dims, ">i4").tofile(f)
-        for c in range(3):
-            xyz[:, c].astype(">f4").tofile(f)
-
-
-def _box_nodes(dims):
-    ni, nj, nk = dims
-    k, j, i = np.meshgrid(np.arange(nk), np.arange(nj), np.arange(ni), indexing="ij")
-    return np.stack([i.ravel(), j.ravel(), k.ravel()], axis=1).astype(float)
 
 
 def _run(args, capsys):
@@ -98,16 +84,16 @@ def _assert_clean_failure(code, err, tmp_path, expect):
 def test_bad_scene_is_one_line_and_writes_nothing(case, tmp_path, capsys):
     text, expect = BAD_GRIDS[case]
     grid = tmp_path / "g.bin"
-    _plot3d(grid, _box_nodes((3, 3, 3)), (3, 3, 3))
+    write_plot3d(grid, box_nodes((3, 3, 3)), (3, 3, 3))
     p = tmp_path / "scene.toml"
     p.write_text(text.replace("GRID", str(grid)))
     code, err = _run(["render", p, "-o", tmp_path / "o.exr", "--stats", tmp_path / "s.json", "--png"], capsys)
     _assert_clean_failure(code, err, tmp_path, expect)
 
 
-def _bad_plot3d(kind, path):
+def _badwrite_plot3d(kind, path):
     dims = (4, 3, 3)
-    xyz = _box_nodes(dims)
+    xyz = box_nodes(dims)
     if kind == "nan":
         xyz[5, 1] = np.nan
     if kind == "inf":
@@ -122,8 +108,8 @@ def _bad_plot3d(kind, path):
         xyz = xyz[:0]
     if kind == "flat":
         dims = (4, 1, 3)
-        xyz = _box_nodes(dims)
-    _plot3d(path, xyz, dims)
+        xyz = box_nodes(dims)
+    write_plot3d(path, xyz, dims)
     if kind == "truncated":
         data = path.read_bytes()
         path.write_bytes(data[:-10])
@@ -136,7 +122,7 @@ def _bad_plot3d(kind, path):
                                          ("extra_byte", "bytes")])
 def test_bad_plot3d_is_one_line_and_writes_nothing(kind, expect, tmp_path, capsys):
     grid = tmp_path / "g.bin"
-    _bad_plot3d(kind, grid)
+    _badwrite_plot3d(kind, grid)
     p = tmp_path / "scene.toml"
     p.write_text(f'[grid]\nfile = "{grid.name}"\nscalar = "x"\n[camera]\nwidth = 16\nheight = 16\n')
     code, err = _run(["render", p, "-o", tmp_path / "o.exr", "--stats", tmp_path / "s.json"], capsys)

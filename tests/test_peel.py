@@ -168,7 +168,7 @@ def test_sorted_layers_level_gives_the_peels_layers(name, order, z_bits):
     _, peel = _layers(tris, w, h, z_bits, order)
     unit = LayersUnit(load_config(), builtin_program(f"double_z_{order}"), w, h, z_bits)
     fast = []
-    passes = run_peel(_Prepared(tris), unit, on_layer=lambda k, ids, z: fast.append((ids.copy(), z.copy())))
+    run_peel(_Prepared(tris), unit, on_layer=lambda k, ids, z: fast.append((ids.copy(), z.copy())))
     assert len(fast) == len(peel)
     for (ia, za), (ib, zb) in zip(peel, fast):
         assert (ia == ib).all() and (za == zb).all()

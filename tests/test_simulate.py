@@ -2,12 +2,10 @@
 the stats carry the timing, programs and --set work on every scene, bad configs are one-line errors."""
 import json
 
-import numpy as np
 import pytest
 from conftest import ALL_DATA, data_scene, synthetic_scene
 
 from host.cli import main
-from host.render import run_scene
 from host.scene import parse_scene
 
 SMALL = dict(width=32, height=32, azimuth=35.0, elevation=25.0)

@@ -125,8 +125,6 @@ def test_single_cell_grid_is_exact(tmp_path):
                    extra="")
     peel, ps, ray, rs = _both(scene)
     assert ps["passes"] == 3 and psnr(peel, ray) >= 100.0
-    # viewed along -x through a unit cube: every covered pixel crosses thickness 1
-    d = 2 * np.sqrt(3.0)
     covered = peel[..., 3] > 0
     assert covered.sum() > 100
 
