@@ -12,8 +12,11 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
+
 from host.driver import build_unit, compositor_for, prepare, resolve_config, resolve_program
 from host.errors import DzsimError
+from host.faces import decode_rgb
 from host.loaders import data_dir
 from host.output import atomic_path, write_json
 from host.scene import parse_scene
@@ -56,8 +59,6 @@ def _timed_render(scene, fidelity: str) -> dict:
         if not result.modified:
             break
         t = time.perf_counter()
-        from host.faces import decode_rgb
-        import numpy as np
         ids = decode_rgb(rgb)
         comp.add_layer(ids, prepared.camera.denormalize(np.where(ids > 0, unit.depth.decode(stored), 1.0)))
         t_comp += time.perf_counter() - t
