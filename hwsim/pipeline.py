@@ -76,8 +76,8 @@ assert stats.INDEX["zunit.starved_by.fill_drain"] == C_BY_FILL and stats.INDEX["
 # Integer parameter slots of the kernel.
 (P_UNITS, P_ISSUE, P_DECIDE, P_RD_Z, P_WR_Z, P_WR_ID, P_TURN, P_READS_PZ, P_BX, P_BY, P_SHARED,
  P_SETUP, P_SPAN, P_CMD_D, P_SETUP_D, P_SPAN_D, P_FRAG_D, P_BUS_PASS, P_MEMO, P_NCMP, P_NLOGIC,
- P_ZBYTES, P_IDBYTES, P_MAXCYC) = range(24)
-N_IP = 24
+ P_ZBYTES, P_IDBYTES, P_MAXCYC, P_SKIP) = range(25)
+N_IP = 25
 F_BUS_BPC, F_TRI_BYTES, F_PPC = 0, 1, 2
 
 
@@ -178,6 +178,7 @@ def run_pass(X, Y, Z, ids, area2, bias, one, code, scale, z_buffer, previous_z, 
     zbytes = ip[P_ZBYTES]
     idbytes = ip[P_IDBYTES]
     max_cycles = ip[P_MAXCYC]
+    skip_on = ip[P_SKIP] != 0
     bus_bpc = fp[F_BUS_BPC]
     tri_bytes = fp[F_TRI_BYTES]
     ppc = fp[F_PPC]
@@ -518,51 +519,59 @@ def run_pass(X, Y, Z, ids, area2, bias, one, code, scale, z_buffer, previous_z, 
         if now > max_cycles:
             break
 
-        # ---- fast-forward: when everything below setup is empty and idle, and setup / the bus
-        # only count down, the next clocks differ only in their counters; add them at once.
-        if set_st[1] == 0 and sg_tri < 0 and not sg_pending:
+        # ---- skip quiet clocks: when no FIFO holds work a block could take and no fragment unit
+        # waits, every block is idle or counting down a timer (span generator row, setup,
+        # bus credit); the clocks before the first timer fires differ only in their counters,
+        # which are added at once.  Exact: the same state and counters as stepping each clock.
+        if skip_on and not sg_pending and (sg_tri >= 0 or set_st[1] == 0):
             quiet = True
             for u in range(U):
                 if it_active[u] or span_st[u, 1] > 0 or frag_st[u, 1] > 0 or next_issue[u] > now:
                     quiet = False
                     break
             if quiet:
-                k = max_cycles
+                k = max_cycles - now
+                if sg_tri >= 0:
+                    k = min(k, span_cycles - sg_timer - 1)
                 if su_tri >= 0:
-                    k = su_rem - 1 if su_rem > 1 else 0
+                    if su_rem > 0:
+                        k = min(k, su_rem - 1)
+                    elif sg_tri < 0:
+                        k = 0                            # set-up triangle pushes next clock
                 elif cmd_st[1] > 0:
                     k = 0
                 bus_state = 0                            # 0 done, 1 accumulating, 2 blocked
                 if bus_next < T:
-                    if not bus_pass:
-                        bus_state = 2
-                        if cmd_st[1] < cmd_depth:
-                            k = 0
-                    elif bus_credit >= tri_bytes:
+                    if not bus_pass or bus_credit >= tri_bytes:
                         bus_state = 2
                         if cmd_st[1] < cmd_depth:
                             k = 0
                     else:
                         bus_state = 1
-                        kb = np.int64((tri_bytes - bus_credit) / bus_bpc) - 1
-                        if kb < k:
-                            k = kb
-                if k > max_cycles - now:
-                    k = max_cycles - now
+                        k = min(k, np.int64((tri_bytes - bus_credit) / bus_bpc) - 1)
                 if k > 0:
                     now += k
                     counters[C_ZU_EMPTY] += U * k
                     counters[C_IT_EMPTY] += U * k
-                    if su_tri >= 0 or cmd_st[1] > 0:
+                    if sg_tri >= 0 or set_st[1] > 0:
+                        counters[C_BY_SPAN] += U * k
+                    elif su_tri >= 0 or cmd_st[1] > 0:
                         counters[C_BY_SETUP] += U * k
                     elif bus_next < T:
                         counters[C_BY_BUS] += U * k
                     else:
                         counters[C_BY_FILL] += U * k
-                    counters[C_SG_EMPTY] += k
+                    if sg_tri >= 0:
+                        sg_timer += k
+                        counters[C_SG_BUSY] += k
+                    else:
+                        counters[C_SG_EMPTY] += k
                     if su_tri >= 0:
-                        su_rem -= k
-                        counters[C_SU_BUSY] += k
+                        if su_rem > 0:
+                            su_rem -= k
+                            counters[C_SU_BUSY] += k
+                        else:
+                            counters[C_SU_FULL] += k
                     else:
                         counters[C_SU_EMPTY] += k
                     if bus_state == 1:
@@ -593,7 +602,7 @@ def run_pass(X, Y, Z, ids, area2, bias, one, code, scale, z_buffer, previous_z, 
 
 
 def kernel_params(config, program, timing, depth, bus_pass: bool, memo: bool, width: int, height: int,
-                  n_triangles: int):
+                  n_triangles: int, skip: bool = True):
     """(ip, fp) parameter arrays of `run_pass` for a config / program / pass."""
     ip = np.zeros(N_IP, np.int64)
     ip[P_UNITS] = int(config.get("zunit.raster_units"))
@@ -615,6 +624,7 @@ def kernel_params(config, program, timing, depth, bus_pass: bool, memo: bool, wi
     ip[P_FRAG_D] = int(config.get("zunit.fragment_fifo_depth"))
     ip[P_BUS_PASS] = int(bus_pass)
     ip[P_MEMO] = int(memo)
+    ip[P_SKIP] = int(skip)
     ip[P_NCMP] = sum(op.kind == "compare" for w in program.words for op in w)
     ip[P_NLOGIC] = sum(op.kind == "logic" for w in program.words for op in w)
     ip[P_ZBYTES] = depth.word_bytes
@@ -644,6 +654,7 @@ class CycleUnit(Unit):
     fidelity = "cycle"
     execute_mode = "memo"           # "every": run microcode.execute.execute on every fragment
     record_coverage = False         # True: self.coverage[pass] = per-pixel fragment counts (tests)
+    skip_quiet_clocks = True        # False: evaluate every clock (the reference the skip is tested against)
 
     def __init__(self, config, program, width, height, z_bits, subpixel_bits=16):
         super().__init__(config, program, width, height, z_bits, subpixel_bits)
@@ -654,7 +665,8 @@ class CycleUnit(Unit):
         t = self.tris
         bus_pass = index == 0 or not bool(self.config.get("host.display_list"))
         ip, fp = kernel_params(self.config, self.program, self.timing, self.depth, bus_pass,
-                               self.execute_mode != "every", self.width, self.height, t.count)
+                               self.execute_mode != "every", self.width, self.height, t.count,
+                               self.skip_quiet_clocks)
         counters = np.zeros(stats.N_COUNTERS, np.int64)
         cover = np.zeros((self.height, self.width), np.int32) if self.record_coverage else np.zeros((0, 0), np.int32)
         frags, zw, iw, mod = run_pass(t.X, t.Y, t.Z, t.ids, t.area2, t.bias, self.one, self.program.code,

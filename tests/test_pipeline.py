@@ -104,6 +104,33 @@ def test_images_come_from_the_program():
     assert not np.array_equal(a.item_buffer, b.item_buffer)
 
 
+# ---- skipping quiet clocks is exact --------------------------------------------------------------
+
+SKIP_CASES = [("ws1991", []), ("ws1991", ["zunit.raster_units=3", "zunit.pixels_per_clock=0.4"]),
+              ("ws1991", ["host.display_list=false", "host.bus_bytes_per_s=3e6", "setup.cycles_per_triangle=2"]),
+              ("ws1991", ["host.command_fifo_depth=1", "setup.fifo_depth=1", "span_gen.fifo_depth=1",
+                          "zunit.fragment_fifo_depth=1", "span_gen.cycles_per_span=9"]),
+              ("ws1991", ["memory.shared_banks=true", "memory.banks_x=1", "memory.banks_y=1"]),
+              ("ws1991_microcoded", []), ("modern", ["zunit.raster_units=4", "span_gen.fifo_depth=2"])]
+
+
+@pytest.mark.parametrize("preset, sets", SKIP_CASES)
+def test_skipping_quiet_clocks_gives_the_clock_by_clock_counters_and_images(preset, sets):
+    """The kernel jumps over clocks in which every block only waits or counts down; every counter
+    and every image equals evaluating each clock."""
+    w, h = 64, 48
+    tris = random_triangles(300, w, h, seed=13, layers=30)
+    results = []
+    for skip in (False, True):
+        u = make_unit("cycle", load_config(preset, sets), PROGRAMS["back_to_front"], w, h, 24)
+        u.skip_quiet_clocks = skip
+        images = peel(u, tris, max_passes=4)
+        results.append((images, [p.counters for p in u.passes]))
+    (img_step, c_step), (img_skip, c_skip) = results
+    assert c_skip == c_step
+    assert all(np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1]) for a, b in zip(img_skip, img_step))
+
+
 # ---- coverage and traffic -----------------------------------------------------------------------
 
 @pytest.mark.parametrize("seed", [1, 2, 3])
