@@ -10,8 +10,8 @@ Blocks (in pipeline order) and what passes between them:
                are fed from the resident list at one triangle per clock.
   setup        setup.cycles_per_triangle per triangle; drops degenerate / off-image triangles.
   span_gen     edge walking: span_gen.cycles_per_span per row in the triangle's y extent,
-               coverage from hwsim.span_generator.row_range / row_span (the exact rule); a
-               span is sent to the raster units whose pixels (px mod units) it contains.
+               coverage from hwsim.span_generator.row_range / row_span (the exact rule, done
+               once per frame by `frame_spans`); a span is sent to the raster units whose pixels (px mod units) it contains.
   iterator     per raster unit: the unit's pixels of each span, zunit.pixels_per_clock, the
                fragment's depth from span_generator.fragment_depth and zunit.quantize.
   fragment     per raster unit: one fragment every `issue_interval` clocks (1 hardwired, the
@@ -45,13 +45,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from llvmlite import ir
-from numba import njit, types
-from numba.core import cgutils
-from numba.extending import intrinsic
+from numba import njit
 
 from hwsim import fifo, stats
-from hwsim.span_generator import fragment_depth, row_range, row_span
+from hwsim.span_generator import fragment_depth, row_range, row_span, span_counts
 from hwsim.timing import derive_timing, readback_bytes, summarize, triangle_bytes
 from hwsim.unit import PassResult, Unit
 from hwsim.zunit import SET_MODIFIED, WRITE_ID, WRITE_Z, quantize, relation_index
@@ -82,81 +79,75 @@ F_BUS_BPC, F_TRI_BYTES, F_PPC = 0, 1, 2
 
 
 
-@intrinsic
-def prefetch2d(typingctx, arr, i, j):
-    """Host-side cache hint: prefetch arr[i, j] (no effect on the simulated machine)."""
-    sig = types.void(arr, i, j)
-
-    def codegen(context, builder, signature, args):
-        aryty = signature.args[0]
-        ary = context.make_array(aryty)(context, builder, args[0])
-        ptr = cgutils.get_item_pointer(context, builder, aryty, ary, [args[1], args[2]], wraparound=False)
-        i8p = ir.IntType(8).as_pointer()
-        i32 = ir.IntType(32)
-        fnty = ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32])
-        fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.prefetch.p0i8")
-        builder.call(fn, [builder.bitcast(ptr, i8p), i32(1), i32(3), i32(1)])
-        return context.get_dummy_value()
-    return sig, codegen
+# Span records of `frame_spans` (int64 columns).
+S_ROW, S_LO, S_HI, S_Z0, S_GAP = range(5)
 
 
-# Batch helpers: numba charges an atomic incref / decref per array argument on every call of a
-# function with array arguments inside a kernel this size, so the kernel calls the span
-# generator's functions through these once per triangle / per span, not per row / per fragment.
 @njit(cache=True)
-def triangle_rows(X, Y, Z, area2, bias, t, one, width, height, scale, lo_out, hi_out, off_out, z_out):
-    """Edge walk of triangle t and its fragments' stored depths (the span generator's and Z
-    iterator's arithmetic for the whole triangle in one call).
+def frame_spans(X, Y, Z, area2, bias, one, width, height, scale):
+    """The span generator's and Z iterator's arithmetic for every triangle of the frame, done once
+    per frame on the host (it is the same every pass; the kernel charges its clocks per pass).
 
-    Returns (first row, row count); row first + k spans lo_out[k]..hi_out[k] (empty when lo > hi)
-    and its pixels' depths are z_out[off_out[k] + (px - lo_out[k])].
+    Returns (span0, rows, tail, spans, zs):
+      span0 (T + 1)  triangle t's non-empty spans are spans[span0[t]:span0[t + 1]], in row order
+      rows (T)       rows the span generator walks (centres in the clipped y extent); 0 = culled
+      tail (T)       rows after the last non-empty span (all rows when there is none)
+      spans (S, 5)   row, lo, hi, z0, gap: pixels lo..hi of the row have stored depths
+                     zs[z0 + px - lo]; gap = rows walked since the previous span (or since the
+                     triangle's first row), this one included
+      zs (F)         every fragment's stored depth (span_generator.fragment_depth, zunit.quantize)
+    Coverage and depths are exactly hwsim.span_generator's row_range / row_span / fragment_depth.
     """
-    first, last = row_range(Y, t, one, height)
-    n = 0
+    T = X.shape[0]
+    n_spans, n_frags = span_counts(X, Y, bias, area2, width, height, one)
+    span0 = np.zeros(T + 1, np.int64)
+    for t in range(T):
+        span0[t + 1] = span0[t] + n_spans[t]
+    spans = np.empty((span0[T], 5), np.int64)
+    zs = np.empty(n_frags.sum())
+    rows = np.zeros(T, np.int64)
+    tail = np.zeros(T, np.int64)
+    k = 0
     m = 0
-    for py in range(first, last + 1):
-        lo, hi = row_span(X, Y, bias, t, py, one, width)
-        lo_out[n] = lo
-        hi_out[n] = hi
-        off_out[n] = m
-        for px in range(lo, hi + 1):
-            z_out[m] = quantize(fragment_depth(X, Y, Z, area2, t, px, py, one), scale)
-            m += 1
-        n += 1
-    return first, n
+    for t in range(T):
+        if area2[t] == 0:
+            continue
+        first, last = row_range(Y, t, one, height)
+        if first > last:
+            continue
+        rows[t] = last - first + 1
+        prev = first - 1
+        for py in range(first, last + 1):
+            lo, hi = row_span(X, Y, bias, t, py, one, width)
+            if lo > hi:
+                continue
+            spans[k, S_ROW] = py
+            spans[k, S_LO] = lo
+            spans[k, S_HI] = hi
+            spans[k, S_Z0] = m
+            spans[k, S_GAP] = py - prev
+            prev = py
+            k += 1
+            for px in range(lo, hi + 1):
+                zs[m] = quantize(fragment_depth(X, Y, Z, area2, t, px, py, one), scale)
+                m += 1
+        tail[t] = last - prev
+    return span0, rows, tail, spans, zs
 
 
 @njit(cache=True)
-def prefetch_triangle(X, Y, t, one, width, height, z_buffer, previous_z, item_buffer):
-    """Host cache hint when setup takes triangle t: the frame-memory lines its rows will touch."""
-    first, last = row_range(Y, t, one, height)
-    x0 = min(max(min(X[t, 0], X[t, 1], X[t, 2]) // one, 0), width - 1)
-    x1 = min(max(max(X[t, 0], X[t, 1], X[t, 2]) // one, 0), width - 1)
-    for py in range(first, last + 1):
-        prefetch2d(z_buffer, py, x0)
-        prefetch2d(z_buffer, py, x1)
-        prefetch2d(previous_z, py, x0)
-        prefetch2d(previous_z, py, x1)
-        prefetch2d(item_buffer, py, x0)
-
-
-@njit(cache=True)
-def _no_rows(Y, t, one, height):
-    first, last = row_range(Y, t, one, height)
-    return first > last
-
-
-@njit(cache=True)
-def run_pass(X, Y, Z, ids, area2, bias, one, code, scale, z_buffer, previous_z, item_buffer, ip, fp, counters,
+def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous_z, item_buffer, ip, fp, counters,
              cover):
     """Simulate one pass clock by clock; updates the frame memories and `counters` in place.
+
+    The triangles' spans and depths come from `frame_spans`.
 
     `cover`: an (H, W) int32 array to count the fragments the fragment units execute per pixel
     (the cycle path's coverage, for tests), or any other shape to record nothing.
 
     Returns (fragments, z writes, id writes, modified).
     """
-    T = X.shape[0]
+    T = tri_rows.shape[0]
     height, width = z_buffer.shape
     U = ip[P_UNITS]
     issue = ip[P_ISSUE]
@@ -214,7 +205,7 @@ def run_pass(X, Y, Z, ids, area2, bias, one, code, scale, z_buffer, previous_z, 
     cmd_st = np.zeros(2, np.int64)                   # [head, count]
     set_buf = np.zeros(set_depth, np.int64)
     set_st = np.zeros(2, np.int64)
-    span_buf = np.zeros((U, ip[P_SPAN_D], 4), np.int64)
+    span_buf = np.zeros((U, ip[P_SPAN_D], 5), np.int64)   # triangle, row, lo, hi, z0
     span_st = np.zeros((U, 2), np.int64)
     frag_buf = np.zeros((U, ip[P_FRAG_D], 4), np.int64)
     frag_z = np.zeros((U, ip[P_FRAG_D]))
@@ -226,13 +217,8 @@ def run_pass(X, Y, Z, ids, area2, bias, one, code, scale, z_buffer, previous_z, 
     it_px = np.zeros(U, np.int64)
     it_hi = np.zeros(U, np.int64)
     it_credit = np.zeros(U)
-    it_k = np.zeros(U, np.int64)                     # next pixel of the span (index into span_z)
+    it_zi = np.zeros(U, np.int64)                    # depth of the next pixel: zs[it_zi]
     it_s = np.zeros(U, np.int64)                     # FIFO slot of the span being iterated
-    span_z = np.zeros((U, ip[P_SPAN_D], width // U + 2))   # each queued span's depths for its unit
-    row_lo = np.zeros(height + 1, np.int64)          # the span generator's current triangle rows
-    row_hi = np.zeros(height + 1, np.int64)
-    row_off = np.zeros(height + 1, np.int64)
-    tri_z = np.zeros(width * height + 1)
     next_issue = np.zeros(U, np.int64)
     head_flags = np.full(U, -1, np.int64)  # cached flags of the unit's head fragment while it stalls
     memo = np.full(27, -1, np.int64)
@@ -243,16 +229,17 @@ def run_pass(X, Y, Z, ids, area2, bias, one, code, scale, z_buffer, previous_z, 
     su_rem = 0
     su_cull = False
     sg_tri = -1
-    sg_py = 0
-    sg_last = -1
-    sg_first = 0
-    sg_off = 0
-    sg_timer = 0
+    sg_k = 0                # next span of the triangle (index into spans), sg_kend past its last
+    sg_kend = 0
+    sg_timer = 0            # clocks into the current stretch of rows, which ends at sg_target
+    sg_target = 0
     sg_pending = False
     sg_t = 0
     sg_row = 0
     sg_lo = 0
     sg_hi = 0
+    sg_z0 = 0
+    row_clocks = max(span_cycles, 1)
     bus_next = 0
     bus_credit = 0.0
 
@@ -373,7 +360,7 @@ def run_pass(X, Y, Z, ids, area2, bias, one, code, scale, z_buffer, previous_z, 
                 it_py[u] = span_buf[u, s, 1]
                 it_px[u] = lo + first_of[u, unit_of[lo]]
                 it_hi[u] = span_buf[u, s, 3]
-                it_k[u] = 0
+                it_zi[u] = span_buf[u, s, 4] + first_of[u, unit_of[lo]]
                 it_active[u] = True
                 counters[C_IT_SPANS] += 1
             if frag_st[u, 1] >= frag_depth:
@@ -390,8 +377,8 @@ def run_pass(X, Y, Z, ids, area2, bias, one, code, scale, z_buffer, previous_z, 
                 frag_buf[u, slot, 0] = t
                 frag_buf[u, slot, 1] = px
                 frag_buf[u, slot, 2] = py
-                frag_z[u, slot] = span_z[u, it_s[u], it_k[u]]
-                it_k[u] += 1
+                frag_z[u, slot] = zs[it_zi[u]]
+                it_zi[u] += U
                 counters[C_IT_FRAGS] += 1
                 it_px[u] = px + U
                 if px + U > it_hi[u]:
@@ -417,10 +404,7 @@ def run_pass(X, Y, Z, ids, area2, bias, one, code, scale, z_buffer, previous_z, 
                     span_buf[u, s, 1] = sg_row
                     span_buf[u, s, 2] = sg_lo
                     span_buf[u, s, 3] = sg_hi
-                    j = 0
-                    for px in range(sg_lo + first_of[u, unit_of[sg_lo]], sg_hi + 1, U):
-                        span_z[u, s, j] = tri_z[sg_off + px - sg_lo]
-                        j += 1
+                    span_buf[u, s, 4] = sg_z0
                 sg_pending = False
                 counters[C_SG_SPANS] += 1
             else:
@@ -431,31 +415,33 @@ def run_pass(X, Y, Z, ids, area2, bias, one, code, scale, z_buffer, previous_z, 
                     sg_tri = set_buf[set_st[0]]
                     set_st[0] = fifo.next_head(set_st[0], set_depth)
                     set_st[1] -= 1
-                    sg_first, sg_n = triangle_rows(X, Y, Z, area2, bias, sg_tri, one, width, height, scale,
-                                                   row_lo, row_hi, row_off, tri_z)
-                    sg_py = sg_first
-                    sg_last = sg_first + sg_n - 1
+                    sg_k = span0[sg_tri]
+                    sg_kend = span0[sg_tri + 1]
+                    sg_target = row_clocks * (spans[sg_k, S_GAP] if sg_k < sg_kend else tri_tail[sg_tri])
                     sg_timer = 0
                     counters[C_SG_TRIS] += 1
                 else:
                     counters[C_SG_EMPTY] += 1
             if sg_tri >= 0:
+                # one row per row_clocks; rows without covered pixels pass with no span
                 sg_timer += 1
                 counters[C_SG_BUSY] += 1
-                if sg_timer >= span_cycles:
-                    counters[C_SG_ROWS] += 1
-                    lo = row_lo[sg_py - sg_first]
-                    hi = row_hi[sg_py - sg_first]
-                    if lo <= hi:
+                if sg_timer >= sg_target:
+                    if sg_k < sg_kend:
+                        counters[C_SG_ROWS] += spans[sg_k, S_GAP]
                         sg_pending = True
                         sg_t = sg_tri
-                        sg_row = sg_py
-                        sg_lo = lo
-                        sg_hi = hi
-                        sg_off = row_off[sg_py - sg_first]
-                    sg_py += 1
+                        sg_row = spans[sg_k, S_ROW]
+                        sg_lo = spans[sg_k, S_LO]
+                        sg_hi = spans[sg_k, S_HI]
+                        sg_z0 = spans[sg_k, S_Z0]
+                        sg_k += 1
+                        sg_target = row_clocks * (spans[sg_k, S_GAP] if sg_k < sg_kend else tri_tail[sg_tri])
+                    else:
+                        counters[C_SG_ROWS] += tri_tail[sg_tri]
+                        sg_target = 0
                     sg_timer = 0
-                    if sg_py > sg_last:
+                    if sg_target == 0:
                         sg_tri = -1
 
         # ---- setup ----------------------------------------------------------------------------------
@@ -466,9 +452,7 @@ def run_pass(X, Y, Z, ids, area2, bias, one, code, scale, z_buffer, previous_z, 
                 cmd_st[1] -= 1
                 su_rem = setup_cycles
                 counters[C_SU_TRIS] += 1
-                su_cull = area2[su_tri] == 0 or _no_rows(Y, su_tri, one, height)
-                if not su_cull:
-                    prefetch_triangle(X, Y, su_tri, one, width, height, z_buffer, previous_z, item_buffer)
+                su_cull = tri_rows[su_tri] == 0
             else:
                 counters[C_SU_EMPTY] += 1
         if su_tri >= 0:
@@ -532,7 +516,7 @@ def run_pass(X, Y, Z, ids, area2, bias, one, code, scale, z_buffer, previous_z, 
             if quiet:
                 k = max_cycles - now
                 if sg_tri >= 0:
-                    k = min(k, span_cycles - sg_timer - 1)
+                    k = min(k, sg_target - sg_timer - 1)
                 if su_tri >= 0:
                     if su_rem > 0:
                         k = min(k, su_rem - 1)
@@ -660,6 +644,22 @@ class CycleUnit(Unit):
         super().__init__(config, program, width, height, z_bits, subpixel_bits)
         self.timing = derive_timing(config, program, z_bits)
         self.coverage: list = []
+        self._spans = None
+
+    def load_faces(self, triangles: np.ndarray) -> None:
+        super().load_faces(triangles)
+        self._spans = None
+
+    def _frame_spans(self):
+        """`frame_spans` of the resident triangles, kept for the frame when its fragments fit the
+        fragment cache limit (it is the same every pass), else computed again each pass."""
+        if self._spans is not None:
+            return self._spans
+        t = self.tris
+        spans = frame_spans(t.X, t.Y, t.Z, t.area2, t.bias, self.one, self.width, self.height, self.depth.scale)
+        if spans[4].shape[0] <= self.fragment_cache_limit:
+            self._spans = spans
+        return spans
 
     def _draw(self, index: int) -> PassResult:
         t = self.tris
@@ -669,9 +669,8 @@ class CycleUnit(Unit):
                                self.skip_quiet_clocks)
         counters = np.zeros(stats.N_COUNTERS, np.int64)
         cover = np.zeros((self.height, self.width), np.int32) if self.record_coverage else np.zeros((0, 0), np.int32)
-        frags, zw, iw, mod = run_pass(t.X, t.Y, t.Z, t.ids, t.area2, t.bias, self.one, self.program.code,
-                                      self.depth.scale, self.z_buffer, self.previous_z, self.item_buffer,
-                                      ip, fp, counters, cover)
+        frags, zw, iw, mod = run_pass(*self._frame_spans(), t.ids, self.program.code, self.z_buffer,
+                                      self.previous_z, self.item_buffer, ip, fp, counters, cover)
         if counters[C_PASS_CYCLES] > ip[P_MAXCYC]:
             raise RuntimeError(f"cycle kernel did not drain within {ip[P_MAXCYC]} clocks (pass {index})")
         out = stats.to_dict(counters)
