@@ -76,6 +76,7 @@ assert stats.INDEX["zunit.starved_by.fill_drain"] == C_BY_FILL and stats.INDEX["
  P_ZBYTES, P_IDBYTES, P_MAXCYC, P_SKIP) = range(25)
 N_IP = 25
 F_BUS_BPC, F_TRI_BYTES, F_PPC = 0, 1, 2
+NEVER = 1 << 62
 
 
 
@@ -249,6 +250,8 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
     modified = False
     last_done = 0
     now = 0
+    up_next = 0             # next clock at which the span generator, setup or the bus acts
+    up_sync = 0             # their clocks before this one are counted
     while True:
         # ---- fragment units ---------------------------------------------------------------------
         for u in range(U):
@@ -385,111 +388,167 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
                     it_active[u] = False
                     span_st[u, 0] = fifo.next_head(it_s[u], span_depth)
                     span_st[u, 1] -= 1
+                    if sg_pending:
+                        up_next = now                    # a slot for the span generator's span
             it_credit[u] = min(c, 1.0)
 
-        # ---- span generator -------------------------------------------------------------------------
-        if sg_pending:
-            ok = True
-            n_to = U if sg_hi - sg_lo + 1 >= U else sg_hi - sg_lo + 1
-            for k in range(n_to):
-                u = unit_of[sg_lo + k]
-                if span_st[u, 1] >= span_depth:
-                    ok = False
-            if ok:
+        # ---- upstream: span generator, setup, bus ---------------------------------------------------
+        # Evaluated on the clocks where one of them acts (up_next); on the others each only waits
+        # or counts down, and those clocks are counted when it is next evaluated (catch-up).
+        if now >= up_next or not skip_on:
+            n = now - up_sync
+            if n > 0:
+                if sg_pending:
+                    counters[C_SG_FULL] += n
+                elif sg_tri >= 0:
+                    sg_timer += n
+                    counters[C_SG_BUSY] += n
+                else:
+                    counters[C_SG_EMPTY] += n
+                if su_tri < 0:
+                    counters[C_SU_EMPTY] += n
+                elif su_rem > 0:
+                    su_rem -= n
+                    counters[C_SU_BUSY] += n
+                else:
+                    counters[C_SU_FULL] += n
+                if bus_next < T and bus_pass:
+                    if bus_credit < tri_bytes:
+                        for _ in range(n):               # same float sums as clock by clock
+                            bus_credit += bus_bpc
+                        counters[C_BUS_BUSY] += n
+                    else:
+                        counters[C_BUS_FULL] += n
+            # ---- span generator -------------------------------------------------------------------------
+            if sg_pending:
+                ok = True
+                n_to = U if sg_hi - sg_lo + 1 >= U else sg_hi - sg_lo + 1
                 for k in range(n_to):
                     u = unit_of[sg_lo + k]
-                    s = fifo.tail_slot(span_st[u, 0], span_st[u, 1], span_depth)
-                    span_st[u, 1] += 1
-                    span_buf[u, s, 0] = sg_t
-                    span_buf[u, s, 1] = sg_row
-                    span_buf[u, s, 2] = sg_lo
-                    span_buf[u, s, 3] = sg_hi
-                    span_buf[u, s, 4] = sg_z0
-                sg_pending = False
-                counters[C_SG_SPANS] += 1
-            else:
-                counters[C_SG_FULL] += 1
-        if not sg_pending:
-            if sg_tri < 0:
-                if set_st[1] > 0:
-                    sg_tri = set_buf[set_st[0]]
-                    set_st[0] = fifo.next_head(set_st[0], set_depth)
-                    set_st[1] -= 1
-                    sg_k = span0[sg_tri]
-                    sg_kend = span0[sg_tri + 1]
-                    sg_target = row_clocks * (spans[sg_k, S_GAP] if sg_k < sg_kend else tri_tail[sg_tri])
-                    sg_timer = 0
-                    counters[C_SG_TRIS] += 1
+                    if span_st[u, 1] >= span_depth:
+                        ok = False
+                if ok:
+                    for k in range(n_to):
+                        u = unit_of[sg_lo + k]
+                        s = fifo.tail_slot(span_st[u, 0], span_st[u, 1], span_depth)
+                        span_st[u, 1] += 1
+                        span_buf[u, s, 0] = sg_t
+                        span_buf[u, s, 1] = sg_row
+                        span_buf[u, s, 2] = sg_lo
+                        span_buf[u, s, 3] = sg_hi
+                        span_buf[u, s, 4] = sg_z0
+                    sg_pending = False
+                    counters[C_SG_SPANS] += 1
                 else:
-                    counters[C_SG_EMPTY] += 1
-            if sg_tri >= 0:
-                # one row per row_clocks; rows without covered pixels pass with no span
-                sg_timer += 1
-                counters[C_SG_BUSY] += 1
-                if sg_timer >= sg_target:
-                    if sg_k < sg_kend:
-                        counters[C_SG_ROWS] += spans[sg_k, S_GAP]
-                        sg_pending = True
-                        sg_t = sg_tri
-                        sg_row = spans[sg_k, S_ROW]
-                        sg_lo = spans[sg_k, S_LO]
-                        sg_hi = spans[sg_k, S_HI]
-                        sg_z0 = spans[sg_k, S_Z0]
-                        sg_k += 1
+                    counters[C_SG_FULL] += 1
+            if not sg_pending:
+                if sg_tri < 0:
+                    if set_st[1] > 0:
+                        sg_tri = set_buf[set_st[0]]
+                        set_st[0] = fifo.next_head(set_st[0], set_depth)
+                        set_st[1] -= 1
+                        sg_k = span0[sg_tri]
+                        sg_kend = span0[sg_tri + 1]
                         sg_target = row_clocks * (spans[sg_k, S_GAP] if sg_k < sg_kend else tri_tail[sg_tri])
+                        sg_timer = 0
+                        counters[C_SG_TRIS] += 1
                     else:
-                        counters[C_SG_ROWS] += tri_tail[sg_tri]
-                        sg_target = 0
-                    sg_timer = 0
-                    if sg_target == 0:
-                        sg_tri = -1
+                        counters[C_SG_EMPTY] += 1
+                if sg_tri >= 0:
+                    # one row per row_clocks; rows without covered pixels pass with no span
+                    sg_timer += 1
+                    counters[C_SG_BUSY] += 1
+                    if sg_timer >= sg_target:
+                        if sg_k < sg_kend:
+                            counters[C_SG_ROWS] += spans[sg_k, S_GAP]
+                            sg_pending = True
+                            sg_t = sg_tri
+                            sg_row = spans[sg_k, S_ROW]
+                            sg_lo = spans[sg_k, S_LO]
+                            sg_hi = spans[sg_k, S_HI]
+                            sg_z0 = spans[sg_k, S_Z0]
+                            sg_k += 1
+                            sg_target = row_clocks * (spans[sg_k, S_GAP] if sg_k < sg_kend else tri_tail[sg_tri])
+                        else:
+                            counters[C_SG_ROWS] += tri_tail[sg_tri]
+                            sg_target = 0
+                        sg_timer = 0
+                        if sg_target == 0:
+                            sg_tri = -1
 
-        # ---- setup ----------------------------------------------------------------------------------
-        if su_tri < 0:
-            if cmd_st[1] > 0:
-                su_tri = cmd_buf[cmd_st[0]]
-                cmd_st[0] = fifo.next_head(cmd_st[0], cmd_depth)
-                cmd_st[1] -= 1
-                su_rem = setup_cycles
-                counters[C_SU_TRIS] += 1
-                su_cull = tri_rows[su_tri] == 0
-            else:
-                counters[C_SU_EMPTY] += 1
-        if su_tri >= 0:
-            if su_rem > 0:
-                su_rem -= 1
-                counters[C_SU_BUSY] += 1
-            if su_rem == 0:
-                if su_cull:
-                    counters[C_SU_CULLED] += 1
-                    su_tri = -1
-                elif set_st[1] < set_depth:
-                    set_buf[fifo.tail_slot(set_st[0], set_st[1], set_depth)] = su_tri
-                    set_st[1] += 1
-                    su_tri = -1
+            # ---- setup ----------------------------------------------------------------------------------
+            if su_tri < 0:
+                if cmd_st[1] > 0:
+                    su_tri = cmd_buf[cmd_st[0]]
+                    cmd_st[0] = fifo.next_head(cmd_st[0], cmd_depth)
+                    cmd_st[1] -= 1
+                    su_rem = setup_cycles
+                    counters[C_SU_TRIS] += 1
+                    su_cull = tri_rows[su_tri] == 0
                 else:
-                    counters[C_SU_FULL] += 1
-
-        # ---- host bus / display list ----------------------------------------------------------------
-        if bus_next < T:
-            if bus_pass:
-                if bus_credit < tri_bytes:
-                    bus_credit += bus_bpc
-                    counters[C_BUS_BUSY] += 1
-                if bus_credit >= tri_bytes:
-                    if cmd_st[1] < cmd_depth:
-                        cmd_buf[fifo.tail_slot(cmd_st[0], cmd_st[1], cmd_depth)] = bus_next
-                        cmd_st[1] += 1
-                        bus_next += 1
-                        bus_credit -= tri_bytes
-                        counters[C_BUS_TRIS] += 1
+                    counters[C_SU_EMPTY] += 1
+            if su_tri >= 0:
+                if su_rem > 0:
+                    su_rem -= 1
+                    counters[C_SU_BUSY] += 1
+                if su_rem == 0:
+                    if su_cull:
+                        counters[C_SU_CULLED] += 1
+                        su_tri = -1
+                    elif set_st[1] < set_depth:
+                        set_buf[fifo.tail_slot(set_st[0], set_st[1], set_depth)] = su_tri
+                        set_st[1] += 1
+                        su_tri = -1
                     else:
-                        counters[C_BUS_FULL] += 1
-            elif cmd_st[1] < cmd_depth:
-                cmd_buf[fifo.tail_slot(cmd_st[0], cmd_st[1], cmd_depth)] = bus_next
-                cmd_st[1] += 1
-                bus_next += 1
-                counters[C_DL_TRIS] += 1
+                        counters[C_SU_FULL] += 1
+
+            # ---- host bus / display list ----------------------------------------------------------------
+            if bus_next < T:
+                if bus_pass:
+                    if bus_credit < tri_bytes:
+                        bus_credit += bus_bpc
+                        counters[C_BUS_BUSY] += 1
+                    if bus_credit >= tri_bytes:
+                        if cmd_st[1] < cmd_depth:
+                            cmd_buf[fifo.tail_slot(cmd_st[0], cmd_st[1], cmd_depth)] = bus_next
+                            cmd_st[1] += 1
+                            bus_next += 1
+                            bus_credit -= tri_bytes
+                            counters[C_BUS_TRIS] += 1
+                        else:
+                            counters[C_BUS_FULL] += 1
+                elif cmd_st[1] < cmd_depth:
+                    cmd_buf[fifo.tail_slot(cmd_st[0], cmd_st[1], cmd_depth)] = bus_next
+                    cmd_st[1] += 1
+                    bus_next += 1
+                    counters[C_DL_TRIS] += 1
+
+            up_sync = now + 1
+            # the next clock at which one of them acts (a lower bound for the bus)
+            up_next = NEVER
+            if sg_pending:
+                room = True
+                for k in range(U if sg_hi - sg_lo + 1 >= U else sg_hi - sg_lo + 1):
+                    if span_st[unit_of[sg_lo + k], 1] >= span_depth:
+                        room = False                     # woken by the iterator's pop
+                if room:
+                    up_next = now + 1
+            elif sg_tri >= 0:
+                up_next = now + sg_target - sg_timer
+            elif set_st[1] > 0:
+                up_next = now + 1
+            if su_tri >= 0:
+                if su_rem > 0:
+                    up_next = min(up_next, now + su_rem)
+            elif cmd_st[1] > 0:
+                up_next = now + 1
+            if bus_next < T and cmd_st[1] < cmd_depth:
+                if not bus_pass or bus_credit >= tri_bytes:
+                    up_next = now + 1
+                else:
+                    up_next = min(up_next, now + max(1, np.int64((tri_bytes - bus_credit) / bus_bpc) - 1))
+            elif bus_next < T and bus_pass and bus_credit < tri_bytes:
+                up_next = min(up_next, now + max(1, np.int64((tri_bytes - bus_credit) / bus_bpc) - 1))
 
         now += 1
         if bus_next == T and cmd_st[1] == 0 and su_tri < 0 and set_st[1] == 0 and sg_tri < 0 and not sg_pending:
@@ -503,68 +562,46 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
         if now > max_cycles:
             break
 
-        # ---- skip quiet clocks: when no FIFO holds work a block could take and no fragment unit
-        # waits, every block is idle or counting down a timer (span generator row, setup,
-        # bus credit); the clocks before the first timer fires differ only in their counters,
-        # which are added at once.  Exact: the same state and counters as stepping each clock.
-        if skip_on and not sg_pending and (sg_tri >= 0 or set_st[1] == 0):
+        # ---- skip quiet clocks: when the raster units have no work and no fragment unit waits,
+        # nothing happens before the upstream's next action; the raster units' counters for the
+        # clocks in between are added at once (the upstream's at its catch-up).
+        if skip_on and up_next > now:
             quiet = True
             for u in range(U):
                 if it_active[u] or span_st[u, 1] > 0 or frag_st[u, 1] > 0 or next_issue[u] > now:
                     quiet = False
                     break
             if quiet:
-                k = max_cycles - now
-                if sg_tri >= 0:
-                    k = min(k, sg_target - sg_timer - 1)
-                if su_tri >= 0:
-                    if su_rem > 0:
-                        k = min(k, su_rem - 1)
-                    elif sg_tri < 0:
-                        k = 0                            # set-up triangle pushes next clock
-                elif cmd_st[1] > 0:
-                    k = 0
-                bus_state = 0                            # 0 done, 1 accumulating, 2 blocked
-                if bus_next < T:
-                    if not bus_pass or bus_credit >= tri_bytes:
-                        bus_state = 2
-                        if cmd_st[1] < cmd_depth:
-                            k = 0
-                    else:
-                        bus_state = 1
-                        k = min(k, np.int64((tri_bytes - bus_credit) / bus_bpc) - 1)
-                if k > 0:
-                    now += k
-                    counters[C_ZU_EMPTY] += U * k
-                    counters[C_IT_EMPTY] += U * k
-                    if sg_tri >= 0 or set_st[1] > 0:
-                        counters[C_BY_SPAN] += U * k
-                    elif su_tri >= 0 or cmd_st[1] > 0:
-                        counters[C_BY_SETUP] += U * k
-                    elif bus_next < T:
-                        counters[C_BY_BUS] += U * k
-                    else:
-                        counters[C_BY_FILL] += U * k
-                    if sg_tri >= 0:
-                        sg_timer += k
-                        counters[C_SG_BUSY] += k
-                    else:
-                        counters[C_SG_EMPTY] += k
-                    if su_tri >= 0:
-                        if su_rem > 0:
-                            su_rem -= k
-                            counters[C_SU_BUSY] += k
-                        else:
-                            counters[C_SU_FULL] += k
-                    else:
-                        counters[C_SU_EMPTY] += k
-                    if bus_state == 1:
-                        for _ in range(k):               # same float sums as clock by clock
-                            bus_credit += bus_bpc
-                        counters[C_BUS_BUSY] += k
-                    elif bus_state == 2 and bus_pass:
-                        counters[C_BUS_FULL] += k
+                k = min(up_next, max_cycles + 1) - now
+                now += k
+                counters[C_ZU_EMPTY] += U * k
+                counters[C_IT_EMPTY] += U * k
+                if sg_tri >= 0 or sg_pending or set_st[1] > 0:
+                    counters[C_BY_SPAN] += U * k
+                elif su_tri >= 0 or cmd_st[1] > 0:
+                    counters[C_BY_SETUP] += U * k
+                elif bus_next < T:
+                    counters[C_BY_BUS] += U * k
+                else:
+                    counters[C_BY_FILL] += U * k
 
+    # the upstream's clocks since it was last evaluated
+    n = now - up_sync
+    if n > 0:
+        if sg_pending:
+            counters[C_SG_FULL] += n
+        elif sg_tri >= 0:
+            counters[C_SG_BUSY] += n
+        else:
+            counters[C_SG_EMPTY] += n
+        if su_tri < 0:
+            counters[C_SU_EMPTY] += n
+        elif su_rem > 0:
+            counters[C_SU_BUSY] += n
+        else:
+            counters[C_SU_FULL] += n
+        if bus_next < T and bus_pass:
+            counters[C_BUS_BUSY if bus_credit < tri_bytes else C_BUS_FULL] += n
     counters[C_PASS_CYCLES] += max(now, last_done)
     counters[C_BUS_BYTES] += np.int64(counters[C_BUS_TRIS] * tri_bytes) if bus_pass else 0
     counters[C_ZU_FRAGS] += fragments
