@@ -250,8 +250,8 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
     modified = False
     last_done = 0
     now = 0
-    up_next = 0             # next clock at which the span generator, setup or the bus acts
-    up_sync = 0             # their clocks before this one are counted
+    sg_due = su_due = bus_due = 0       # next clock at which the span generator / setup / bus may act
+    sg_sync = su_sync = bus_sync = 0    # their clocks before these are counted
     while True:
         # ---- fragment units ---------------------------------------------------------------------
         for u in range(U):
@@ -389,14 +389,17 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
                     span_st[u, 0] = fifo.next_head(it_s[u], span_depth)
                     span_st[u, 1] -= 1
                     if sg_pending:
-                        up_next = now                    # a slot for the span generator's span
+                        sg_due = now                     # a slot for the span generator's span
             it_credit[u] = min(c, 1.0)
 
         # ---- upstream: span generator, setup, bus ---------------------------------------------------
-        # Evaluated on the clocks where one of them acts (up_next); on the others each only waits
-        # or counts down, and those clocks are counted when it is next evaluated (catch-up).
-        if now >= up_next or not skip_on:
-            n = now - up_sync
+        # Each is evaluated on the clocks where it may act (its *_due clock, or when a neighbour
+        # frees or fills the FIFO it waits on); on the others it only waits or counts down, and
+        # those clocks are counted when it is next evaluated (catch-up from its *_sync clock).
+
+        # ---- span generator -------------------------------------------------------------------------
+        if now >= sg_due or not skip_on:
+            n = now - sg_sync
             if n > 0:
                 if sg_pending:
                     counters[C_SG_FULL] += n
@@ -405,21 +408,6 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
                     counters[C_SG_BUSY] += n
                 else:
                     counters[C_SG_EMPTY] += n
-                if su_tri < 0:
-                    counters[C_SU_EMPTY] += n
-                elif su_rem > 0:
-                    su_rem -= n
-                    counters[C_SU_BUSY] += n
-                else:
-                    counters[C_SU_FULL] += n
-                if bus_next < T and bus_pass:
-                    if bus_credit < tri_bytes:
-                        for _ in range(n):               # same float sums as clock by clock
-                            bus_credit += bus_bpc
-                        counters[C_BUS_BUSY] += n
-                    else:
-                        counters[C_BUS_FULL] += n
-            # ---- span generator -------------------------------------------------------------------------
             if sg_pending:
                 ok = True
                 n_to = U if sg_hi - sg_lo + 1 >= U else sg_hi - sg_lo + 1
@@ -447,6 +435,7 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
                         sg_tri = set_buf[set_st[0]]
                         set_st[0] = fifo.next_head(set_st[0], set_depth)
                         set_st[1] -= 1
+                        su_due = now                     # a set-up triangle waiting for the slot
                         sg_k = span0[sg_tri]
                         sg_kend = span0[sg_tri + 1]
                         sg_target = row_clocks * (spans[sg_k, S_GAP] if sg_k < sg_kend else tri_tail[sg_tri])
@@ -475,13 +464,37 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
                         sg_timer = 0
                         if sg_target == 0:
                             sg_tri = -1
+            sg_sync = now + 1
+            sg_due = NEVER                               # a pending span without room: woken by a pop
+            if sg_pending:
+                room = True
+                for k in range(U if sg_hi - sg_lo + 1 >= U else sg_hi - sg_lo + 1):
+                    if span_st[unit_of[sg_lo + k], 1] >= span_depth:
+                        room = False
+                if room:
+                    sg_due = now + 1
+            elif sg_tri >= 0:
+                sg_due = now + sg_target - sg_timer
+            elif set_st[1] > 0:
+                sg_due = now + 1
 
-            # ---- setup ----------------------------------------------------------------------------------
+        # ---- setup ----------------------------------------------------------------------------------
+        if now >= su_due or not skip_on:
+            n = now - su_sync
+            if n > 0:
+                if su_tri < 0:
+                    counters[C_SU_EMPTY] += n
+                elif su_rem > 0:
+                    su_rem -= n
+                    counters[C_SU_BUSY] += n
+                else:
+                    counters[C_SU_FULL] += n
             if su_tri < 0:
                 if cmd_st[1] > 0:
                     su_tri = cmd_buf[cmd_st[0]]
                     cmd_st[0] = fifo.next_head(cmd_st[0], cmd_depth)
                     cmd_st[1] -= 1
+                    bus_due = now                        # a free command slot
                     su_rem = setup_cycles
                     counters[C_SU_TRIS] += 1
                     su_cull = tri_rows[su_tri] == 0
@@ -499,10 +512,27 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
                         set_buf[fifo.tail_slot(set_st[0], set_st[1], set_depth)] = su_tri
                         set_st[1] += 1
                         su_tri = -1
+                        sg_due = min(sg_due, now + 1)    # the span generator sees it next clock
                     else:
                         counters[C_SU_FULL] += 1
+            su_sync = now + 1
+            su_due = NEVER                               # full: woken by the span generator's take
+            if su_tri >= 0:
+                if su_rem > 0:
+                    su_due = now + su_rem
+            elif cmd_st[1] > 0:
+                su_due = now + 1
 
-            # ---- host bus / display list ----------------------------------------------------------------
+        # ---- host bus / display list ----------------------------------------------------------------
+        if now >= bus_due or not skip_on:
+            n = now - bus_sync
+            if n > 0 and bus_next < T and bus_pass:
+                if bus_credit < tri_bytes:
+                    for _ in range(n):                   # same float sums as clock by clock
+                        bus_credit += bus_bpc
+                    counters[C_BUS_BUSY] += n
+                else:
+                    counters[C_BUS_FULL] += n
             if bus_next < T:
                 if bus_pass:
                     if bus_credit < tri_bytes:
@@ -515,6 +545,7 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
                             bus_next += 1
                             bus_credit -= tri_bytes
                             counters[C_BUS_TRIS] += 1
+                            su_due = min(su_due, now + 1)
                         else:
                             counters[C_BUS_FULL] += 1
                 elif cmd_st[1] < cmd_depth:
@@ -522,33 +553,14 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
                     cmd_st[1] += 1
                     bus_next += 1
                     counters[C_DL_TRIS] += 1
-
-            up_sync = now + 1
-            # the next clock at which one of them acts (a lower bound for the bus)
-            up_next = NEVER
-            if sg_pending:
-                room = True
-                for k in range(U if sg_hi - sg_lo + 1 >= U else sg_hi - sg_lo + 1):
-                    if span_st[unit_of[sg_lo + k], 1] >= span_depth:
-                        room = False                     # woken by the iterator's pop
-                if room:
-                    up_next = now + 1
-            elif sg_tri >= 0:
-                up_next = now + sg_target - sg_timer
-            elif set_st[1] > 0:
-                up_next = now + 1
-            if su_tri >= 0:
-                if su_rem > 0:
-                    up_next = min(up_next, now + su_rem)
-            elif cmd_st[1] > 0:
-                up_next = now + 1
-            if bus_next < T and cmd_st[1] < cmd_depth:
-                if not bus_pass or bus_credit >= tri_bytes:
-                    up_next = now + 1
-                else:
-                    up_next = min(up_next, now + max(1, np.int64((tri_bytes - bus_credit) / bus_bpc) - 1))
-            elif bus_next < T and bus_pass and bus_credit < tri_bytes:
-                up_next = min(up_next, now + max(1, np.int64((tri_bytes - bus_credit) / bus_bpc) - 1))
+                    su_due = min(su_due, now + 1)
+            bus_sync = now + 1
+            bus_due = NEVER                              # full: woken by setup's take
+            if bus_next < T:
+                if bus_pass and bus_credit < tri_bytes:  # (a lower bound: the float sum decides)
+                    bus_due = now + max(1, np.int64((tri_bytes - bus_credit) / bus_bpc) - 1)
+                elif cmd_st[1] < cmd_depth:
+                    bus_due = now + 1
 
         now += 1
         if bus_next == T and cmd_st[1] == 0 and su_tri < 0 and set_st[1] == 0 and sg_tri < 0 and not sg_pending:
@@ -565,6 +577,7 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
         # ---- skip quiet clocks: when the raster units have no work and no fragment unit waits,
         # nothing happens before the upstream's next action; the raster units' counters for the
         # clocks in between are added at once (the upstream's at its catch-up).
+        up_next = min(sg_due, su_due, bus_due)
         if skip_on and up_next > now:
             quiet = True
             for u in range(U):
@@ -585,23 +598,16 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
                 else:
                     counters[C_BY_FILL] += U * k
 
-    # the upstream's clocks since it was last evaluated
-    n = now - up_sync
+    # the upstream's clocks since each was last evaluated
+    n = now - sg_sync
     if n > 0:
-        if sg_pending:
-            counters[C_SG_FULL] += n
-        elif sg_tri >= 0:
-            counters[C_SG_BUSY] += n
-        else:
-            counters[C_SG_EMPTY] += n
-        if su_tri < 0:
-            counters[C_SU_EMPTY] += n
-        elif su_rem > 0:
-            counters[C_SU_BUSY] += n
-        else:
-            counters[C_SU_FULL] += n
-        if bus_next < T and bus_pass:
-            counters[C_BUS_BUSY if bus_credit < tri_bytes else C_BUS_FULL] += n
+        counters[C_SG_FULL if sg_pending else C_SG_BUSY if sg_tri >= 0 else C_SG_EMPTY] += n
+    n = now - su_sync
+    if n > 0:
+        counters[C_SU_EMPTY if su_tri < 0 else C_SU_BUSY if su_rem > 0 else C_SU_FULL] += n
+    n = now - bus_sync
+    if n > 0 and bus_next < T and bus_pass:
+        counters[C_BUS_BUSY if bus_credit < tri_bytes else C_BUS_FULL] += n
     counters[C_PASS_CYCLES] += max(now, last_done)
     counters[C_BUS_BYTES] += np.int64(counters[C_BUS_TRIS] * tri_bytes) if bus_pass else 0
     counters[C_ZU_FRAGS] += fragments
