@@ -136,6 +136,31 @@ def frame_spans(X, Y, Z, area2, bias, one, width, height, scale):
     return span0, rows, tail, spans, zs
 
 
+@njit(cache=True, inline="always")
+def span_room(span_st, unit_of, lo, hi, U, depth):
+    """Whether every raster unit that span lo..hi reaches has a free span FIFO slot."""
+    for k in range(U if hi - lo + 1 >= U else hi - lo + 1):
+        if span_st[unit_of[lo + k], 1] >= depth:
+            return False
+    return True
+
+
+@njit(cache=True, inline="always")
+def push_span(span_buf, span_st, unit_of, U, depth, t, row, lo, hi, z0, visible):
+    """Queue span lo..hi of row `row` in the FIFO of every raster unit it reaches; the units take
+    it from clock `visible` on."""
+    for k in range(U if hi - lo + 1 >= U else hi - lo + 1):
+        u = unit_of[lo + k]
+        s = fifo.tail_slot(span_st[u, 0], span_st[u, 1], depth)
+        span_st[u, 1] += 1
+        span_buf[u, s, 0] = t
+        span_buf[u, s, 1] = row
+        span_buf[u, s, 2] = lo
+        span_buf[u, s, 3] = hi
+        span_buf[u, s, 4] = z0
+        span_buf[u, s, 5] = visible
+
+
 @njit(cache=True)
 def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous_z, item_buffer, ip, fp, counters,
              cover):
@@ -206,7 +231,7 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
     cmd_st = np.zeros(2, np.int64)                   # [head, count]
     set_buf = np.zeros(set_depth, np.int64)
     set_st = np.zeros(2, np.int64)
-    span_buf = np.zeros((U, ip[P_SPAN_D], 5), np.int64)   # triangle, row, lo, hi, z0
+    span_buf = np.zeros((U, ip[P_SPAN_D], 6), np.int64)   # triangle, row, lo, hi, z0, visible from clock
     span_st = np.zeros((U, 2), np.int64)
     frag_buf = np.zeros((U, ip[P_FRAG_D], 4), np.int64)
     frag_z = np.zeros((U, ip[P_FRAG_D]))
@@ -251,6 +276,7 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
     last_done = 0
     now = 0
     sg_due = su_due = bus_due = 0       # next clock at which the span generator / setup / bus may act
+    sg_hold = -1                        # clock whose raster units still see the span generator hold a span
     sg_sync = su_sync = bus_sync = 0    # their clocks before these are counted
     while True:
         # ---- fragment units ---------------------------------------------------------------------
@@ -259,9 +285,9 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
                 continue
             if frag_st[u, 1] == 0:
                 counters[C_ZU_EMPTY] += 1
-                if it_active[u] or span_st[u, 1] > 0:
+                if it_active[u] or span_st[u, 1] > 0 and span_buf[u, span_st[u, 0], 5] <= now:
                     counters[C_BY_ITER] += 1
-                elif sg_tri >= 0 or sg_pending or set_st[1] > 0:
+                elif sg_tri >= 0 or sg_pending or sg_hold == now or set_st[1] > 0:
                     counters[C_BY_SPAN] += 1
                 elif su_tri >= 0 or cmd_st[1] > 0:
                     counters[C_BY_SETUP] += 1
@@ -352,7 +378,7 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
         # ---- Z iterators ----------------------------------------------------------------------------
         for u in range(U):
             if not it_active[u]:
-                if span_st[u, 1] == 0:
+                if span_st[u, 1] == 0 or span_buf[u, span_st[u, 0], 5] > now:
                     counters[C_IT_EMPTY] += 1
                     continue
                 s = span_st[u, 0]                    # the head span stays queued until iterated
@@ -409,22 +435,8 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
                 else:
                     counters[C_SG_EMPTY] += n
             if sg_pending:
-                ok = True
-                n_to = U if sg_hi - sg_lo + 1 >= U else sg_hi - sg_lo + 1
-                for k in range(n_to):
-                    u = unit_of[sg_lo + k]
-                    if span_st[u, 1] >= span_depth:
-                        ok = False
-                if ok:
-                    for k in range(n_to):
-                        u = unit_of[sg_lo + k]
-                        s = fifo.tail_slot(span_st[u, 0], span_st[u, 1], span_depth)
-                        span_st[u, 1] += 1
-                        span_buf[u, s, 0] = sg_t
-                        span_buf[u, s, 1] = sg_row
-                        span_buf[u, s, 2] = sg_lo
-                        span_buf[u, s, 3] = sg_hi
-                        span_buf[u, s, 4] = sg_z0
+                if span_room(span_st, unit_of, sg_lo, sg_hi, U, span_depth):
+                    push_span(span_buf, span_st, unit_of, U, span_depth, sg_t, sg_row, sg_lo, sg_hi, sg_z0, now + 1)
                     sg_pending = False
                     counters[C_SG_SPANS] += 1
                 else:
@@ -435,7 +447,8 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
                         sg_tri = set_buf[set_st[0]]
                         set_st[0] = fifo.next_head(set_st[0], set_depth)
                         set_st[1] -= 1
-                        su_due = now                     # a set-up triangle waiting for the slot
+                        if su_tri >= 0 and su_rem == 0:
+                            su_due = now                 # a set-up triangle waiting for the slot
                         sg_k = span0[sg_tri]
                         sg_kend = span0[sg_tri + 1]
                         sg_target = row_clocks * (spans[sg_k, S_GAP] if sg_k < sg_kend else tri_tail[sg_tri])
@@ -450,13 +463,21 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
                     if sg_timer >= sg_target:
                         if sg_k < sg_kend:
                             counters[C_SG_ROWS] += spans[sg_k, S_GAP]
-                            sg_pending = True
                             sg_t = sg_tri
                             sg_row = spans[sg_k, S_ROW]
                             sg_lo = spans[sg_k, S_LO]
                             sg_hi = spans[sg_k, S_HI]
                             sg_z0 = spans[sg_k, S_Z0]
                             sg_k += 1
+                            if skip_on and span_room(span_st, unit_of, sg_lo, sg_hi, U, span_depth):
+                                # the push of the next clock, done now: the units see it from
+                                # now + 2 as they would, and the span counts as held until then
+                                push_span(span_buf, span_st, unit_of, U, span_depth, sg_t, sg_row, sg_lo, sg_hi,
+                                          sg_z0, now + 2)
+                                counters[C_SG_SPANS] += 1
+                                sg_hold = now + 1
+                            else:
+                                sg_pending = True
                             sg_target = row_clocks * (spans[sg_k, S_GAP] if sg_k < sg_kend else tri_tail[sg_tri])
                         else:
                             counters[C_SG_ROWS] += tri_tail[sg_tri]
@@ -467,11 +488,7 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
             sg_sync = now + 1
             sg_due = NEVER                               # a pending span without room: woken by a pop
             if sg_pending:
-                room = True
-                for k in range(U if sg_hi - sg_lo + 1 >= U else sg_hi - sg_lo + 1):
-                    if span_st[unit_of[sg_lo + k], 1] >= span_depth:
-                        room = False
-                if room:
+                if span_room(span_st, unit_of, sg_lo, sg_hi, U, span_depth):
                     sg_due = now + 1
             elif sg_tri >= 0:
                 sg_due = now + sg_target - sg_timer
@@ -512,9 +529,35 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
                         set_buf[fifo.tail_slot(set_st[0], set_st[1], set_depth)] = su_tri
                         set_st[1] += 1
                         su_tri = -1
-                        sg_due = min(sg_due, now + 1)    # the span generator sees it next clock
+                        if sg_tri < 0 and not sg_pending:
+                            sg_due = min(sg_due, now + 1)    # the span generator sees it next clock
+                        if skip_on and sg_tri < 0 and not sg_pending and set_st[1] == 1:
+                            # the span generator's take of the next clock, done now (its clocks
+                            # are counted from next clock on, as they would be)
+                            n = now + 1 - sg_sync
+                            counters[C_SG_EMPTY] += n
+                            sg_tri = set_buf[set_st[0]]
+                            set_st[0] = fifo.next_head(set_st[0], set_depth)
+                            set_st[1] -= 1
+                            sg_k = span0[sg_tri]
+                            sg_kend = span0[sg_tri + 1]
+                            sg_target = row_clocks * (spans[sg_k, S_GAP] if sg_k < sg_kend else tri_tail[sg_tri])
+                            sg_timer = 0
+                            counters[C_SG_TRIS] += 1
+                            sg_sync = now + 1
+                            sg_due = now + sg_target
                     else:
                         counters[C_SU_FULL] += 1
+                    if su_tri < 0 and skip_on and cmd_st[1] > 0 and (not bus_pass or bus_next == T):
+                        # setup's take of the next clock, done now; the display list refills the
+                        # command FIFO a clock early, which nothing observes
+                        su_tri = cmd_buf[cmd_st[0]]
+                        cmd_st[0] = fifo.next_head(cmd_st[0], cmd_depth)
+                        cmd_st[1] -= 1
+                        bus_due = now
+                        su_rem = setup_cycles                # its clocks are counted from the next one
+                        counters[C_SU_TRIS] += 1
+                        su_cull = tri_rows[su_tri] == 0
             su_sync = now + 1
             su_due = NEVER                               # full: woken by the span generator's take
             if su_tri >= 0:
@@ -545,7 +588,8 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
                             bus_next += 1
                             bus_credit -= tri_bytes
                             counters[C_BUS_TRIS] += 1
-                            su_due = min(su_due, now + 1)
+                            if su_tri < 0:
+                                su_due = min(su_due, now + 1)
                         else:
                             counters[C_BUS_FULL] += 1
                 elif cmd_st[1] < cmd_depth:
@@ -553,7 +597,8 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
                     cmd_st[1] += 1
                     bus_next += 1
                     counters[C_DL_TRIS] += 1
-                    su_due = min(su_due, now + 1)
+                    if su_tri < 0:
+                        su_due = min(su_due, now + 1)
             bus_sync = now + 1
             bus_due = NEVER                              # full: woken by setup's take
             if bus_next < T:
@@ -580,16 +625,19 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
         up_next = min(sg_due, su_due, bus_due)
         if skip_on and up_next > now:
             quiet = True
+            k = min(up_next, max_cycles + 1) - now
             for u in range(U):
-                if it_active[u] or span_st[u, 1] > 0 or frag_st[u, 1] > 0 or next_issue[u] > now:
+                if it_active[u] or frag_st[u, 1] > 0 or next_issue[u] > now:
                     quiet = False
                     break
-            if quiet:
-                k = min(up_next, max_cycles + 1) - now
-                now += k
+                if span_st[u, 1] > 0:                    # a span the unit sees from clock vis on
+                    k = min(k, span_buf[u, span_st[u, 0], 5] - now)
+            if sg_hold == now:
+                k = min(k, 1)
+            if quiet and k > 0:
                 counters[C_ZU_EMPTY] += U * k
                 counters[C_IT_EMPTY] += U * k
-                if sg_tri >= 0 or sg_pending or set_st[1] > 0:
+                if sg_tri >= 0 or sg_pending or sg_hold == now or set_st[1] > 0:
                     counters[C_BY_SPAN] += U * k
                 elif su_tri >= 0 or cmd_st[1] > 0:
                     counters[C_BY_SETUP] += U * k
@@ -597,6 +645,7 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
                     counters[C_BY_BUS] += U * k
                 else:
                     counters[C_BY_FILL] += U * k
+                now += k
 
     # the upstream's clocks since each was last evaluated
     n = now - sg_sync
