@@ -80,6 +80,12 @@ NEVER = 1 << 62
 
 
 
+# Per raster unit state (columns of the kernel's `ru`): Z iterator (active, its span's triangle, row,
+# next pixel, last pixel, depth index, FIFO slot), fragment unit (next issue clock, cached flags of
+# the head fragment while it stalls or -1), span FIFO and fragment FIFO (head, count).
+(R_ACTIVE, R_T, R_PY, R_PX, R_HI, R_ZI, R_S, R_NEXT, R_FLAGS, R_SHEAD, R_SN, R_FHEAD, R_FN) = range(13)
+R_FIELDS = 13
+
 # Span records of `frame_spans` (int64 columns).
 S_ROW, S_LO, S_HI, S_Z0, S_GAP = range(5)
 
@@ -137,22 +143,22 @@ def frame_spans(X, Y, Z, area2, bias, one, width, height, scale):
 
 
 @njit(cache=True, inline="always")
-def span_room(span_st, unit_of, lo, hi, U, depth):
+def span_room(ru, unit_of, lo, hi, U, depth):
     """Whether every raster unit that span lo..hi reaches has a free span FIFO slot."""
     for k in range(U if hi - lo + 1 >= U else hi - lo + 1):
-        if span_st[unit_of[lo + k], 1] >= depth:
+        if ru[unit_of[lo + k], R_SN] >= depth:
             return False
     return True
 
 
 @njit(cache=True, inline="always")
-def push_span(span_buf, span_st, unit_of, U, depth, t, row, lo, hi, z0, visible):
+def push_span(span_buf, ru, unit_of, U, depth, t, row, lo, hi, z0, visible):
     """Queue span lo..hi of row `row` in the FIFO of every raster unit it reaches; the units take
     it from clock `visible` on."""
     for k in range(U if hi - lo + 1 >= U else hi - lo + 1):
         u = unit_of[lo + k]
-        s = fifo.tail_slot(span_st[u, 0], span_st[u, 1], depth)
-        span_st[u, 1] += 1
+        s = fifo.tail_slot(ru[u, R_SHEAD], ru[u, R_SN], depth)
+        ru[u, R_SN] += 1
         span_buf[u, s, 0] = t
         span_buf[u, s, 1] = row
         span_buf[u, s, 2] = lo
@@ -217,9 +223,8 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
             first_of[u, r] = (u - r) % U
     nb = bx * by
     # bank reservations of the three memories (row 0 z_buffer, 1 previous_z, 2 item buffer; all
-    # row 0 when shared): busy[m, b] = first clock bank b is free, kind[m, b] = 1 when held by a write
-    busy = np.zeros((3, nb), np.int64)
-    kind = np.zeros((3, nb), np.int8)
+    # row 0 when shared): bank[m, b, 0] = first clock bank b is free, bank[m, b, 1] = 1 when held by a write
+    bank = np.zeros((3, nb, 2), np.int64)
     mp = 0 if shared else 1
     mi = 0 if shared else 2
 
@@ -228,25 +233,16 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
     span_depth = ip[P_SPAN_D]
     frag_depth = ip[P_FRAG_D]
     cmd_buf = np.zeros(cmd_depth, np.int64)          # triangle indices
-    cmd_st = np.zeros(2, np.int64)                   # [head, count]
+    cmd_head = cmd_n = 0                             # ring head and count
     set_buf = np.zeros(set_depth, np.int64)
-    set_st = np.zeros(2, np.int64)
+    set_head = set_n = 0
     span_buf = np.zeros((U, ip[P_SPAN_D], 6), np.int64)   # triangle, row, lo, hi, z0, visible from clock
-    span_st = np.zeros((U, 2), np.int64)
     frag_buf = np.zeros((U, ip[P_FRAG_D], 4), np.int64)
     frag_z = np.zeros((U, ip[P_FRAG_D]))
-    frag_st = np.zeros((U, 2), np.int64)
 
-    it_active = np.zeros(U, np.bool_)
-    it_t = np.zeros(U, np.int64)
-    it_py = np.zeros(U, np.int64)
-    it_px = np.zeros(U, np.int64)
-    it_hi = np.zeros(U, np.int64)
-    it_credit = np.zeros(U)
-    it_zi = np.zeros(U, np.int64)                    # depth of the next pixel: zs[it_zi]
-    it_s = np.zeros(U, np.int64)                     # FIFO slot of the span being iterated
-    next_issue = np.zeros(U, np.int64)
-    head_flags = np.full(U, -1, np.int64)  # cached flags of the unit's head fragment while it stalls
+    ru = np.zeros((U, R_FIELDS), np.int64)           # per raster unit, columns R_*
+    ru[:, R_FLAGS] = -1
+    it_credit = np.zeros(U)                          # Z iterator's pixel credit
     memo = np.full(27, -1, np.int64)
     dreg = np.empty(3)                    # the fragment unit's register file, reused
     creg = np.zeros(8, np.bool_)
@@ -281,26 +277,26 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
     while True:
         # ---- fragment units ---------------------------------------------------------------------
         for u in range(U):
-            if now < next_issue[u]:
+            if now < ru[u, R_NEXT]:
                 continue
-            if frag_st[u, 1] == 0:
+            if ru[u, R_FN] == 0:
                 counters[C_ZU_EMPTY] += 1
-                if it_active[u] or span_st[u, 1] > 0 and span_buf[u, span_st[u, 0], 5] <= now:
+                if ru[u, R_ACTIVE] != 0 or ru[u, R_SN] > 0 and span_buf[u, ru[u, R_SHEAD], 5] <= now:
                     counters[C_BY_ITER] += 1
-                elif sg_tri >= 0 or sg_pending or sg_hold == now or set_st[1] > 0:
+                elif sg_tri >= 0 or sg_pending or sg_hold == now or set_n > 0:
                     counters[C_BY_SPAN] += 1
-                elif su_tri >= 0 or cmd_st[1] > 0:
+                elif su_tri >= 0 or cmd_n > 0:
                     counters[C_BY_SETUP] += 1
                 elif bus_next < T:
                     counters[C_BY_BUS] += 1
                 else:
                     counters[C_BY_FILL] += 1
                 continue
-            slot = frag_st[u, 0]
+            slot = ru[u, R_FHEAD]
             px = frag_buf[u, slot, 1]
             py = frag_buf[u, slot, 2]
             z = frag_z[u, slot]
-            flags = head_flags[u]
+            flags = ru[u, R_FLAGS]
             if flags < 0:
                 zb = z_buffer[py, px]
                 pz = previous_z[py, px]
@@ -312,17 +308,17 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
                         memo[rel] = flags
                 else:
                     flags = np.int64(execute_regs(code, z, zb, pz, dreg, creg))
-                head_flags[u] = flags
+                ru[u, R_FLAGS] = flags
             wz = (flags & WRITE_Z) != 0
             wid = (flags & WRITE_ID) != 0
             b = bank_x[px] + bank_y[py]
             blocked = -1                            # kind of the bank that blocks, -1 = none
-            if busy[0, b] > now:
-                blocked = kind[0, b]
-            elif reads_pz and not shared and busy[mp, b] > now:
-                blocked = kind[mp, b]
-            elif wid and not shared and busy[mi, b] > now + decide:
-                blocked = kind[mi, b]
+            if bank[0, b, 0] > now:
+                blocked = bank[0, b, 1]
+            elif reads_pz and not shared and bank[mp, b, 0] > now:
+                blocked = bank[mp, b, 1]
+            elif wid and not shared and bank[mi, b, 0] > now + decide:
+                blocked = bank[mi, b, 1]
             if blocked >= 0:
                 if blocked == 1:
                     counters[C_ZU_RMW] += 1
@@ -335,25 +331,25 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
                 end = now + max(rd + turn, decide) + wr_z
                 if shared and wid:
                     end += wr_id
-                kind[0, b] = 1
+                bank[0, b, 1] = 1
             elif shared and wid:
                 end = now + max(rd + turn, decide) + wr_id
-                kind[0, b] = 1
+                bank[0, b, 1] = 1
             else:
                 end = now + rd
-                kind[0, b] = 0
-            busy[0, b] = end
+                bank[0, b, 1] = 0
+            bank[0, b, 0] = end
             counters[C_MZ_BUSY] += end - now
             if end > last_done:
                 last_done = end
             if reads_pz and not shared:
-                busy[mp, b] = now + rd_z
-                kind[mp, b] = 0
+                bank[mp, b, 0] = now + rd_z
+                bank[mp, b, 1] = 0
                 counters[C_MP_BUSY] += rd_z
             if wid and not shared:
-                start = max(busy[mi, b], now + decide)
-                busy[mi, b] = start + wr_id
-                kind[mi, b] = 1
+                start = max(bank[mi, b, 0], now + decide)
+                bank[mi, b, 0] = start + wr_id
+                bank[mi, b, 1] = 1
                 counters[C_MI_BUSY] += wr_id
                 if start + wr_id > last_done:
                     last_done = start + wr_id
@@ -368,52 +364,52 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
             fragments += 1
             if record:
                 cover[py, px] += 1
-            head_flags[u] = -1
-            next_issue[u] = now + issue
-            frag_st[u, 0] = fifo.next_head(slot, frag_depth)
-            frag_st[u, 1] -= 1
+            ru[u, R_FLAGS] = -1
+            ru[u, R_NEXT] = now + issue
+            ru[u, R_FHEAD] = fifo.next_head(slot, frag_depth)
+            ru[u, R_FN] -= 1
             if now + decide > last_done:
                 last_done = now + decide
 
         # ---- Z iterators ----------------------------------------------------------------------------
         for u in range(U):
-            if not it_active[u]:
-                if span_st[u, 1] == 0 or span_buf[u, span_st[u, 0], 5] > now:
+            if ru[u, R_ACTIVE] == 0:
+                if ru[u, R_SN] == 0 or span_buf[u, ru[u, R_SHEAD], 5] > now:
                     counters[C_IT_EMPTY] += 1
                     continue
-                s = span_st[u, 0]                    # the head span stays queued until iterated
-                it_s[u] = s
+                s = ru[u, R_SHEAD]                    # the head span stays queued until iterated
+                ru[u, R_S] = s
                 t = span_buf[u, s, 0]
                 lo = span_buf[u, s, 2]
-                it_t[u] = t
-                it_py[u] = span_buf[u, s, 1]
-                it_px[u] = lo + first_of[u, unit_of[lo]]
-                it_hi[u] = span_buf[u, s, 3]
-                it_zi[u] = span_buf[u, s, 4] + first_of[u, unit_of[lo]]
-                it_active[u] = True
+                ru[u, R_T] = t
+                ru[u, R_PY] = span_buf[u, s, 1]
+                ru[u, R_PX] = lo + first_of[u, unit_of[lo]]
+                ru[u, R_HI] = span_buf[u, s, 3]
+                ru[u, R_ZI] = span_buf[u, s, 4] + first_of[u, unit_of[lo]]
+                ru[u, R_ACTIVE] = 1
                 counters[C_IT_SPANS] += 1
-            if frag_st[u, 1] >= frag_depth:
+            if ru[u, R_FN] >= frag_depth:
                 counters[C_IT_FULL] += 1
                 continue
             c = it_credit[u] + ppc
             if c >= 1.0:
                 c -= 1.0
-                t = it_t[u]
-                px = it_px[u]
-                py = it_py[u]
-                slot = fifo.tail_slot(frag_st[u, 0], frag_st[u, 1], frag_depth)
-                frag_st[u, 1] += 1
+                t = ru[u, R_T]
+                px = ru[u, R_PX]
+                py = ru[u, R_PY]
+                slot = fifo.tail_slot(ru[u, R_FHEAD], ru[u, R_FN], frag_depth)
+                ru[u, R_FN] += 1
                 frag_buf[u, slot, 0] = t
                 frag_buf[u, slot, 1] = px
                 frag_buf[u, slot, 2] = py
-                frag_z[u, slot] = zs[it_zi[u]]
-                it_zi[u] += U
+                frag_z[u, slot] = zs[ru[u, R_ZI]]
+                ru[u, R_ZI] += U
                 counters[C_IT_FRAGS] += 1
-                it_px[u] = px + U
-                if px + U > it_hi[u]:
-                    it_active[u] = False
-                    span_st[u, 0] = fifo.next_head(it_s[u], span_depth)
-                    span_st[u, 1] -= 1
+                ru[u, R_PX] = px + U
+                if px + U > ru[u, R_HI]:
+                    ru[u, R_ACTIVE] = 0
+                    ru[u, R_SHEAD] = fifo.next_head(ru[u, R_S], span_depth)
+                    ru[u, R_SN] -= 1
                     if sg_pending:
                         sg_due = now                     # a slot for the span generator's span
             it_credit[u] = min(c, 1.0)
@@ -435,18 +431,18 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
                 else:
                     counters[C_SG_EMPTY] += n
             if sg_pending:
-                if span_room(span_st, unit_of, sg_lo, sg_hi, U, span_depth):
-                    push_span(span_buf, span_st, unit_of, U, span_depth, sg_t, sg_row, sg_lo, sg_hi, sg_z0, now + 1)
+                if span_room(ru, unit_of, sg_lo, sg_hi, U, span_depth):
+                    push_span(span_buf, ru, unit_of, U, span_depth, sg_t, sg_row, sg_lo, sg_hi, sg_z0, now + 1)
                     sg_pending = False
                     counters[C_SG_SPANS] += 1
                 else:
                     counters[C_SG_FULL] += 1
             if not sg_pending:
                 if sg_tri < 0:
-                    if set_st[1] > 0:
-                        sg_tri = set_buf[set_st[0]]
-                        set_st[0] = fifo.next_head(set_st[0], set_depth)
-                        set_st[1] -= 1
+                    if set_n > 0:
+                        sg_tri = set_buf[set_head]
+                        set_head = fifo.next_head(set_head, set_depth)
+                        set_n -= 1
                         if su_tri >= 0 and su_rem == 0:
                             su_due = now                 # a set-up triangle waiting for the slot
                         sg_k = span0[sg_tri]
@@ -469,10 +465,10 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
                             sg_hi = spans[sg_k, S_HI]
                             sg_z0 = spans[sg_k, S_Z0]
                             sg_k += 1
-                            if skip_on and span_room(span_st, unit_of, sg_lo, sg_hi, U, span_depth):
+                            if skip_on and span_room(ru, unit_of, sg_lo, sg_hi, U, span_depth):
                                 # the push of the next clock, done now: the units see it from
                                 # now + 2 as they would, and the span counts as held until then
-                                push_span(span_buf, span_st, unit_of, U, span_depth, sg_t, sg_row, sg_lo, sg_hi,
+                                push_span(span_buf, ru, unit_of, U, span_depth, sg_t, sg_row, sg_lo, sg_hi,
                                           sg_z0, now + 2)
                                 counters[C_SG_SPANS] += 1
                                 sg_hold = now + 1
@@ -488,11 +484,11 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
             sg_sync = now + 1
             sg_due = NEVER                               # a pending span without room: woken by a pop
             if sg_pending:
-                if span_room(span_st, unit_of, sg_lo, sg_hi, U, span_depth):
+                if span_room(ru, unit_of, sg_lo, sg_hi, U, span_depth):
                     sg_due = now + 1
             elif sg_tri >= 0:
                 sg_due = now + sg_target - sg_timer
-            elif set_st[1] > 0:
+            elif set_n > 0:
                 sg_due = now + 1
 
         # ---- setup ----------------------------------------------------------------------------------
@@ -507,10 +503,10 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
                 else:
                     counters[C_SU_FULL] += n
             if su_tri < 0:
-                if cmd_st[1] > 0:
-                    su_tri = cmd_buf[cmd_st[0]]
-                    cmd_st[0] = fifo.next_head(cmd_st[0], cmd_depth)
-                    cmd_st[1] -= 1
+                if cmd_n > 0:
+                    su_tri = cmd_buf[cmd_head]
+                    cmd_head = fifo.next_head(cmd_head, cmd_depth)
+                    cmd_n -= 1
                     bus_due = now                        # a free command slot
                     su_rem = setup_cycles
                     counters[C_SU_TRIS] += 1
@@ -525,20 +521,20 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
                     if su_cull:
                         counters[C_SU_CULLED] += 1
                         su_tri = -1
-                    elif set_st[1] < set_depth:
-                        set_buf[fifo.tail_slot(set_st[0], set_st[1], set_depth)] = su_tri
-                        set_st[1] += 1
+                    elif set_n < set_depth:
+                        set_buf[fifo.tail_slot(set_head, set_n, set_depth)] = su_tri
+                        set_n += 1
                         su_tri = -1
                         if sg_tri < 0 and not sg_pending:
                             sg_due = min(sg_due, now + 1)    # the span generator sees it next clock
-                        if skip_on and sg_tri < 0 and not sg_pending and set_st[1] == 1:
+                        if skip_on and sg_tri < 0 and not sg_pending and set_n == 1:
                             # the span generator's take of the next clock, done now (its clocks
                             # are counted from next clock on, as they would be)
                             n = now + 1 - sg_sync
                             counters[C_SG_EMPTY] += n
-                            sg_tri = set_buf[set_st[0]]
-                            set_st[0] = fifo.next_head(set_st[0], set_depth)
-                            set_st[1] -= 1
+                            sg_tri = set_buf[set_head]
+                            set_head = fifo.next_head(set_head, set_depth)
+                            set_n -= 1
                             sg_k = span0[sg_tri]
                             sg_kend = span0[sg_tri + 1]
                             sg_target = row_clocks * (spans[sg_k, S_GAP] if sg_k < sg_kend else tri_tail[sg_tri])
@@ -548,12 +544,12 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
                             sg_due = now + sg_target
                     else:
                         counters[C_SU_FULL] += 1
-                    if su_tri < 0 and skip_on and cmd_st[1] > 0 and (not bus_pass or bus_next == T):
+                    if su_tri < 0 and skip_on and cmd_n > 0 and (not bus_pass or bus_next == T):
                         # setup's take of the next clock, done now; the display list refills the
                         # command FIFO a clock early, which nothing observes
-                        su_tri = cmd_buf[cmd_st[0]]
-                        cmd_st[0] = fifo.next_head(cmd_st[0], cmd_depth)
-                        cmd_st[1] -= 1
+                        su_tri = cmd_buf[cmd_head]
+                        cmd_head = fifo.next_head(cmd_head, cmd_depth)
+                        cmd_n -= 1
                         bus_due = now
                         su_rem = setup_cycles                # its clocks are counted from the next one
                         counters[C_SU_TRIS] += 1
@@ -563,7 +559,7 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
             if su_tri >= 0:
                 if su_rem > 0:
                     su_due = now + su_rem
-            elif cmd_st[1] > 0:
+            elif cmd_n > 0:
                 su_due = now + 1
 
         # ---- host bus / display list ----------------------------------------------------------------
@@ -582,9 +578,9 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
                         bus_credit += bus_bpc
                         counters[C_BUS_BUSY] += 1
                     if bus_credit >= tri_bytes:
-                        if cmd_st[1] < cmd_depth:
-                            cmd_buf[fifo.tail_slot(cmd_st[0], cmd_st[1], cmd_depth)] = bus_next
-                            cmd_st[1] += 1
+                        if cmd_n < cmd_depth:
+                            cmd_buf[fifo.tail_slot(cmd_head, cmd_n, cmd_depth)] = bus_next
+                            cmd_n += 1
                             bus_next += 1
                             bus_credit -= tri_bytes
                             counters[C_BUS_TRIS] += 1
@@ -592,9 +588,9 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
                                 su_due = min(su_due, now + 1)
                         else:
                             counters[C_BUS_FULL] += 1
-                elif cmd_st[1] < cmd_depth:
-                    cmd_buf[fifo.tail_slot(cmd_st[0], cmd_st[1], cmd_depth)] = bus_next
-                    cmd_st[1] += 1
+                elif cmd_n < cmd_depth:
+                    cmd_buf[fifo.tail_slot(cmd_head, cmd_n, cmd_depth)] = bus_next
+                    cmd_n += 1
                     bus_next += 1
                     counters[C_DL_TRIS] += 1
                     if su_tri < 0:
@@ -604,14 +600,14 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
             if bus_next < T:
                 if bus_pass and bus_credit < tri_bytes:  # (a lower bound: the float sum decides)
                     bus_due = now + max(1, np.int64((tri_bytes - bus_credit) / bus_bpc) - 1)
-                elif cmd_st[1] < cmd_depth:
+                elif cmd_n < cmd_depth:
                     bus_due = now + 1
 
         now += 1
-        if bus_next == T and cmd_st[1] == 0 and su_tri < 0 and set_st[1] == 0 and sg_tri < 0 and not sg_pending:
+        if bus_next == T and cmd_n == 0 and su_tri < 0 and set_n == 0 and sg_tri < 0 and not sg_pending:
             idle = True
             for u in range(U):
-                if it_active[u] or span_st[u, 1] > 0 or frag_st[u, 1] > 0:
+                if ru[u, R_ACTIVE] != 0 or ru[u, R_SN] > 0 or ru[u, R_FN] > 0:
                     idle = False
                     break
             if idle:
@@ -627,19 +623,19 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
             quiet = True
             k = min(up_next, max_cycles + 1) - now
             for u in range(U):
-                if it_active[u] or frag_st[u, 1] > 0 or next_issue[u] > now:
+                if ru[u, R_ACTIVE] != 0 or ru[u, R_FN] > 0 or ru[u, R_NEXT] > now:
                     quiet = False
                     break
-                if span_st[u, 1] > 0:                    # a span the unit sees from clock vis on
-                    k = min(k, span_buf[u, span_st[u, 0], 5] - now)
+                if ru[u, R_SN] > 0:                    # a span the unit sees from clock vis on
+                    k = min(k, span_buf[u, ru[u, R_SHEAD], 5] - now)
             if sg_hold == now:
                 k = min(k, 1)
             if quiet and k > 0:
                 counters[C_ZU_EMPTY] += U * k
                 counters[C_IT_EMPTY] += U * k
-                if sg_tri >= 0 or sg_pending or sg_hold == now or set_st[1] > 0:
+                if sg_tri >= 0 or sg_pending or sg_hold == now or set_n > 0:
                     counters[C_BY_SPAN] += U * k
-                elif su_tri >= 0 or cmd_st[1] > 0:
+                elif su_tri >= 0 or cmd_n > 0:
                     counters[C_BY_SETUP] += U * k
                 elif bus_next < T:
                     counters[C_BY_BUS] += U * k
