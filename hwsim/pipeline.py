@@ -143,63 +143,6 @@ def frame_spans(X, Y, Z, area2, bias, one, width, height, scale):
 
 
 @njit(cache=True, inline="always")
-def program_flags(code, memo, memo_on, reads_pz, z, zb, pz, dreg, creg):
-    """The micro-program's write flags for a fragment (microcode.execute), memoized per order relation."""
-    if not memo_on:
-        return np.int64(execute_regs(code, z, zb, pz, dreg, creg))
-    rel = relation_index(z, zb, pz if reads_pz else np.inf)
-    flags = memo[rel]
-    if flags < 0:
-        flags = np.int64(execute_regs(code, z, zb, pz, dreg, creg))
-        memo[rel] = flags
-    return flags
-
-
-@njit(cache=True, inline="always")
-def bank_blocked(bank, b, when, wid, sep_pz, sep_id, mp, mi, decide):
-    """-1 when a fragment of bank b may issue at clock `when`, else the kind of the bank holding it
-    (1: a read-modify-write, 0: a read)."""
-    if bank[0, b, 0] > when:
-        return bank[0, b, 1]
-    if sep_pz and bank[mp, b, 0] > when:
-        return bank[mp, b, 1]
-    if wid and sep_id and bank[mi, b, 0] > when + decide:
-        return bank[mi, b, 1]
-    return -1
-
-
-@njit(cache=True, inline="always")
-def reserve_banks(bank, b, when, wz, wid, shared, sep_pz, mp, mi, rd, rd_z, turn, decide, wr_z, wr_id, counters):
-    """Hold bank b of each memory for a fragment issued at clock `when`: reads now, the program's
-    decision after `decide` clocks, writes after that.  Returns the clock its last access ends."""
-    if wz:
-        end = when + max(rd + turn, decide) + wr_z
-        if shared and wid:
-            end += wr_id
-        bank[0, b, 1] = 1
-    elif shared and wid:
-        end = when + max(rd + turn, decide) + wr_id
-        bank[0, b, 1] = 1
-    else:
-        end = when + rd
-        bank[0, b, 1] = 0
-    bank[0, b, 0] = end
-    counters[C_MZ_BUSY] += end - when
-    done = max(end, when + decide)
-    if sep_pz:
-        bank[mp, b, 0] = when + rd_z
-        bank[mp, b, 1] = 0
-        counters[C_MP_BUSY] += rd_z
-    if wid and not shared:
-        start = max(bank[mi, b, 0], when + decide)
-        bank[mi, b, 0] = start + wr_id
-        bank[mi, b, 1] = 1
-        counters[C_MI_BUSY] += wr_id
-        done = max(done, start + wr_id)
-    return done
-
-
-@njit(cache=True, inline="always")
 def span_room(ru, unit_of, lo, hi, U, depth):
     """Whether every raster unit that span lo..hi reaches has a free span FIFO slot."""
     for k in range(U if hi - lo + 1 >= U else hi - lo + 1):
@@ -284,8 +227,6 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
     bank = np.zeros((3, nb, 2), np.int64)
     mp = 0 if shared else 1
     mi = 0 if shared else 2
-    sep_pz = reads_pz and not shared                 # previous_z read from its own banks
-    rd = rd_z * 2 if (shared and reads_pz) else rd_z # Z bank clocks of the fragment's reads
 
     cmd_depth = ip[P_CMD_D]
     set_depth = ip[P_SETUP_D]
@@ -357,18 +298,61 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
             z = frag_z[u, slot]
             flags = ru[u, R_FLAGS]
             if flags < 0:
-                flags = program_flags(code, memo, memo_on, reads_pz, z, z_buffer[py, px], previous_z[py, px],
-                                      dreg, creg)
+                zb = z_buffer[py, px]
+                pz = previous_z[py, px]
+                if memo_on:
+                    rel = relation_index(z, zb, pz if reads_pz else np.inf)
+                    flags = memo[rel]
+                    if flags < 0:
+                        flags = np.int64(execute_regs(code, z, zb, pz, dreg, creg))
+                        memo[rel] = flags
+                else:
+                    flags = np.int64(execute_regs(code, z, zb, pz, dreg, creg))
                 ru[u, R_FLAGS] = flags
             wz = (flags & WRITE_Z) != 0
             wid = (flags & WRITE_ID) != 0
             b = bank_x[px] + bank_y[py]
-            blocked = bank_blocked(bank, b, now, wid, sep_pz, not shared, mp, mi, decide)
+            blocked = -1                            # kind of the bank that blocks, -1 = none
+            if bank[0, b, 0] > now:
+                blocked = bank[0, b, 1]
+            elif reads_pz and not shared and bank[mp, b, 0] > now:
+                blocked = bank[mp, b, 1]
+            elif wid and not shared and bank[mi, b, 0] > now + decide:
+                blocked = bank[mi, b, 1]
             if blocked >= 0:
-                counters[C_ZU_RMW if blocked == 1 else C_ZU_MEM] += 1
+                if blocked == 1:
+                    counters[C_ZU_RMW] += 1
+                else:
+                    counters[C_ZU_MEM] += 1
                 continue
-            last_done = max(last_done, reserve_banks(bank, b, now, wz, wid, shared, sep_pz, mp, mi, rd, rd_z, turn,
-                                                     decide, wr_z, wr_id, counters))
+            # issue: reads now, the program's decision after `decide` clocks, writes after that
+            rd = rd_z * 2 if (shared and reads_pz) else rd_z
+            if wz:
+                end = now + max(rd + turn, decide) + wr_z
+                if shared and wid:
+                    end += wr_id
+                bank[0, b, 1] = 1
+            elif shared and wid:
+                end = now + max(rd + turn, decide) + wr_id
+                bank[0, b, 1] = 1
+            else:
+                end = now + rd
+                bank[0, b, 1] = 0
+            bank[0, b, 0] = end
+            counters[C_MZ_BUSY] += end - now
+            if end > last_done:
+                last_done = end
+            if reads_pz and not shared:
+                bank[mp, b, 0] = now + rd_z
+                bank[mp, b, 1] = 0
+                counters[C_MP_BUSY] += rd_z
+            if wid and not shared:
+                start = max(bank[mi, b, 0], now + decide)
+                bank[mi, b, 0] = start + wr_id
+                bank[mi, b, 1] = 1
+                counters[C_MI_BUSY] += wr_id
+                if start + wr_id > last_done:
+                    last_done = start + wr_id
             if wz:
                 z_buffer[py, px] = z
                 z_writes += 1
@@ -384,6 +368,8 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
             ru[u, R_NEXT] = now + issue
             ru[u, R_FHEAD] = fifo.next_head(slot, frag_depth)
             ru[u, R_FN] -= 1
+            if now + decide > last_done:
+                last_done = now + decide
 
         # ---- Z iterators ----------------------------------------------------------------------------
         for u in range(U):
