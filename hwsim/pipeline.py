@@ -34,6 +34,13 @@ clock.  Each pixel belongs to one raster unit and each unit works in order, so p
 fragments are applied in the functional order: the images are bit-identical to the
 functional peel (hwsim.functional.draw_pass).
 
+Host speed: the loop visits only clocks on which a block can act.  The span generator, setup
+and bus are each evaluated on their own due clock (sg_due / su_due / bus_due) or when a
+neighbour frees or fills their FIFO, and count the clocks they only waited or counted down
+through when next evaluated (catch-up from *_sync); when the raster units have nothing to do
+the loop jumps to the next due clock and adds their idle counters at once.  Results are those
+of evaluating every clock (skip_quiet_clocks = False), which the tests compare against.
+
 `execute_mode`: "every" runs microcode.execute.execute on every fragment; "memo" (default)
 runs it on a fragment whose (z, Z_buffer, previous_Z) order relation has not yet occurred in
 the pass and replays those flags for later fragments with the same relation.  Both are exact

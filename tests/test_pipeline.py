@@ -114,15 +114,16 @@ SKIP_CASES = [("ws1991", []), ("ws1991", ["zunit.raster_units=3", "zunit.pixels_
               ("ws1991_microcoded", []), ("modern", ["zunit.raster_units=4", "span_gen.fifo_depth=2"])]
 
 
+@pytest.mark.parametrize("prog", ["classic", "back_to_front"])
 @pytest.mark.parametrize("preset, sets", SKIP_CASES)
-def test_skipping_quiet_clocks_gives_the_clock_by_clock_counters_and_images(preset, sets):
+def test_skipping_quiet_clocks_gives_the_clock_by_clock_counters_and_images(preset, sets, prog):
     """The kernel jumps over clocks in which every block only waits or counts down; every counter
     and every image equals evaluating each clock."""
     w, h = 64, 48
     tris = random_triangles(300, w, h, seed=13, layers=30)
     results = []
     for skip in (False, True):
-        u = make_unit("cycle", load_config(preset, sets), PROGRAMS["back_to_front"], w, h, 24)
+        u = make_unit("cycle", load_config(preset, sets), PROGRAMS[prog], w, h, 24)
         u.skip_quiet_clocks = skip
         images = peel(u, tris, max_passes=4)
         results.append((images, [p.counters for p in u.passes]))

@@ -39,6 +39,19 @@ def test_cycle_images_are_bit_identical_to_functional(name, order):
         assert all(p.cycles and p.cycles > 0 for p in pgot)
 
 
+@pytest.mark.parametrize("name", ["bluntfin", "post_tets"])
+def test_cycle_counters_equal_stepping_every_clock_on_shared_data(name, monkeypatch):
+    """The cycle kernel's clock skipping (hwsim/README.md A9) on real grids: every counter of every
+    pass equals evaluating each clock."""
+    from hwsim.pipeline import CycleUnit
+    scene = parse_scene(data_scene(name, dict(SMALL, width=48, height=48), dict(z_bits=24)), "t.toml")
+    _, fast, _ = _layers(scene, "cycle")
+    monkeypatch.setattr(CycleUnit, "skip_quiet_clocks", False)
+    _, step, _ = _layers(scene, "cycle")
+    assert len(fast) == len(step) >= 3
+    assert [p.counters for p in fast] == [p.counters for p in step]
+
+
 @pytest.mark.parametrize("program", ["classic", "double_z"])
 @pytest.mark.parametrize("case", range(len(SYNTHETIC) + 2))
 def test_programs_and_set_work_on_every_scene_kind(case, program, tmp_path):
