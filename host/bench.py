@@ -69,7 +69,9 @@ def _timed_render(scene, fidelity: str) -> dict:
 
 
 def run_bench(sizes=(256, 512), fidelities=("functional", "functional-raster"), out_dir: str | Path = "perf_reports/bench",
-              repeat: int = 2) -> dict:
+              repeat: int = 3) -> dict:
+    """Render Blunt Fin `repeat` times per size and fidelity; each row is the fastest render (least
+    unit time) with the median render's rate beside it, since a shared machine's speed varies."""
     data = data_dir()
     if not (data / "bluntfin" / "bluntfinxyz.bin").is_file():
         raise DzsimError(f"{data}: Blunt Fin not found; set DZSIM_DATA to the shared data folder")
@@ -79,8 +81,12 @@ def run_bench(sizes=(256, 512), fidelities=("functional", "functional-raster"), 
         scene = replace(base, camera={**base.camera, "width": size, "height": size})
         _timed_render(replace(scene, camera={**scene.camera, "width": 32, "height": 32}), fidelities[0])  # JIT warm-up
         for fid in fidelities:
-            best = min((_timed_render(scene, fid) for _ in range(repeat)), key=lambda r: r["unit_seconds"])
+            runs = sorted((_timed_render(scene, fid) for _ in range(repeat)), key=lambda r: r["unit_seconds"])
+            best = runs[0]
             best["size"] = size
+            best["repeats"] = repeat
+            best["unit_seconds_all"] = [r["unit_seconds"] for r in runs]
+            best["fragments_per_second_median"] = best["fragments"] / float(np.median(best["unit_seconds_all"]))
             rows.append(best)
     result = {"scene": "Blunt Fin 40x32x32, perspective az 40 el 25, z_bits 24, front_to_back",
               "machine": {"python": platform.python_version(), "processor": platform.processor() or platform.machine(),
@@ -97,12 +103,16 @@ def run_bench(sizes=(256, 512), fidelities=("functional", "functional-raster"), 
              "one core (numba kernels are single-threaded). `unit s` is the time inside the unit's passes "
              "(rasterize, compare, write, read back); `frag/s` = fragments tested / unit s. `functional` "
              "rasterizes the frame once into a fragment stream and replays it every pass (same fragments, same "
-             "order, same compares); `functional-raster` rasterizes every pass, as the hardware does.", "",
-             "| size | fidelity | passes | fragments | unit s | frag/s | composite s | wall s | cycle/functional |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "order, same compares); `functional-raster` rasterizes every pass, as the hardware does. Each row is "
+             f"the fastest of {repeat} renders; `frag/s median` is the median render's rate (this machine's speed "
+             "varies with its neighbours' load).", "",
+             "| size | fidelity | passes | fragments | unit s | frag/s | frag/s median | composite s | wall s | "
+             "unit s / functional |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['size']}x{r['size']} | {r['fidelity']} | {r['passes']} | {r['fragments']:,} | "
-                     f"{r['unit_seconds']:.3f} | {r['fragments_per_second'] / 1e6:.1f} M | {r['composite_seconds']:.3f} | "
+                     f"{r['unit_seconds']:.3f} | {r['fragments_per_second'] / 1e6:.1f} M | "
+                     f"{r['fragments_per_second_median'] / 1e6:.1f} M | {r['composite_seconds']:.3f} | "
                      f"{r['wall_seconds']:.3f} | {r.get('wall_ratio_to_functional', '') and format(r['wall_ratio_to_functional'], '.2f')} |")
     with atomic_path(out / "bench.md", ".md") as tmp:
         Path(tmp).write_text("\n".join(lines) + "\n")

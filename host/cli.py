@@ -57,6 +57,8 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--sizes", default="256,512", help="image sizes, comma separated (default 256,512)")
     b.add_argument("--fidelity", default="functional", help="comma separated: functional,analytic,cycle")
     b.add_argument("--out", default="perf_reports/bench", help="output folder")
+    b.add_argument("--repeat", type=int, default=3, help="renders per size and fidelity; the fastest is reported "
+                   "with the median beside it (default 3)")
 
     w = sub.add_parser("sweep", help="run a sweep file's points in parallel into one CSV (resumable)")
     w.add_argument("sweep", help="sweep TOML (see README, Sweeps)")
@@ -89,10 +91,13 @@ def _bench(args) -> int:
         if f not in ("functional", "functional-raster", "analytic", "cycle"):
             raise DzsimError(f"--fidelity {f!r}: expected functional, analytic or cycle")
     fids = tuple(dict.fromkeys(("functional", "functional-raster") + fids))
-    result = run_bench(sizes, fids, args.out)
+    if args.repeat < 1:
+        raise DzsimError(f"--repeat {args.repeat}: expected at least 1")
+    result = run_bench(sizes, fids, args.out, args.repeat)
     for r in result["rows"]:
         print(f"{r['size']}x{r['size']} {r['fidelity']:>10}: {r['passes']} passes, {r['fragments']:,} fragments, "
-              f"{r['fragments_per_second'] / 1e6:.1f} M fragments/s, wall {r['wall_seconds']:.2f} s")
+              f"{r['fragments_per_second'] / 1e6:.1f} M fragments/s (median of {r['repeats']}: "
+              f"{r['fragments_per_second_median'] / 1e6:.1f} M), wall {r['wall_seconds']:.2f} s")
     return 0
 
 
