@@ -78,10 +78,10 @@ assert stats.INDEX["memory.item_buffer.busy_cycles"] == C_MI_BUSY == stats.N_COU
 assert stats.INDEX["zunit.starved_by.fill_drain"] == C_BY_FILL and stats.INDEX["memory.z_buffer.reads"] == C_MZ_READS
 
 # Integer parameter slots of the kernel.
-(P_UNITS, P_ISSUE, P_DECIDE, P_RD_Z, P_WR_Z, P_WR_ID, P_TURN, P_READS_PZ, P_BX, P_BY, P_SHARED,
+(P_ISSUE, P_DECIDE, P_RD_Z, P_WR_Z, P_WR_ID, P_TURN, P_READS_PZ, P_BX, P_BY, P_SHARED,
  P_SETUP, P_SPAN, P_CMD_D, P_SETUP_D, P_SPAN_D, P_FRAG_D, P_BUS_PASS, P_MEMO, P_NCMP, P_NLOGIC,
- P_ZBYTES, P_IDBYTES, P_MAXCYC, P_SKIP) = range(25)
-N_IP = 25
+ P_ZBYTES, P_IDBYTES, P_MAXCYC, P_SKIP) = range(24)
+N_IP = 24
 F_BUS_BPC, F_TRI_BYTES, F_PPC = 0, 1, 2
 NEVER = 1 << 62
 
@@ -176,8 +176,11 @@ def push_span(span_buf, ru, unit_of, U, depth, t, row, lo, hi, z0, visible):
 
 @njit(cache=True)
 def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous_z, item_buffer, ip, fp, counters,
-             cover):
+             cover, units):
     """Simulate one pass clock by clock; updates the frame memories and `counters` in place.
+
+    `units`: the number of raster units, or None for one (then numba compiles the kernel with the
+    count as a constant, which makes the single-unit machine about 15 % faster to simulate).
 
     The triangles' spans and depths come from `frame_spans`.
 
@@ -188,7 +191,7 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
     """
     T = tri_rows.shape[0]
     height, width = z_buffer.shape
-    U = ip[P_UNITS]
+    U = 1 if units is None else units
     issue = ip[P_ISSUE]
     decide = ip[P_DECIDE]
     rd_z = ip[P_RD_Z]
@@ -684,7 +687,6 @@ def kernel_params(config, program, timing, depth, bus_pass: bool, memo: bool, wi
                   n_triangles: int, skip: bool = True):
     """(ip, fp) parameter arrays of `run_pass` for a config / program / pass."""
     ip = np.zeros(N_IP, np.int64)
-    ip[P_UNITS] = int(config.get("zunit.raster_units"))
     ip[P_ISSUE] = timing.issue_interval
     ip[P_DECIDE] = timing.decision_latency
     ip[P_RD_Z] = timing.read_cycles_z
@@ -764,8 +766,10 @@ class CycleUnit(Unit):
                                self.skip_quiet_clocks)
         counters = np.zeros(stats.N_COUNTERS, np.int64)
         cover = np.zeros((self.height, self.width), np.int32) if self.record_coverage else np.zeros((0, 0), np.int32)
+        units = int(self.config.get("zunit.raster_units"))
         frags, zw, iw, mod = run_pass(*self._frame_spans(), t.ids, self.program.code, self.z_buffer,
-                                      self.previous_z, self.item_buffer, ip, fp, counters, cover)
+                                      self.previous_z, self.item_buffer, ip, fp, counters, cover,
+                                      None if units == 1 else units)
         if counters[C_PASS_CYCLES] > ip[P_MAXCYC]:
             raise RuntimeError(f"cycle kernel did not drain within {ip[P_MAXCYC]} clocks (pass {index})")
         out = stats.to_dict(counters)
