@@ -405,7 +405,9 @@ def section_fidelity(rep: Report) -> list[dict]:
                 "truth-table peel replaying the frame's fragment stream, no timing. layers: every layer from one "
                 "per-pixel sort. analytic: the functional images plus cycles from a closed-form model of the same "
                 "config. All four give the same image bit for bit; the analytic cycles' error against the cycle "
-                "level is what `--fidelity auto` checks against the requested tolerance.")
+                "level is what `--fidelity auto` checks against the requested tolerance. Wall times are one render "
+                "each on a shared machine whose speed varies up to 2x between runs; `dzsim bench` repeats renders "
+                "and gives the fastest and the median.")
     rep.markdown_table(["scene", "fidelity", "wall s", "speed-up vs cycle", "image identical", "cycles",
                         "cycle error"],
                        [[r["scene"], r["fidelity"], f"{r['wall_seconds']:.2f}", f"{r['speedup_vs_cycle']:.1f}x",
