@@ -86,7 +86,6 @@ F_BUS_BPC, F_TRI_BYTES, F_PPC = 0, 1, 2
 NEVER = 1 << 62
 
 
-
 # Per raster unit state (columns of the kernel's `ru`): Z iterator (active, its span's triangle, row,
 # next pixel, last pixel, depth index, FIFO slot), fragment unit (next issue clock, cached flags of
 # the head fragment while it stalls or -1), span FIFO and fragment FIFO (head, count).
@@ -147,6 +146,22 @@ def frame_spans(X, Y, Z, area2, bias, one, width, height, scale):
                 m += 1
         tail[t] = last - prev
     return span0, rows, tail, spans, zs
+
+
+# The counter each upstream block adds to on a clock it only waits or counts down (the catch-up).
+@njit(cache=True, inline="always")
+def sg_waiting(sg_pending, sg_tri):
+    return C_SG_FULL if sg_pending else C_SG_BUSY if sg_tri >= 0 else C_SG_EMPTY
+
+
+@njit(cache=True, inline="always")
+def su_waiting(su_tri, su_rem):
+    return C_SU_EMPTY if su_tri < 0 else C_SU_BUSY if su_rem > 0 else C_SU_FULL
+
+
+@njit(cache=True, inline="always")
+def bus_waiting(bus_credit, tri_bytes):
+    return C_BUS_BUSY if bus_credit < tri_bytes else C_BUS_FULL
 
 
 @njit(cache=True, inline="always")
@@ -433,13 +448,9 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
         if now >= sg_due or not skip_on:
             n = now - sg_sync
             if n > 0:
-                if sg_pending:
-                    counters[C_SG_FULL] += n
-                elif sg_tri >= 0:
+                counters[sg_waiting(sg_pending, sg_tri)] += n
+                if not sg_pending and sg_tri >= 0:
                     sg_timer += n
-                    counters[C_SG_BUSY] += n
-                else:
-                    counters[C_SG_EMPTY] += n
             if sg_pending:
                 if span_room(ru, unit_of, sg_lo, sg_hi, U, span_depth):
                     push_span(span_buf, ru, unit_of, U, span_depth, sg_t, sg_row, sg_lo, sg_hi, sg_z0, now + 1)
@@ -505,13 +516,9 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
         if now >= su_due or not skip_on:
             n = now - su_sync
             if n > 0:
-                if su_tri < 0:
-                    counters[C_SU_EMPTY] += n
-                elif su_rem > 0:
+                counters[su_waiting(su_tri, su_rem)] += n
+                if su_tri >= 0 and su_rem > 0:
                     su_rem -= n
-                    counters[C_SU_BUSY] += n
-                else:
-                    counters[C_SU_FULL] += n
             if su_tri < 0:
                 if cmd_n > 0:
                     su_tri = cmd_buf[cmd_head]
@@ -576,12 +583,10 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
         if now >= bus_due or not skip_on:
             n = now - bus_sync
             if n > 0 and bus_next < T and bus_pass:
+                counters[bus_waiting(bus_credit, tri_bytes)] += n
                 if bus_credit < tri_bytes:
                     for _ in range(n):                   # same float sums as clock by clock
                         bus_credit += bus_bpc
-                    counters[C_BUS_BUSY] += n
-                else:
-                    counters[C_BUS_FULL] += n
             if bus_next < T:
                 if bus_pass:
                     if bus_credit < tri_bytes:
@@ -654,15 +659,10 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
                 now += k
 
     # the upstream's clocks since each was last evaluated
-    n = now - sg_sync
-    if n > 0:
-        counters[C_SG_FULL if sg_pending else C_SG_BUSY if sg_tri >= 0 else C_SG_EMPTY] += n
-    n = now - su_sync
-    if n > 0:
-        counters[C_SU_EMPTY if su_tri < 0 else C_SU_BUSY if su_rem > 0 else C_SU_FULL] += n
-    n = now - bus_sync
-    if n > 0 and bus_next < T and bus_pass:
-        counters[C_BUS_BUSY if bus_credit < tri_bytes else C_BUS_FULL] += n
+    counters[sg_waiting(sg_pending, sg_tri)] += now - sg_sync
+    counters[su_waiting(su_tri, su_rem)] += now - su_sync
+    if bus_next < T and bus_pass:
+        counters[bus_waiting(bus_credit, tri_bytes)] += now - bus_sync
     counters[C_PASS_CYCLES] += max(now, last_done)
     counters[C_BUS_BYTES] += np.int64(counters[C_BUS_TRIS] * tri_bytes) if bus_pass else 0
     counters[C_ZU_FRAGS] += fragments
