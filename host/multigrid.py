@@ -39,7 +39,7 @@ from host.composite import blend, face_hit, far_cell_of_triangle, transfer
 from host.errors import DzsimError
 from host.faces import FaceTable, check_id_capacity, face_table, merge_tables
 from host.grid import StructuredGrid, UnstructuredGrid
-from host.surfaces import integer, number, vector
+from host.surfaces import existing_file, integer, number, vector
 
 KIND_NONE, KIND_GRID, KIND_COLOUR, KIND_REGION = 0, 1, 2, 3
 
@@ -52,12 +52,7 @@ def parse_grid_uses_keys(t: dict, where: str, base: Path) -> dict:
     if "priority" in t:
         out["priority"] = integer(t, "priority", 0, where, -(1 << 31), (1 << 31) - 1)
     if "iblank" in t:
-        if not isinstance(t["iblank"], str):
-            raise DzsimError(f"{where}: iblank = {t['iblank']!r} should be a string (a .npy or text file)")
-        path = base / t["iblank"]
-        if not path.is_file():
-            raise DzsimError(f"{where}: iblank = {t['iblank']!r}: {path} does not exist")
-        out["iblank"] = path
+        out["iblank"] = existing_file(t, "iblank", where, base, "a .npy or text file")
     if "translate" in t:
         out["translate"] = vector(t, "translate", None, where)
     if "scale" in t:

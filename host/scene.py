@@ -12,6 +12,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from host.errors import DzsimError
+from host.surfaces import existing_file
 
 DEFAULT_SCENE = """\
 # dzsim's built-in default scene: a warped curvilinear box with an analytic field.
@@ -145,19 +146,11 @@ def _grid(table: dict, where: str, base: Path) -> GridSpec:
             raise DzsimError(f"{where}: give either file or synthetic, not both")
         return GridSpec(where, scalar=_get(table, "scalar", str, None, where), synthetic=synthetic, keys=keys)
     _unknown(table, GRID_KEYS - {"synthetic", "dims"}, where)
-    file = _get(table, "file", str, None, where)
-    if file is None:
+    path = existing_file(table, "file", where, base)
+    if path is None:
         raise DzsimError(f"{where}: needs file = \"...\" (PLOT3D or VTK) or synthetic = \"NAME\"")
-    path = base / file
-    if not path.is_file():
-        raise DzsimError(f"{where}: file = {file!r}: {path} does not exist")
-    q = _get(table, "q", str, None, where)
-    qpath = None
-    if q is not None:
-        qpath = base / q
-        if not qpath.is_file():
-            raise DzsimError(f"{where}: q = {q!r}: {qpath} does not exist")
-    return GridSpec(where, file=path, q=qpath, scalar=_get(table, "scalar", str, None, where))
+    return GridSpec(where, file=path, q=existing_file(table, "q", where, base),
+                    scalar=_get(table, "scalar", str, None, where))
 
 
 def parse_scene(text: str, path: str = "<built-in default scene>", base_dir: Path | None = None) -> Scene:

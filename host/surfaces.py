@@ -81,6 +81,20 @@ def integer(table, key, default, where, lo=None, hi=None):
     return v
 
 
+def existing_file(table, key, where, base: Path, kind: str = "") -> Path | None:
+    """The file table[key] names, relative to `base`; None when the key is absent.  `kind` is a
+    hint for the error when the value is not a string."""
+    if key not in table:
+        return None
+    v = table[key]
+    if not isinstance(v, str):
+        raise DzsimError(f"{where}: {key} = {v!r} should be a string{f' ({kind})' if kind else ''}")
+    path = base / v
+    if not path.is_file():
+        raise DzsimError(f"{where}: {key} = {v!r}: {path} does not exist")
+    return path
+
+
 def parse_surfaces(tables, name: str, base: Path) -> tuple[SurfaceSpec, ...]:
     if tables is None:
         return ()
@@ -99,11 +113,7 @@ def _surface(t: dict, where: str, base: Path) -> SurfaceSpec:
     if ("file" in t) == ("synthetic" in t):
         raise DzsimError(f"{where}: give either file = \"mesh.vtk\" or synthetic = \"sphere\" | \"box\" | \"plane\"")
     if "file" in t:
-        if not isinstance(t["file"], str):
-            raise DzsimError(f"{where}: file = {t['file']!r} should be a string")
-        path = base / t["file"]
-        if not path.is_file():
-            raise DzsimError(f"{where}: file = {t['file']!r}: {path} does not exist")
+        path = existing_file(t, "file", where, base)
         if path.suffix.lower() not in (".vtk", ".vtu"):
             raise DzsimError(f"{where}: file = {t['file']!r} should be a .vtk or .vtu surface mesh")
         extra = set(t) - {"file", "color", "opacity", "first_id"}
