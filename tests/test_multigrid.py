@@ -6,7 +6,7 @@ from conftest import psnr
 from uses_helpers import (assert_clean_failure, box_iblank_hole, check_against_reference, cli, render, scene,
                           warped)
 
-from host.driver import compositor_for, prepare, resolve_config, resolve_program, build_unit, run_peel
+from host.driver import build_unit, resolve_config, resolve_program, run_peel
 
 OVERLAP = warped(6) + warped(5, 'translate = [0.45, 0.35, 0.3]\nscale = 0.8\n')
 
