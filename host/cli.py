@@ -19,6 +19,10 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--stats", help="write stats JSON here")
     r.add_argument("--layers", help="write one EXR per pass (id, z) into this new folder")
     r.add_argument("--png", nargs="?", const="", help="also write a PNG preview (default: OUTPUT with .png)")
+    r.add_argument("--background", default="0.32,0.34,0.43", metavar="COLOUR",
+                   help="--png / --figure background: R,G,B in [0, 1], a colour name or #rrggbb (default "
+                   "0.32,0.34,0.43, ParaView's dark grey); none: straight (un-premultiplied) alpha")
+    r.add_argument("--figure", help="also write a captioned figure (image, transfer-function colour bar), .png")
     r.add_argument("--method", choices=("peel", "raycast"), default="peel",
                    help="peel: the Double Z Item Buffer; raycast: the reference ray caster")
     r.add_argument("--fidelity", choices=("functional", "layers", "analytic", "cycle", "auto"), default="functional",
@@ -59,6 +63,16 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--out", default="perf_reports/bench", help="output folder")
     b.add_argument("--repeat", type=int, default=3, help="renders per size and fidelity; the fastest is reported "
                    "with the median beside it (default 3)")
+
+    lay = sub.add_parser("layers", help="pictures of a render --layers DIR: depth images, depth complexity")
+    lay.add_argument("dir", help="a folder written by dzsim render --layers DIR")
+    lay.add_argument("--figure", required=True, help="write the figure here, .png")
+    lay.add_argument("--first", type=int, default=8, help="layers in the mosaic (default 8)")
+
+    g = sub.add_parser("gallery", help="render the example scenes of the shared data sets to small PNGs")
+    g.add_argument("dir", help="output folder (created if absent)")
+    g.add_argument("--size", type=int, default=256, help="image side in pixels (default 256)")
+    g.add_argument("--background", default="0.32,0.34,0.43", metavar="COLOUR", help="as for render")
 
     w = sub.add_parser("sweep", help="run a sweep file's points in parallel into one CSV (resumable)")
     w.add_argument("sweep", help="sweep TOML (see README, Sweeps)")
@@ -127,6 +141,7 @@ def _report(args) -> int:
 
 
 def _render(args) -> int:
+    from host.output import parse_background
     from host.render import _check_out, run_scene, write_outputs
     from host.scene import load_scene
     png = None
@@ -135,12 +150,42 @@ def _render(args) -> int:
     _check_out(args.output, ".exr", "-o")
     _check_out(args.stats, ".json", "--stats")
     _check_out(png, ".png", "--png")
+    _check_out(args.figure, ".png", "--figure")
+    background = parse_background(args.background)
     scene = load_scene(args.scene)
     image, stats = run_scene(scene, method=args.method, fidelity=args.fidelity, hw=args.hw, overrides=args.set,
                              layers_dir=args.layers, progress=False if args.quiet else None)
-    write_outputs(image, stats, args.output, args.stats, png)
+    write_outputs(image, stats, args.output, args.stats, png, background, args.figure)
+    tr = stats.get("scene", {}).get("transfer", {})
+    rng = (f", range [{tr['range'][0]:.4g}, {tr['range'][1]:.4g}] ({tr['range_from']})"
+           if "range_from" in tr else "")
     print(f"dzsim: {args.output}: {stats.get('passes', 1)} pass(es), {stats.get('faces', 0):,} faces, "
-          f"{stats['wall_seconds']:.2f} s", file=sys.stderr)
+          f"{stats['wall_seconds']:.2f} s{rng}", file=sys.stderr)
+    return 0
+
+
+def _layers(args) -> int:
+    from host.errors import DzsimError
+    from host.figures import depth_complexity, layers_figure, read_layers
+    from host.output import save_figure
+    from host.render import _check_out
+    _check_out(args.figure, ".png", "--figure")
+    if not 1 <= args.first <= 64:
+        raise DzsimError(f"--first {args.first}: expected 1 to 64 layers")
+    ids, z = read_layers(args.dir)
+    save_figure(args.figure, layers_figure(ids, z, args.first, Path(args.dir).name))
+    dc = depth_complexity(ids)
+    print(f"dzsim: {args.figure}: {ids.shape[0]} passes, depth complexity max {int(dc.max())}, "
+          f"mean {dc[dc > 0].mean() if dc.any() else 0:.2f} over {int((dc > 0).sum()):,} covered pixels",
+          file=sys.stderr)
+    return 0
+
+
+def _gallery(args) -> int:
+    from host.gallery import run_gallery
+    from host.output import parse_background
+    for path, line in run_gallery(args.dir, args.size, parse_background(args.background)):
+        print(f"dzsim: {path}: {line}", file=sys.stderr)
     return 0
 
 
@@ -165,7 +210,7 @@ def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     try:
         return {"render": _render, "simulate": _simulate, "bench": _bench, "sweep": _sweep, "ordering": _ordering,
-                "report": _report}[args.command](args)
+                "report": _report, "layers": _layers, "gallery": _gallery}[args.command](args)
     except UserError as e:
         print(f"dzsim: error: {e}", file=sys.stderr)
         return 2

@@ -19,6 +19,7 @@ from host.errors import DzsimError
 from host.faces import FaceTable, check_id_capacity, decode_rgb, face_table
 from host.loaders import load_grid, scene_scalar
 from host.scene import Scene
+from host.transfer import data_range
 from hwsim.config import HardwareConfig, load_config
 from hwsim.setup import MAX_IMAGE_SIDE, TRIANGLE_DTYPE
 from hwsim.unit import PassResult, Unit, make_unit
@@ -37,6 +38,7 @@ class Prepared:
     transfer_lo: float
     transfer_hi: float
     transfer_points: np.ndarray      # (P, 5)
+    transfer_range_from: str = "scene"      # how lo, hi were chosen: scene | minmax | percentile P-Q
 
     @property
     def width(self) -> int:
@@ -72,9 +74,9 @@ def prepare(scene: Scene, config: HardwareConfig) -> Prepared:
     scalar = scene_scalar(grids, scene.grids)
     camera = make_camera(faces.nodes, cam["projection"], cam["azimuth"], cam["elevation"], cam["fov"],
                          cam["width"], cam["height"], scene.render["depth_margin"], f"{Path(scene.path).name} [render]")
-    lo, hi = scene.transfer_range or (float(scalar.min()), float(scalar.max()))
+    lo, hi, how = data_range(scene, scalar)
     return Prepared(scene, faces, scalar, camera, screen_triangles(faces, camera), lo, hi,
-                    np.array(scene.transfer_points, np.float64))
+                    np.array(scene.transfer_points, np.float64), how)
 
 
 def resolve_program(scene: Scene) -> Program:

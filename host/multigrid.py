@@ -519,6 +519,7 @@ class MixedPrepared:
 def prepare_mixed(scene, config) -> MixedPrepared:
     from host.camera import make_camera
     from host.driver import Prepared, screen_triangles
+    from host.transfer import data_range
     from host.fields import node_scalar
     loaded = [load_grid_uses(spec) for spec in scene.grids]
     grids = [g for g, _ in loaded]
@@ -534,19 +535,19 @@ def prepare_mixed(scene, config) -> MixedPrepared:
     streamed = replace(t, valid=keep)
     if grids:
         scalar = np.concatenate([node_scalar(g, s.scalar, s.where) for g, s in zip(grids, scene.grids)])
-        lo, hi = scene.transfer_range or (float(scalar.min()), float(scalar.max()))
+        lo, hi, how = data_range(scene, scalar)
         gn = t.nodes[:mt.grid_nodes]
         diagonal = float(np.linalg.norm(gn.max(axis=0) - gn.min(axis=0)))
     else:
         scalar = np.zeros(0)
-        lo, hi = scene.transfer_range or (0.0, 1.0)
+        lo, hi, how = data_range(scene, scalar)
         diagonal = float(np.linalg.norm(t.nodes.max(axis=0) - t.nodes.min(axis=0)))
     scalar = np.concatenate([scalar, np.zeros(len(t.nodes) - len(scalar))])
     cam = scene.camera
     camera = make_camera(t.nodes, cam["projection"], cam["azimuth"], cam["elevation"], cam["fov"], cam["width"],
                          cam["height"], scene.render["depth_margin"], f"{Path(scene.path).name} [render]")
     prepared = Prepared(scene, streamed, scalar, camera, screen_triangles(streamed, camera), lo, hi,
-                        np.array(scene.transfer_points, np.float64))
+                        np.array(scene.transfer_points, np.float64), how)
     return MixedPrepared(prepared, mt, diagonal, total, int(total - keep.sum()))
 
 
@@ -570,7 +571,7 @@ def render_mixed(scene, config, program, method, fidelity, writer, bar):
     """The body of `host.render.run_scene` for mixed scenes: the same outputs and stats, plus `uses`."""
     import time
     from host.driver import build_unit, run_peel
-    from host.render import _peel_stats
+    from host.render import _peel_stats, transfer_record
     t0 = time.perf_counter()
     mp = prepare_mixed(scene, config)
     t_prep = time.perf_counter() - t0
@@ -591,7 +592,7 @@ def render_mixed(scene, config, program, method, fidelity, writer, bar):
     stats["prepare_seconds"] = t_prep
     p = mp.prepared
     stats["scene"] = {"path": scene.path, "camera": scene.camera, "render": scene.render,
-                      "transfer": {"range": [p.transfer_lo, p.transfer_hi], "points": p.transfer_points.tolist()},
+                      "transfer": transfer_record(p),
                       "grids": [{"file": str(g.file) if g.file else None, "q": str(g.q) if g.q else None,
                                  "scalar": g.scalar, "synthetic": g.synthetic, "keys": g.keys,
                                  "priority": g.priority, "iblank": str(g.iblank) if g.iblank else None,

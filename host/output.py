@@ -74,13 +74,66 @@ def read_rgba(path) -> np.ndarray:
     return np.stack([ch[c] for c in "RGBA"], axis=-1)
 
 
-def write_png(path, rgba: np.ndarray) -> None:
-    """8-bit preview: premultiplied colour over black, sRGB-ish gamma 1/2.2, alpha kept."""
+DEFAULT_BACKGROUND = (0.32, 0.34, 0.43)      # ParaView's default background colour
+
+
+def parse_background(text: str, what: str = "--background") -> tuple[float, float, float] | None:
+    """A colour 'R,G,B' (each in [0, 1]), a matplotlib colour name or '#rrggbb'; 'none' (straight alpha) -> None."""
+    from matplotlib.colors import to_rgb
+    t = text.strip()
+    if t.lower() in ("none", "transparent"):
+        return None
+    if "," in t:
+        try:
+            rgb = tuple(float(x) for x in t.split(","))
+        except ValueError:
+            rgb = ()
+        if len(rgb) != 3 or not all(0.0 <= x <= 1.0 for x in rgb):
+            raise DzsimError(f"{what} {text!r}: expected R,G,B with each in [0, 1], a colour name, #rrggbb or none")
+        return rgb
+    try:
+        return tuple(float(x) for x in to_rgb(t))
+    except ValueError:
+        raise DzsimError(f"{what} {text!r}: expected R,G,B with each in [0, 1], a colour name (white, black, ...), "
+                         f"#rrggbb or none") from None
+
+
+def over_background(rgba: np.ndarray, background) -> np.ndarray:
+    """Premultiplied RGBA (H, W, 4) -> colour over an opaque background (H, W, 3): C + (1 - A) background."""
+    rgba = np.asarray(rgba, np.float64)
+    return rgba[..., :3] + (1.0 - rgba[..., 3:]) * np.asarray(background, np.float64)
+
+
+def preview_pixels(rgba: np.ndarray, background=DEFAULT_BACKGROUND) -> np.ndarray:
+    """8-bit preview pixels: (H, W, 3) over `background`, or (H, W, 4) straight alpha when it is None.
+
+    The values are the image's own, rounded to 1/255 with no gamma curve: the transfer function's
+    colours (matplotlib's colormaps are sRGB) are display colours, as in ParaView and VTK.
+    """
+    rgba = np.asarray(rgba, np.float64)
+    if background is None:
+        a = rgba[..., 3:]
+        rgb = np.divide(rgba[..., :3], a, out=np.zeros_like(rgba[..., :3]), where=a > 0)
+        img = np.concatenate([rgb, a], axis=-1)
+    else:
+        img = over_background(rgba, background)
+    return np.round(np.clip(img, 0.0, 1.0) * 255.0).astype(np.uint8)
+
+
+def write_png(path, rgba: np.ndarray, background=DEFAULT_BACKGROUND) -> None:
+    """PNG preview (`preview_pixels`): opaque over `background`, or straight alpha when it is None."""
     from matplotlib.image import imsave
-    rgba = np.clip(np.asarray(rgba, np.float64), 0.0, 1.0)
-    img = np.concatenate([rgba[..., :3] ** (1 / 2.2), rgba[..., 3:]], axis=-1)
+    img = preview_pixels(rgba, background)
     with atomic_path(path, ".png") as tmp:
         imsave(tmp, img, format="png")
+
+
+def save_figure(path, fig) -> None:
+    """A matplotlib Figure (Agg canvas) to a PNG, atomically."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    FigureCanvasAgg(fig)
+    with atomic_path(path, ".png") as tmp:
+        fig.savefig(tmp, format="png", facecolor=fig.get_facecolor())
 
 
 def psnr(a, b) -> float:

@@ -119,14 +119,17 @@ def parse_transfer_table(t, where):
     from host.scene import parse_scene
     if not isinstance(t, dict):
         raise DzsimError(f"{where}: should be a table")
-    if "points" not in t:
-        raise DzsimError(f"{where}: needs points = [[t, r, g, b, sigma], ...]")
+    if "points" not in t and "colormap" not in t:
+        raise DzsimError(f"{where}: needs points = [[t, r, g, b, sigma], ...] or colormap = \"NAME\"")
     # Reuse the scene parser's checks on a one-table document, then rename its messages.
     doc = {"transfer": t}
     try:
         s = parse_scene(_dump({"grid": {"synthetic": "warped_box"}, **doc}), "x.toml")
     except DzsimError as e:
         raise DzsimError(str(e).replace("x.toml [transfer]", where)) from None
+    if s.transfer_percentiles is not None:
+        raise DzsimError(f"{where}: range = \"percentile\" is for the scene's [transfer]; give [lo, hi] or leave it "
+                         f"out for the scene's range")
     return s.transfer_range, s.transfer_points
 
 

@@ -155,8 +155,7 @@ def _raycast(prepared, config, fidelity, bar) -> tuple[np.ndarray, dict]:
 
 def _scene_record(scene: Scene, prepared) -> dict:
     rec = {"path": scene.path, "camera": scene.camera, "render": scene.render,
-           "transfer": {"range": [prepared.transfer_lo, prepared.transfer_hi],
-                        "points": prepared.transfer_points.tolist()},
+           "transfer": transfer_record(prepared),
            "grids": [{"file": str(g.file) if g.file else None, "q": str(g.q) if g.q else None, "scalar": g.scalar,
                       "synthetic": g.synthetic, "keys": g.keys} for g in scene.grids]}
     if prepared.camera is not None:
@@ -164,10 +163,24 @@ def _scene_record(scene: Scene, prepared) -> dict:
     return rec
 
 
-def write_outputs(image, stats, out=None, stats_path=None, png=None) -> None:
+def transfer_record(prepared) -> dict:
+    """The stats' scene.transfer: the range used and how it was chosen, the colormap if any, the points."""
+    rec = {"range": [prepared.transfer_lo, prepared.transfer_hi], "range_from": prepared.transfer_range_from}
+    if prepared.scene.transfer_colormap is not None:
+        rec["colormap"] = prepared.scene.transfer_colormap
+    rec["points"] = prepared.transfer_points.tolist()
+    return rec
+
+
+def write_outputs(image, stats, out=None, stats_path=None, png=None, background=output.DEFAULT_BACKGROUND,
+                  figure=None) -> None:
+    """The EXR, the PNG preview over `background` (None: straight alpha), the --figure, the stats JSON."""
     if out is not None:
         output.write_image(out, image)
     if png is not None:
-        output.write_png(png, image)
+        output.write_png(png, image, background)
+    if figure is not None:
+        from host.figures import image_figure
+        output.save_figure(figure, image_figure(image, stats, background))
     if stats_path is not None:
         output.write_json(stats_path, stats)

@@ -13,6 +13,7 @@ from pathlib import Path
 
 from host.errors import DzsimError
 from host.surfaces import existing_file
+from host.transfer import finite_number as _finite
 
 DEFAULT_SCENE = """\
 # dzsim's built-in default scene: a warped curvilinear box with an analytic field.
@@ -83,6 +84,8 @@ class Scene:
     hardware: str | None
     surfaces: tuple = ()            # host.surfaces.SurfaceSpec, [[surfaces]] (README "Additional uses")
     primitives: tuple = ()          # host.primitives.PrimitiveSpec, [[primitives]]
+    transfer_percentiles: tuple[float, float] | None = None   # range = "percentile" (host.transfer)
+    transfer_colormap: str | None = None    # the colormap the points were expanded from, if any
 
     @property
     def is_mixed(self) -> bool:
@@ -153,6 +156,52 @@ def _grid(table: dict, where: str, base: Path) -> GridSpec:
                     scalar=_get(table, "scalar", str, None, where))
 
 
+def _transfer(tr: dict, w: str):
+    """[transfer] -> (range or None, percentiles or None, points, colormap name or None); host.transfer."""
+    from host.transfer import DEFAULT_OPACITY, DEFAULT_PERCENTILES, expand_colormap
+    if not isinstance(tr, dict):
+        raise DzsimError(f"{w}: should be a table")
+    _unknown(tr, {"range", "percentiles", "points", "colormap", "opacity"}, w)
+    rng = percentiles = None
+    r = tr.get("range", "minmax")
+    if r == "percentile":
+        percentiles = DEFAULT_PERCENTILES
+        if "percentiles" in tr:
+            p = tr["percentiles"]
+            if (not isinstance(p, list) or len(p) != 2 or not all(_finite(x) for x in p)
+                    or not 0 <= p[0] < p[1] <= 100):
+                raise DzsimError(f"{w}: percentiles = {p!r} should be [low, high] with 0 <= low < high <= 100")
+            percentiles = (float(p[0]), float(p[1]))
+    elif "percentiles" in tr:
+        raise DzsimError(f"{w}: percentiles is for range = \"percentile\"")
+    elif r != "minmax":
+        if (not isinstance(r, list) or len(r) != 2 or not all(_finite(x) for x in r) or r[1] < r[0]):
+            raise DzsimError(f"{w}: range = {r!r} should be [lo, hi] with finite lo <= hi, \"minmax\" or "
+                             f"\"percentile\"")
+        rng = (float(r[0]), float(r[1]))
+    if "colormap" in tr:
+        if "points" in tr:
+            raise DzsimError(f"{w}: give points or colormap (with opacity), not both")
+        points = expand_colormap(tr["colormap"], tr.get("opacity", [list(x) for x in DEFAULT_OPACITY]), w)
+        return rng, percentiles, points, tr["colormap"]
+    if "opacity" in tr:
+        raise DzsimError(f"{w}: opacity goes with colormap = \"NAME\"; the points form has sigma as its 5th column")
+    points = DEFAULT_POINTS
+    if "points" in tr:
+        p = tr["points"]
+        ok = isinstance(p, list) and len(p) >= 1 and all(
+            isinstance(row, list) and len(row) == 5 and all(_finite(x) for x in row) for row in p)
+        if not ok:
+            raise DzsimError(f"{w}: points should be a list of [t, r, g, b, sigma] rows of 5 finite numbers")
+        points = tuple(tuple(float(x) for x in row) for row in p)
+        ts = [row[0] for row in points]
+        if any(b < a for a, b in zip(ts, ts[1:])) or ts[0] < 0 or ts[-1] > 1:
+            raise DzsimError(f"{w}: points' t values should rise from 0 to 1, got {ts}")
+        if any(row[4] < 0 for row in points):
+            raise DzsimError(f"{w}: points' sigma (5th column) should be >= 0")
+    return rng, percentiles, points, None
+
+
 def parse_scene(text: str, path: str = "<built-in default scene>", base_dir: Path | None = None) -> Scene:
     """Parse scene TOML text; `path` names it in messages, `base_dir` anchors relative paths."""
     name = Path(path).name
@@ -190,30 +239,7 @@ def parse_scene(text: str, path: str = "<built-in default scene>", base_dir: Pat
     if not -90.0 <= camera["elevation"] <= 90.0:
         raise DzsimError(f"{w}: elevation = {camera['elevation']} should be between -90 and 90 degrees")
 
-    tr = doc.get("transfer", {})
-    w = f"{name} [transfer]"
-    _unknown(tr, {"range", "points"}, w)
-    rng = None
-    if "range" in tr:
-        r = tr["range"]
-        if (not isinstance(r, list) or len(r) != 2 or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
-                                                               and math.isfinite(x) for x in r) or r[1] < r[0]):
-            raise DzsimError(f"{w}: range = {r!r} should be [lo, hi] with finite lo <= hi")
-        rng = (float(r[0]), float(r[1]))
-    points = DEFAULT_POINTS
-    if "points" in tr:
-        p = tr["points"]
-        ok = isinstance(p, list) and len(p) >= 1 and all(
-            isinstance(row, list) and len(row) == 5 and all(
-                isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in row) for row in p)
-        if not ok:
-            raise DzsimError(f"{w}: points should be a list of [t, r, g, b, sigma] rows of 5 finite numbers")
-        points = tuple(tuple(float(x) for x in row) for row in p)
-        ts = [row[0] for row in points]
-        if any(b < a for a, b in zip(ts, ts[1:])) or ts[0] < 0 or ts[-1] > 1:
-            raise DzsimError(f"{w}: points' t values should rise from 0 to 1, got {ts}")
-        if any(row[4] < 0 for row in points):
-            raise DzsimError(f"{w}: points' sigma (5th column) should be >= 0")
+    rng, percentiles, points, cmap = _transfer(doc.get("transfer", {}), f"{name} [transfer]")
 
     ren = doc.get("render", {})
     w = f"{name} [render]"
@@ -254,7 +280,8 @@ def parse_scene(text: str, path: str = "<built-in default scene>", base_dir: Pat
         from host.surfaces import parse_surfaces
         surfaces = parse_surfaces(doc.get("surfaces"), name, base)
         primitives = parse_primitives(doc.get("primitives"), name, base)
-    scene = Scene(str(path), base, grids, camera, rng, points, render, hardware, surfaces, primitives)
+    scene = Scene(str(path), base, grids, camera, rng, points, render, hardware, surfaces, primitives,
+                  percentiles, cmap)
     if scene.is_mixed:
         from host.multigrid import check_mixed_scene
         check_mixed_scene(scene)

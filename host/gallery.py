@@ -1,0 +1,38 @@
+"""`dzsim gallery DIR`: the built-in default scene and the shared data sets' example scenes as small PNGs.
+
+The README shows the committed output of `dzsim gallery docs/gallery`.  Each image is the scene
+of `scenes/` (or the built-in default) at SIZE x SIZE, written as `dzsim render --png` writes it.
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+from host.errors import DzsimError
+from host.output import DEFAULT_BACKGROUND, write_png
+from host.render import run_scene
+from host.scene import load_scene
+
+SCENES_DIR = Path(__file__).resolve().parents[1] / "scenes"
+GALLERY = ("default", "bluntfin", "combustor", "oxygen_post", "post_tets")
+
+
+def run_gallery(folder, size: int = 256, background=DEFAULT_BACKGROUND):
+    """Render each GALLERY scene to FOLDER/NAME.png; yields (path, one-line summary) as each is written."""
+    if not 16 <= size <= 2048:
+        raise DzsimError(f"--size {size}: expected 16 to 2048 pixels")
+    out = Path(folder)
+    if not out.parent.exists():
+        raise DzsimError(f"{out}: parent folder {out.parent} does not exist")
+    if out.exists() and not out.is_dir():
+        raise DzsimError(f"{out}: exists and is not a folder")
+    scenes = [(name, load_scene(None if name == "default" else SCENES_DIR / f"{name}.toml")) for name in GALLERY]
+    out.mkdir(exist_ok=True)
+    for name, scene in scenes:
+        scene = replace(scene, camera={**scene.camera, "width": size, "height": size})
+        image, stats = run_scene(scene, progress=False)
+        path = out / f"{name}.png"
+        write_png(path, image, background)
+        tr = stats["scene"]["transfer"]
+        yield path, (f"{stats['passes']} passes, {stats['faces']:,} faces, range [{tr['range'][0]:.4g}, "
+                     f"{tr['range'][1]:.4g}] ({tr['range_from']}), {stats['wall_seconds']:.1f} s")
