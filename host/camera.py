@@ -27,11 +27,12 @@ class Camera:
     fov: float               # degrees, full angle of the shorter image side (perspective)
     hither: float            # n, depth units (world)
     yon: float               # f
+    zoom: float = 1.0        # [camera] zoom (README extension of SPEC §4): the image shows 1/zoom of 2r
 
     @property
     def pixel_size(self) -> float:
-        """s = 2r / min(width, height): world units per pixel at the centre plane."""
-        return 2.0 * self.radius / min(self.width, self.height)
+        """s = 2r / (zoom min(width, height)): world units per pixel at the centre plane (zoom 1: SPEC §4)."""
+        return 2.0 * self.radius / (self.zoom * min(self.width, self.height))
 
     @property
     def eye(self) -> np.ndarray:
@@ -93,7 +94,7 @@ class Camera:
 
 
 def make_camera(nodes: np.ndarray, projection="orthographic", azimuth=30.0, elevation=20.0, fov=30.0,
-                width=256, height=256, depth_margin=0.0, where="[camera]") -> Camera:
+                width=256, height=256, depth_margin=0.0, where="[camera]", zoom=1.0) -> Camera:
     """The SPEC §4 camera for a set of grid nodes (N, 3), hither/yon hugging them."""
     lo, hi = nodes.min(axis=0), nodes.max(axis=0)
     centre = (lo + hi) / 2
@@ -107,7 +108,7 @@ def make_camera(nodes: np.ndarray, projection="orthographic", azimuth=30.0, elev
     right = np.cross(v, up_hint)
     right /= np.linalg.norm(right)
     up = np.cross(right, v)
-    cam = Camera(projection, width, height, centre, radius, v, right, up, fov, 0.0, 1.0)
+    cam = Camera(projection, width, height, centre, radius, v, right, up, fov, 0.0, 1.0, zoom)
     d = cam.depth(nodes)
     n, f = float(d.min()), float(d.max())
     slack = depth_margin * (f - n)
@@ -117,4 +118,4 @@ def make_camera(nodes: np.ndarray, projection="orthographic", azimuth=30.0, elev
                          f"(hither depth {n:.4g}); use a smaller margin")
     if not f > n:
         f = n + max(radius, 1e-12) * 1e-9
-    return Camera(projection, width, height, centre, radius, v, right, up, fov, n, f)
+    return Camera(projection, width, height, centre, radius, v, right, up, fov, n, f, zoom)

@@ -73,7 +73,8 @@ def prepare(scene: Scene, config: HardwareConfig) -> Prepared:
     check_id_capacity(faces.max_id, int(config.get("memory.id_bits")), scene.path)
     scalar = scene_scalar(grids, scene.grids)
     camera = make_camera(faces.nodes, cam["projection"], cam["azimuth"], cam["elevation"], cam["fov"],
-                         cam["width"], cam["height"], scene.render["depth_margin"], f"{Path(scene.path).name} [render]")
+                         cam["width"], cam["height"], scene.render["depth_margin"],
+                         f"{Path(scene.path).name} [render]", cam["zoom"])
     lo, hi, how = data_range(scene, scalar)
     return Prepared(scene, faces, scalar, camera, screen_triangles(faces, camera), lo, hi,
                     np.array(scene.transfer_points, np.float64), how)

@@ -1,7 +1,8 @@
 """`dzsim gallery DIR`: the built-in default scene and the shared data sets' example scenes as small PNGs.
 
 The README shows the committed output of `dzsim gallery docs/gallery`.  Each image is the scene
-of `scenes/` (or the built-in default) at SIZE x SIZE, written as `dzsim render --png` writes it.
+of `scenes/` (or the built-in default) with its longer side SIZE pixels (the scene's aspect kept),
+written as `dzsim render --png` writes it.
 """
 from __future__ import annotations
 
@@ -29,7 +30,10 @@ def run_gallery(folder, size: int = 256, background=DEFAULT_BACKGROUND):
     scenes = [(name, load_scene(None if name == "default" else SCENES_DIR / f"{name}.toml")) for name in GALLERY]
     out.mkdir(exist_ok=True)
     for name, scene in scenes:
-        scene = replace(scene, camera={**scene.camera, "width": size, "height": size})
+        w, h = scene.camera["width"], scene.camera["height"]
+        scale = size / max(w, h)
+        scene = replace(scene, camera={**scene.camera, "width": max(1, round(w * scale)),
+                                       "height": max(1, round(h * scale))})
         image, stats = run_scene(scene, progress=False)
         path = out / f"{name}.png"
         write_png(path, image, background)

@@ -545,7 +545,8 @@ def prepare_mixed(scene, config) -> MixedPrepared:
     scalar = np.concatenate([scalar, np.zeros(len(t.nodes) - len(scalar))])
     cam = scene.camera
     camera = make_camera(t.nodes, cam["projection"], cam["azimuth"], cam["elevation"], cam["fov"], cam["width"],
-                         cam["height"], scene.render["depth_margin"], f"{Path(scene.path).name} [render]")
+                         cam["height"], scene.render["depth_margin"],
+                         f"{Path(scene.path).name} [render]", cam["zoom"])
     prepared = Prepared(scene, streamed, scalar, camera, screen_triangles(streamed, camera), lo, hi,
                         np.array(scene.transfer_points, np.float64), how)
     return MixedPrepared(prepared, mt, diagonal, total, int(total - keep.sum()))

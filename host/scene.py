@@ -16,32 +16,38 @@ from host.surfaces import existing_file
 from host.transfer import finite_number as _finite
 
 DEFAULT_SCENE = """\
-# dzsim's built-in default scene: a warped curvilinear box with an analytic field.
+# dzsim's built-in default scene: a spherical shell (a curvilinear grid with a hole) cut open by a
+# 90-degree wedge, holding a three-lobed analytic field (host/synthetic.py).  Rays leave the shell
+# into its cavity and re-enter it, so the peel finds up to four boundary crossings per ray.
 [grid]
-synthetic = "warped_box"
-dims = [17, 17, 17]
+synthetic = "spherical_shell"
+dims = [9, 49, 25]
+inner = 0.5
+outer = 1.0
+sweep = 270.0
 scalar = "analytic"
 
 [camera]
 projection = "perspective"
-azimuth = 30.0
-elevation = 20.0
+azimuth = 15.0
+elevation = 50.0
 fov = 30.0
+zoom = 1.3
 width = 256
 height = 256
 
 [transfer]
 range = [0.0, 1.0]
-points = [[0.0, 0.0, 0.0, 0.3, 0.0],
-          [0.5, 0.2, 0.6, 1.0, 3.0],
-          [1.0, 1.0, 0.8, 0.3, 12.0]]
+colormap = "plasma"
+opacity = [[0.0, 1.5], [0.2, 1.5], [0.5, 6.0], [1.0, 30.0]]
 
 [render]
 order = "front_to_back"
 z_bits = 24
 """
 
-CAMERA_DEFAULTS = dict(projection="orthographic", azimuth=30.0, elevation=20.0, fov=30.0, width=256, height=256)
+CAMERA_DEFAULTS = dict(projection="orthographic", azimuth=30.0, elevation=20.0, fov=30.0, width=256, height=256,
+                       zoom=1.0)
 RENDER_DEFAULTS = dict(order="front_to_back", z_bits=24, thickness="zbuffer", depth_margin=0.0,
                        program="double_z", subpixel_bits=16)
 DEFAULT_POINTS = ((0.0, 0.0, 0.0, 0.0, 0.0), (1.0, 1.0, 0.8, 0.6, 8.0))
@@ -238,6 +244,8 @@ def parse_scene(text: str, path: str = "<built-in default scene>", base_dir: Pat
         raise DzsimError(f"{w}: fov = {camera['fov']} should be between 0 and 180 degrees (exclusive)")
     if not -90.0 <= camera["elevation"] <= 90.0:
         raise DzsimError(f"{w}: elevation = {camera['elevation']} should be between -90 and 90 degrees")
+    if not 0.1 <= camera["zoom"] <= 100.0:
+        raise DzsimError(f"{w}: zoom = {camera['zoom']} should be between 0.1 and 100")
 
     rng, percentiles, points, cmap = _transfer(doc.get("transfer", {}), f"{name} [transfer]")
 
