@@ -121,11 +121,15 @@ def preview_pixels(rgba: np.ndarray, background=DEFAULT_BACKGROUND) -> np.ndarra
 
 
 def write_png(path, rgba: np.ndarray, background=DEFAULT_BACKGROUND) -> None:
-    """PNG preview (`preview_pixels`): opaque over `background`, or straight alpha when it is None."""
-    from matplotlib.image import imsave
+    """PNG preview (`preview_pixels`): opaque RGB over `background`, or RGBA straight alpha when it is None.
+
+    Written with Pillow (matplotlib's own PNG writer), which keeps RGB as RGB; matplotlib's imsave
+    would add an alpha channel.
+    """
+    from PIL import Image
     img = preview_pixels(rgba, background)
     with atomic_path(path, ".png") as tmp:
-        imsave(tmp, img, format="png")
+        Image.fromarray(img).save(tmp, format="PNG")      # uint8 (H, W, 3) is RGB, (H, W, 4) RGBA
 
 
 def save_figure(path, fig) -> None:

@@ -12,8 +12,8 @@ registry and expands to the points form, so the compositor and the ray caster se
   clamped to its first and last sigma beyond its ends (like the points form).
 
 So sigma is the opacity table exactly, and the colour is the colormap's piecewise-linear
-interpolation through COLORMAP_SAMPLES samples (within COLORMAP_TOLERANCE of the colormap itself
-for the smooth maps listed in the README; a qualitative map such as "tab10" is smoothed).
+interpolation through COLORMAP_SAMPLES samples: within COLORMAP_TOLERANCE of the colormap itself for
+EXAMPLE_COLORMAPS (tested); a qualitative map such as "tab10" is smoothed between its samples.
 
 Data ranges: `range = [lo, hi]`; omitted or "minmax": the field's min and max over all nodes
 (SPEC); "percentile": the `percentiles` (default 1 and 99) of the node values, robust to a
@@ -29,7 +29,8 @@ import numpy as np
 from host.errors import DzsimError
 
 COLORMAP_SAMPLES = 65
-COLORMAP_TOLERANCE = 0.01           # max |colour - colormap(t)| over t for the smooth maps (tested)
+COLORMAP_TOLERANCE = 0.03   # max |colour - colormap(t)| over t (tested); matplotlib's own 256-entry tables step
+                            # by up to 0.028 between neighbours (turbo), so finer sampling gains little
 DEFAULT_OPACITY = ((0.0, 0.0), (1.0, 8.0))      # the sigma ramp of SPEC's default points
 DEFAULT_PERCENTILES = (1.0, 99.0)
 EXAMPLE_COLORMAPS = ("viridis", "cividis", "plasma", "inferno", "magma", "coolwarm", "turbo")
