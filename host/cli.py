@@ -70,7 +70,7 @@ def _parser() -> argparse.ArgumentParser:
     lay.add_argument("--first", type=int, default=8, help="layers in the mosaic (default 8)")
 
     g = sub.add_parser("gallery", help="render the example scenes of the shared data sets to small PNGs")
-    g.add_argument("dir", help="output folder (created if absent)")
+    g.add_argument("dir", help="output folder (created, with its parents, if absent)")
     g.add_argument("--size", type=int, default=256, help="image side in pixels (default 256)")
     g.add_argument("--background", default="0.32,0.34,0.43", metavar="COLOUR", help="as for render")
 

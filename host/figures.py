@@ -58,7 +58,7 @@ def image_figure(image: np.ndarray, stats: dict, background=DEFAULT_BACKGROUND, 
     lo, hi = tr["range"]
     points = np.asarray(tr["points"], np.float64)
     h, w = image.shape[:2]
-    fig = Figure(figsize=(5.0, 5.0 * h / w + 1.45), dpi=100, layout="constrained")
+    fig = Figure(figsize=(5.0, 4.55 * h / w + 1.3), dpi=100, layout="constrained")
     grid = fig.add_gridspec(2, 1, height_ratios=[5.0 * h / w, 0.35])
     ax = fig.add_subplot(grid[0])
     shown = over_background(image, background if background is not None else (1.0, 1.0, 1.0))

@@ -23,12 +23,13 @@ def run_gallery(folder, size: int = 256, background=DEFAULT_BACKGROUND):
     if not 16 <= size <= 2048:
         raise DzsimError(f"--size {size}: expected 16 to 2048 pixels")
     out = Path(folder)
-    if not out.parent.exists():
-        raise DzsimError(f"{out}: parent folder {out.parent} does not exist")
     if out.exists() and not out.is_dir():
         raise DzsimError(f"{out}: exists and is not a folder")
     scenes = [(name, load_scene(None if name == "default" else SCENES_DIR / f"{name}.toml")) for name in GALLERY]
-    out.mkdir(exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise DzsimError(f"{out}: cannot create the folder ({e.strerror})") from None
     for name, scene in scenes:
         w, h = scene.camera["width"], scene.camera["height"]
         scale = size / max(w, h)
