@@ -65,7 +65,7 @@ def prepare(scene: Scene, config: HardwareConfig) -> Prepared:
         from host.synthetic import make_triangle_soup
         tris = make_triangle_soup(scene.grids[0].keys, scene.grids[0].where, cam["width"], cam["height"])
         check_id_capacity(int(tris["id"].max(initial=0)), int(config.get("memory.id_bits")), scene.path)
-        return Prepared(scene, None, None, None, tris, 0.0, 1.0, np.array(scene.transfer_points))
+        return Prepared(scene, None, None, None, tris, 0.0, 1.0, np.array(scene.transfer_points), "default")
     grids = [load_grid(spec) for spec in scene.grids]
     faces = face_table(grids)
     if faces.n_faces == 0:

@@ -29,8 +29,8 @@ def scalar_label(stats: dict) -> str:
     return f"{name} ({unit})" if unit else name
 
 
-def caption(stats: dict) -> str:
-    """One line: passes, faces, method and level, wall time, range."""
+def caption(stats: dict, wall_time: bool = True) -> str:
+    """One line: passes, faces, method and level, cycles if timed, wall time (unless `wall_time` is False)."""
     parts = []
     if "passes" in stats:
         parts.append(f"{stats['passes']} passes")
@@ -38,7 +38,8 @@ def caption(stats: dict) -> str:
     parts.append(stats.get("method", "peel") + (f", {stats['fidelity']}" if "fidelity" in stats else ""))
     if "cycles" in stats:
         parts.append(f"{stats['cycles']:,} cycles")
-    parts.append(f"{stats.get('wall_seconds', 0.0):.2f} s")
+    if wall_time:
+        parts.append(f"{stats.get('wall_seconds', 0.0):.2f} s")
     return " · ".join(parts)
 
 
@@ -49,39 +50,47 @@ def _transfer_samples(points: np.ndarray, n: int = 256):
     return t, np.clip(vals[:, :3], 0.0, 1.0), vals[:, 3]
 
 
-def image_figure(image: np.ndarray, stats: dict, background=DEFAULT_BACKGROUND, title: str | None = None):
-    """The image over `background`, a colour bar of the transfer function with sigma drawn over it, a caption."""
+def _transfer_bar(fig, cax, stats: dict) -> None:
+    """A horizontal colour bar of the transfer function over its range, with sigma drawn over it."""
     from matplotlib.cm import ScalarMappable
     from matplotlib.colors import ListedColormap, Normalize
-    from matplotlib.figure import Figure
     tr = stats["scene"]["transfer"]
     lo, hi = tr["range"]
-    points = np.asarray(tr["points"], np.float64)
+    t, rgb, sigma = _transfer_samples(np.asarray(tr["points"], np.float64))
+    span = (lo, hi) if hi > lo else (lo, lo + 1.0)
+    bar = fig.colorbar(ScalarMappable(Normalize(*span), ListedColormap(rgb)), cax=cax, orientation="horizontal")
+    how = tr.get("range_from")
+    bar.set_label(f"{scalar_label(stats)}; range [{lo:.4g}, {hi:.4g}]"
+                  + (f" ({how})" if how and how != "scene" else "")
+                  + (f"; colormap {tr['colormap']}" if tr.get("colormap") else ""), fontsize=8)
+    bar.ax.tick_params(labelsize=7)
+    sax = cax.twinx()
+    x = span[0] + t * (span[1] - span[0])
+    sax.plot(x, sigma, color="white", lw=2.2)
+    sax.plot(x, sigma, color="black", lw=1.0)
+    sax.set_ylim(0.0, max(float(sigma.max()), 1e-9) * 1.08)
+    sax.set_xlim(*span)
+    sax.set_ylabel("sigma", fontsize=7)
+    sax.tick_params(labelsize=6)
+
+
+def image_figure(image: np.ndarray, stats: dict, background=DEFAULT_BACKGROUND, title: str | None = None,
+                 wall_time: bool = True):
+    """The image over `background` (white for None), a colour bar of the transfer function with sigma drawn
+    over it, and a caption line (`caption`)."""
+    from matplotlib.figure import Figure
     h, w = image.shape[:2]
-    fig = Figure(figsize=(5.0, 4.55 * h / w + 1.3), dpi=100, layout="constrained")
-    grid = fig.add_gridspec(2, 1, height_ratios=[5.0 * h / w, 0.35])
+    volume = any(g.get("synthetic") != "triangle_soup" for g in stats["scene"].get("grids", []))
+    fig = Figure(figsize=(5.0, 4.55 * h / w + (1.3 if volume else 0.7)), dpi=100, layout="constrained")
+    grid = fig.add_gridspec(2 if volume else 1, 1, height_ratios=[5.0 * h / w, 0.35] if volume else [1.0])
     ax = fig.add_subplot(grid[0])
     shown = over_background(image, background if background is not None else (1.0, 1.0, 1.0))
     ax.imshow(np.clip(shown, 0.0, 1.0), interpolation="nearest")
     ax.set_axis_off()
     ax.set_title(title or Path(stats["scene"]["path"]).name, fontsize=10)
-    cax = fig.add_subplot(grid[1])
-    t, rgb, sigma = _transfer_samples(points)
-    span = (lo, hi) if hi > lo else (lo, lo + 1.0)
-    bar = fig.colorbar(ScalarMappable(Normalize(*span), ListedColormap(rgb)), cax=cax, orientation="horizontal")
-    label = scalar_label(stats)
-    how = tr.get("range_from")
-    bar.set_label(f"{label}; range [{lo:.4g}, {hi:.4g}]" + (f" ({how})" if how and how != "scene" else "")
-                  + (f"; colormap {tr['colormap']}" if tr.get("colormap") else ""), fontsize=8)
-    bar.ax.tick_params(labelsize=7)
-    sax = cax.twinx()
-    sax.plot(span[0] + t * (span[1] - span[0]), sigma, color="white", lw=2.2)
-    sax.plot(span[0] + t * (span[1] - span[0]), sigma, color="black", lw=1.0)
-    sax.set_ylim(0.0, max(float(sigma.max()), 1e-9) * 1.08)
-    sax.set_xlim(*span)
-    sax.set_ylabel("sigma", fontsize=7)
-    sax.tick_params(labelsize=6)
-    fig.text(0.5, 0.0, caption(stats), ha="center", va="bottom", fontsize=8)
+    if volume:                  # polygon-only scenes and the triangle soup have no transfer function to show
+        _transfer_bar(fig, fig.add_subplot(grid[1]), stats)
+    fig.text(0.5, 0.0, caption(stats, wall_time), ha="center", va="bottom", fontsize=8)
     fig.get_layout_engine().set(h_pad=0.12)
     return fig
 

@@ -2,20 +2,25 @@
 
 The README shows the committed output of `dzsim gallery docs/gallery`.  Each image is the scene
 of `scenes/` (or the built-in default) with its longer side SIZE pixels (the scene's aspect kept),
-written as `dzsim render --png` writes it.
+written as `dzsim render --png` writes it.  For the FIGURES scenes it also writes NAME_figure.png
+(`render --figure`, without the wall time, so that the committed files change only with the image)
+and NAME_layers.png (`dzsim layers --figure` of the same render's layers).
 """
 from __future__ import annotations
 
+import tempfile
 from dataclasses import replace
 from pathlib import Path
 
 from host.errors import DzsimError
-from host.output import DEFAULT_BACKGROUND, write_png
+from host.figures import depth_complexity, image_figure, layers_figure, read_layers
+from host.output import DEFAULT_BACKGROUND, save_figure, write_png
 from host.render import run_scene
 from host.scene import load_scene
 
 SCENES_DIR = Path(__file__).resolve().parents[1] / "scenes"
 GALLERY = ("default", "bluntfin", "combustor", "oxygen_post", "post_tets")
+FIGURES = ("bluntfin",)
 
 
 def run_gallery(folder, size: int = 256, background=DEFAULT_BACKGROUND):
@@ -35,9 +40,17 @@ def run_gallery(folder, size: int = 256, background=DEFAULT_BACKGROUND):
         scale = size / max(w, h)
         scene = replace(scene, camera={**scene.camera, "width": max(1, round(w * scale)),
                                        "height": max(1, round(h * scale))})
-        image, stats = run_scene(scene, progress=False)
-        path = out / f"{name}.png"
-        write_png(path, image, background)
-        tr = stats["scene"]["transfer"]
-        yield path, (f"{stats['passes']} passes, {stats['faces']:,} faces, range [{tr['range'][0]:.4g}, "
-                     f"{tr['range'][1]:.4g}] ({tr['range_from']}), {stats['wall_seconds']:.1f} s")
+        with tempfile.TemporaryDirectory(dir=out) as tmp:
+            layers = Path(tmp) / "layers" if name in FIGURES else None
+            image, stats = run_scene(scene, progress=False, layers_dir=layers)
+            path = out / f"{name}.png"
+            write_png(path, image, background)
+            tr = stats["scene"]["transfer"]
+            yield path, (f"{stats['passes']} passes, {stats['faces']:,} faces, range [{tr['range'][0]:.4g}, "
+                         f"{tr['range'][1]:.4g}] ({tr['range_from']}), {stats['wall_seconds']:.1f} s")
+            if layers is not None:
+                save_figure(out / f"{name}_figure.png", image_figure(image, stats, background, wall_time=False))
+                yield out / f"{name}_figure.png", "the image with its transfer function's colour bar"
+                ids, z = read_layers(layers)
+                save_figure(out / f"{name}_layers.png", layers_figure(ids, z, title=f"{name}.toml"))
+                yield out / f"{name}_layers.png", f"depth complexity max {int(depth_complexity(ids).max())}"

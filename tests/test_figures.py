@@ -166,7 +166,8 @@ def test_gallery_renders_every_data_set(tmp_path, capsys):
     code, err = _run(["gallery", tmp_path / "g", "--size", "24"], capsys)
     assert code == 0, err
     names = sorted(p.name for p in (tmp_path / "g").iterdir())
-    assert names == ["bluntfin.png", "combustor.png", "default.png", "oxygen_post.png", "post_tets.png"]
-    for n in names:
+    assert names == ["bluntfin.png", "bluntfin_figure.png", "bluntfin_layers.png", "combustor.png", "default.png",
+                     "oxygen_post.png", "post_tets.png"]
+    for n in ("bluntfin.png", "combustor.png", "default.png", "oxygen_post.png", "post_tets.png"):
         img = _png(tmp_path / "g" / n)
         assert max(img.shape[:2]) == 24 and img.shape[2] == 3 and img.std() > 0.01, n

@@ -318,7 +318,7 @@ def test_bad_sweep_files_are_one_line_errors(case, tmp_path, capsys):
                                   "missing --out folder", "bad --jobs"])
 def test_bad_input_is_one_line_exit_2(case, tmp_path, capsys):
     (tmp_path / "box.toml").write_text(BOX)
-    (tmp_path / "broken.toml").write_text(BOX.replace("[camera]", "[camera]\nzoom = 2"))
+    (tmp_path / "broken.toml").write_text(BOX.replace("[camera]", "[camera]\ndolly = 2"))
     sweep = tmp_path / "s.toml"
     sweep.write_text('scenes = ["box.toml"]\n')
     args = ["sweep", str(sweep), "--quiet"]
