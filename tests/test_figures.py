@@ -121,34 +121,30 @@ def test_layers_figure_shows_depth_complexity_whose_maximum_sets_the_passes(tmp_
     assert (tmp_path / "lay.png").stat().st_size > 0
 
 
-def _bad_layer_dirs(tmp_path):
+BAD_LAYERS = {"missing": "not a folder", "empty": "no pass_NNN.exr files", "gap": "pass_001.exr is missing",
+              "rgba": "expected channels id and z", "sizes": "differs from pass_000.exr",
+              "junk": "cannot read it as OpenEXR"}
+
+
+def _bad_layer_dir(tmp_path, case):
     from host.output import write_image, write_layer
-    empty = tmp_path / "empty"
-    empty.mkdir()
-    gap = tmp_path / "gap"
-    gap.mkdir()
-    write_layer(gap / "pass_000.exr", np.ones((4, 4), np.uint32), np.zeros((4, 4)))
-    write_layer(gap / "pass_002.exr", np.zeros((4, 4), np.uint32), np.ones((4, 4)))
-    rgba = tmp_path / "rgba"
-    rgba.mkdir()
-    write_image(rgba / "pass_000.exr", np.zeros((4, 4, 4)))
-    sizes = tmp_path / "sizes"
-    sizes.mkdir()
-    write_layer(sizes / "pass_000.exr", np.ones((4, 4), np.uint32), np.zeros((4, 4)))
-    write_layer(sizes / "pass_001.exr", np.zeros((5, 4), np.uint32), np.ones((5, 4)))
-    junk = tmp_path / "junk"
-    junk.mkdir()
-    (junk / "pass_000.exr").write_bytes(b"not an exr")
-    return {"missing": (tmp_path / "nope", "not a folder"), "empty": (empty, "no pass_NNN.exr files"),
-            "gap": (gap, "pass_001.exr is missing"), "rgba": (rgba, "expected channels id and z"),
-            "sizes": (sizes, "differs from pass_000.exr"), "junk": (junk, "cannot read it as OpenEXR")}
+    d = tmp_path / case
+    if case == "missing":
+        return d
+    d.mkdir()
+    for k, shape in {"gap": {0: (4, 4), 2: (4, 4)}, "sizes": {0: (4, 4), 1: (5, 4)}}.get(case, {}).items():
+        write_layer(d / f"pass_{k:03d}.exr", np.full(shape, k == 0, np.uint32), np.zeros(shape))
+    if case == "rgba":
+        write_image(d / "pass_000.exr", np.zeros((4, 4, 4)))
+    if case == "junk":
+        (d / "pass_000.exr").write_bytes(b"not an exr")
+    return d
 
 
-@pytest.mark.parametrize("case", ["missing", "empty", "gap", "rgba", "sizes", "junk"])
+@pytest.mark.parametrize("case", BAD_LAYERS)
 def test_bad_layer_folders_are_one_line_errors(tmp_path, capsys, case):
-    folder, expect = _bad_layer_dirs(tmp_path)[case]
-    code, err = _run(["layers", folder, "--figure", tmp_path / "f.png"], capsys)
-    assert code == 2 and "\n" not in err and expect in err, err
+    code, err = _run(["layers", _bad_layer_dir(tmp_path, case), "--figure", tmp_path / "f.png"], capsys)
+    assert code == 2 and "\n" not in err and BAD_LAYERS[case] in err, err
     assert not (tmp_path / "f.png").exists() and not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
 
 
