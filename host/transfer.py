@@ -33,6 +33,7 @@ COLORMAP_TOLERANCE = 0.03   # max |colour - colormap(t)| over t (tested); matplo
                             # by up to 0.028 between neighbours (turbo), so finer sampling gains little
 DEFAULT_OPACITY = ((0.0, 0.0), (1.0, 8.0))      # the sigma ramp of SPEC's default points
 DEFAULT_PERCENTILES = (1.0, 99.0)
+MAX_OPACITY_ROWS = 1024
 EXAMPLE_COLORMAPS = ("viridis", "cividis", "plasma", "inferno", "magma", "coolwarm", "turbo")
 
 
@@ -58,6 +59,8 @@ def check_opacity(table, where: str) -> tuple[tuple[float, float], ...]:
     """An opacity table [[t, sigma], ...]: t in [0, 1], never falling; sigma finite and >= 0."""
     if not (isinstance(table, list) and table and all(isinstance(r, list) and len(r) == 2 for r in table)):
         raise DzsimError(f"{where}: opacity = {table!r} should be a list of [t, sigma] pairs")
+    if len(table) > MAX_OPACITY_ROWS:
+        raise DzsimError(f"{where}: opacity has {len(table)} rows; at most {MAX_OPACITY_ROWS}")
     for row in table:
         if not all(finite_number(x) for x in row):
             raise DzsimError(f"{where}: opacity row {row!r} should be 2 finite numbers [t, sigma]")

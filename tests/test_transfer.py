@@ -130,6 +130,8 @@ BAD = {
     "nan t": ('colormap = "viridis"\nopacity = [[nan, 1.0]]', "2 finite numbers"),
     "opacity shape": ('colormap = "viridis"\nopacity = [[0.0, 1.0, 2.0]]', "[t, sigma] pairs"),
     "empty opacity": ('colormap = "viridis"\nopacity = []', "[t, sigma] pairs"),
+    "too many opacity rows": ('colormap = "viridis"\nopacity = [' + ", ".join(["[0.5, 1.0]"] * 1025) + "]",
+                              "opacity has 1025 rows; at most 1024"),
     "bad range word": ('range = "auto"', '"minmax" or "percentile"'),
     "percentiles without percentile": ("percentiles = [1, 99]", 'percentiles is for range = "percentile"'),
     "bad percentiles": ('range = "percentile"\npercentiles = [99, 1]', "0 <= low < high <= 100"),
