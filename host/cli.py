@@ -71,7 +71,7 @@ def _parser() -> argparse.ArgumentParser:
 
     g = sub.add_parser("gallery", help="render the example scenes of the shared data sets to small PNGs")
     g.add_argument("dir", help="output folder (created, with its parents, if absent)")
-    g.add_argument("--size", type=int, default=256, help="image side in pixels (default 256)")
+    g.add_argument("--size", type=int, default=256, help="longer image side in pixels, aspect kept (default 256)")
     g.add_argument("--background", default="0.32,0.34,0.43", metavar="COLOUR", help="as for render")
 
     w = sub.add_parser("sweep", help="run a sweep file's points in parallel into one CSV (resumable)")
