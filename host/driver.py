@@ -19,6 +19,7 @@ from host.errors import DzsimError
 from host.faces import FaceTable, check_id_capacity, decode_rgb, face_table
 from host.loaders import load_grid, scene_scalar
 from host.scene import Scene
+from host.transfer import data_range
 from hwsim.config import HardwareConfig, load_config
 from hwsim.setup import MAX_IMAGE_SIDE, TRIANGLE_DTYPE
 from hwsim.unit import PassResult, Unit, make_unit
@@ -37,6 +38,7 @@ class Prepared:
     transfer_lo: float
     transfer_hi: float
     transfer_points: np.ndarray      # (P, 5)
+    transfer_range_from: str = "scene"      # how lo, hi were chosen: scene | minmax | percentile P-Q
 
     @property
     def width(self) -> int:
@@ -63,7 +65,7 @@ def prepare(scene: Scene, config: HardwareConfig) -> Prepared:
         from host.synthetic import make_triangle_soup
         tris = make_triangle_soup(scene.grids[0].keys, scene.grids[0].where, cam["width"], cam["height"])
         check_id_capacity(int(tris["id"].max(initial=0)), int(config.get("memory.id_bits")), scene.path)
-        return Prepared(scene, None, None, None, tris, 0.0, 1.0, np.array(scene.transfer_points))
+        return Prepared(scene, None, None, None, tris, 0.0, 1.0, np.array(scene.transfer_points), "default")
     grids = [load_grid(spec) for spec in scene.grids]
     faces = face_table(grids)
     if faces.n_faces == 0:
@@ -71,10 +73,11 @@ def prepare(scene: Scene, config: HardwareConfig) -> Prepared:
     check_id_capacity(faces.max_id, int(config.get("memory.id_bits")), scene.path)
     scalar = scene_scalar(grids, scene.grids)
     camera = make_camera(faces.nodes, cam["projection"], cam["azimuth"], cam["elevation"], cam["fov"],
-                         cam["width"], cam["height"], scene.render["depth_margin"], f"{Path(scene.path).name} [render]")
-    lo, hi = scene.transfer_range or (float(scalar.min()), float(scalar.max()))
+                         cam["width"], cam["height"], scene.render["depth_margin"],
+                         f"{Path(scene.path).name} [render]", cam["zoom"])
+    lo, hi, how = data_range(scene, scalar)
     return Prepared(scene, faces, scalar, camera, screen_triangles(faces, camera), lo, hi,
-                    np.array(scene.transfer_points, np.float64))
+                    np.array(scene.transfer_points, np.float64), how)
 
 
 def resolve_program(scene: Scene) -> Program:
