@@ -1,24 +1,41 @@
-"""Analytic level of the unit: the functional images, cycles from a closed-form throughput model.
+"""Analytic level of the unit: the functional images, cycles from the pipeline's event-time recurrences.
 
-Same config, same timing (hwsim.timing.derive_timing) as the cycle level, no clock-by-clock
-simulation.  Once per frame (load_faces) it counts the work the scene gives each block: per
-triangle its rows and, with hwsim.span_generator.span_counts, its spans and fragments; per
-raster unit (px mod units) its fragments; per memory bank (the same interleave as the cycle
-model) its fragments.  Per pass, with the pass's write counts from the functional peel, each
-block's busy time is
-    bus        triangles x triangle_bytes / bus bytes per clock    (display list: 1 triangle/clock
-               after the first pass)
-    setup      triangles x setup.cycles_per_triangle
-    span_gen   rows x span_gen.cycles_per_span
-    iterator   max over units of fragments_u / pixels_per_clock
-    fragment   max over units of fragments_u x issue interval (1 hardwired, program cycles microcoded)
-    memory     max over banks of the clocks the bank is held: each fragment's read(s), and for
-               the fraction of fragments that write (z_writes / fragments, assumed the same in
-               every bank) the read-modify-write hold and the id write
-and the pass takes   max(busy times) + fill,   fill = the first triangle's trip through the
-pipeline (its bus transfer, setup, one row, the fragment latency).  Stalls from short-term
-imbalance between blocks (a FIFO momentarily full or empty, two fragments wanting one bank)
-are not modelled; tests/test_analytic.py states the agreement with the cycle level.
+Same config, same timing (hwsim.timing.derive_timing), same spans (hwsim.pipeline.frame_spans) as
+the cycle level, but no clock loop.  Each event of the pass gets its clock from the events it
+waits on, in draw order, as a max-plus recurrence (one evaluation per triangle, span and fragment):
+
+  bus        triangle t is sent when the bus credit reaches its bytes (host.bus_bytes_per_s),
+             or one per clock from the display list, and not before setup took triangle
+             t - command_fifo_depth (the command FIFO's slot)
+  setup      takes t the clock after it arrives and after the previous triangle left; done
+             cycles_per_triangle - 1 clocks later; pushes it when the span generator has taken
+             the triangle setup.fifo_depth earlier (culled triangles leave when done)
+  span_gen   takes a triangle the clock after setup pushed it; a span is ready cycles_per_span
+             x (rows since the previous span) clocks after the previous push, and is pushed when
+             every raster unit it reaches has released its span span_gen.fifo_depth earlier;
+             the units see it the clock after
+  iterator   per raster unit (pixels px mod units): takes a span when it is visible and the
+             previous span is done, one fragment per 1 / pixels_per_clock clocks of room,
+             a slot of the fragment FIFO freed when the fragment unit issued the fragment
+             fragment_fifo_depth earlier
+  fragment   per raster unit: issues a fragment at the earliest clock >= the clock after its
+             push and >= the previous issue + issue interval at which its banks are free:
+             the Z bank (previous_Z bank) free, the id bank free at the decision; the bank is
+             then held exactly as the cycle level holds it (read; read-modify-write when the
+             fragment writes Z, with the id write too on shared banks; id write from the
+             decision), using the fragment's own write flags from the functional pass
+  pass       cycles = max(clock after the last event, last bank release / decision)
+
+These are the cycle level's rules (hwsim/pipeline.py), so the per-row bank conflicts, the
+read-modify-write hold and the raster-unit interleave are in the recurrence.  What it leaves
+out is the order in which two raster units that share a bank get it: each fragment reserves
+its banks in draw order, not in clock order.  Where raster units share banks (banks_x not a
+multiple of raster_units) that order can differ, and the pass is marked out of range when the
+clocks fragments waited for a bank another unit held exceed `SHARED_BANK_LIMIT` of the
+pass (`analytic.in_range` = 0 with the reason in `AnalyticUnit.out_of_range`).  Frames whose
+spans exceed the fragment cache limit are not timed (out of range as well): their fragments'
+write flags would need a second copy of the frame.  Bound: hwsim/fidelity.toml, tested in
+tests/test_analytic.py on generated workloads x presets x knobs.
 """
 from __future__ import annotations
 
@@ -27,119 +44,301 @@ import math
 import numpy as np
 from numba import njit
 
-from hwsim.pipeline import host_pass_cycles
-from hwsim.span_generator import row_range, row_span, span_counts
-from hwsim.timing import derive_timing, summarize, triangle_bytes
-from hwsim.unit import PassResult, Unit
+from hwsim.functional import replay_pass
+from hwsim.pipeline import (F_BUS_BPC, F_PPC, F_TRI_BYTES, P_BX, P_BY, P_CMD_D, P_DECIDE, P_FRAG_D, P_ISSUE,
+                            P_RD_Z, P_READS_PZ, P_SETUP, P_SETUP_D, P_SHARED, P_SPAN, P_SPAN_D, P_TURN,
+                            P_WR_ID, P_WR_Z, S_GAP, S_HI, S_LO, S_ROW, S_Z0, SpanUnit, host_pass_cycles,
+                            kernel_params)
+from hwsim.timing import triangle_bytes
+from hwsim.unit import PassResult
+from hwsim.zunit import WRITE_ID, WRITE_Z
+
+# The pass is out of range when fragments waited, for banks that another raster unit held, more
+# unit-clocks than this fraction of the pass's unit-clocks (the recurrence orders such grabs by
+# draw order, not by clock).
+SHARED_BANK_LIMIT = 0.02
+
+# Results of `pass_clocks` (int64 slots): cycles, and the fragment units' unit-clocks of waiting
+# (fifo_empty, a bank busy with a read / write, a bank held by a read-modify-write, of these the
+# clocks a bank another raster unit held), and the most fragments one raster unit took.
+O_CYCLES, O_EMPTY, O_MEM, O_RMW, O_SHARED_WAIT, O_UNIT_MAX = range(6)
+N_OUT = 6
 
 
 @njit(cache=True)
-def frame_work(X, Y, bias, area2, width, height, one, units, banks_x, banks_y):
-    """Per frame: (rows walked, culled triangles, fragments per unit, fragments per bank)."""
-    per_unit = np.zeros(units, np.int64)
-    per_bank = np.zeros(banks_x * banks_y, np.int64)
-    rows = 0
-    culled = 0
-    for t in range(X.shape[0]):
-        first, last = row_range(Y, t, one, height)
-        if area2[t] == 0 or first > last:
-            culled += 1
+def pass_clocks(span0, tri_rows, tri_tail, spans, flags, ip, fp, bus_pass, units, out):
+    """The pass's clocks by the recurrence of the module docstring; fills `out` (O_* slots), returns cycles.
+
+    `flags`: each fragment's write flags (WRITE_Z, WRITE_ID) in draw order (the order of `spans`).
+    """
+    T = tri_rows.shape[0]
+    U = units
+    issue = ip[P_ISSUE]
+    decide = ip[P_DECIDE]
+    rd_z = ip[P_RD_Z]
+    wr_z = ip[P_WR_Z]
+    wr_id = ip[P_WR_ID]
+    turn = ip[P_TURN]
+    reads_pz = ip[P_READS_PZ] != 0
+    bx = ip[P_BX]
+    by = ip[P_BY]
+    shared = ip[P_SHARED] != 0
+    setup_cycles = ip[P_SETUP]
+    row_clocks = max(ip[P_SPAN], 1)
+    cmd_depth = ip[P_CMD_D]
+    set_depth = ip[P_SETUP_D]
+    span_depth = ip[P_SPAN_D]
+    frag_depth = ip[P_FRAG_D]
+    bpc = fp[F_BUS_BPC]
+    tri_bytes = fp[F_TRI_BYTES]
+    ppc = fp[F_PPC]
+    rd = rd_z * 2 if (shared and reads_pz) else rd_z
+    hold_rmw = max(rd + turn, decide)
+
+    # each FIFO: the clock each of its last `depth` items left it, item n at n mod depth
+    cmd_out = np.zeros(cmd_depth, np.int64)          # setup's take of triangle t
+    set_out = np.zeros(set_depth, np.int64)          # the span generator's take of drawn triangle j
+    span_out = np.zeros((U, span_depth), np.int64)   # the iterator's last push of unit u's n-th span
+    frag_out = np.zeros((U, frag_depth), np.int64)   # the issue of unit u's n-th fragment
+    n_span = np.zeros(U, np.int64)
+    n_frag = np.zeros(U, np.int64)
+    it_free = np.zeros(U, np.int64)                  # first clock the iterator can take a span
+    it_next = np.zeros(U, np.int64)                  # first clock the iterator can push its next fragment
+    it_credit = np.zeros(U)
+    fu_next = np.zeros(U, np.int64)                  # first clock the fragment unit can issue
+    nb = bx * by
+    z_free = np.zeros(nb, np.int64)                  # bank free clocks (all three buffers when shared)
+    z_rmw = np.zeros(nb, np.bool_)                   # the Z bank's last hold was a read-modify-write
+    z_unit = np.full(nb, -1, np.int64)               # the unit that holds it
+    p_free = np.zeros(nb, np.int64)
+    p_unit = np.full(nb, -1, np.int64)
+    i_free = np.zeros(nb, np.int64)
+    i_unit = np.full(nb, -1, np.int64)
+
+    bus_prev = -1
+    credit = 0.0
+    su_free = 0
+    sg_free = 0
+    drawn = 0
+    last_up = 0
+    last_issue = 0
+    last_done = 0
+    mem = 0
+    rmw = 0
+    shared_wait = 0
+    for t in range(T):
+        # ---- bus / display list
+        room = cmd_out[t % cmd_depth]
+        if bus_pass:
+            q = bus_prev + 1
+            if credit < tri_bytes:
+                q = bus_prev
+                while credit < tri_bytes:
+                    credit += bpc
+                    q += 1
+            bus = max(q, room)
+            credit -= tri_bytes
+        else:
+            bus = max(bus_prev + 1, room)
+        bus_prev = bus
+        # ---- setup
+        take = max(bus + 1, su_free)
+        cmd_out[t % cmd_depth] = take
+        done = take + setup_cycles - 1
+        if tri_rows[t] == 0:                         # culled after its setup time
+            su_free = done + 1
+            last_up = max(last_up, done, bus)
             continue
-        for py in range(first, last + 1):
-            rows += 1
-            lo, hi = row_span(X, Y, bias, t, py, one, width)
-            by = banks_x * (py % banks_y)
+        push = max(done, set_out[drawn % set_depth])
+        su_free = push + 1
+        # ---- span generator
+        g = max(push + 1, sg_free)
+        set_out[drawn % set_depth] = g
+        drawn += 1
+        k0 = span0[t]
+        k1 = span0[t + 1]
+        prev = g                                     # the clock the row timer restarts
+        for k in range(k0, k1):
+            row = spans[k, S_ROW]
+            lo = spans[k, S_LO]
+            hi = spans[k, S_HI]
+            z0 = spans[k, S_Z0]
+            ready = prev + row_clocks * spans[k, S_GAP] - 1
+            reach = min(U, hi - lo + 1)
+            slot = ready + 1
+            for j in range(reach):
+                u = (lo + j) % U
+                slot = max(slot, span_out[u, n_span[u] % span_depth])
+            prev = slot
+            visible = slot + 1
+            for j in range(reach):
+                u = (lo + j) % U
+                it_next[u] = max(visible, it_free[u])
+            yb = bx * (row % by)
             for px in range(lo, hi + 1):
-                per_unit[px % units] += 1
-                per_bank[px % banks_x + by] += 1
-    return rows, culled, per_unit, per_bank
+                u = px % U
+                m = n_frag[u]
+                start = max(it_next[u], frag_out[u, m % frag_depth])
+                c = it_credit[u]
+                n = 0
+                while True:
+                    n += 1
+                    c += ppc
+                    if c >= 1.0:
+                        break
+                it_credit[u] = min(c - 1.0, 1.0)
+                fpush = start + n - 1
+                it_next[u] = fpush + 1
+                # ---- fragment unit
+                ready_fu = max(fpush + 1, fu_next[u])
+                f = flags[z0 + px - lo]
+                wz = (f & WRITE_Z) != 0
+                wid = (f & WRITE_ID) != 0
+                b = px % bx + yb
+                i = max(ready_fu, z_free[b])
+                kind_rmw = z_rmw[b]
+                other = z_unit[b] != u and z_free[b] > ready_fu
+                if reads_pz and not shared and p_free[b] > i:
+                    i = p_free[b]
+                    kind_rmw = False
+                    other = p_unit[b] != u
+                if wid and not shared and i_free[b] - decide > i:
+                    i = i_free[b] - decide
+                    kind_rmw = True
+                    other = i_unit[b] != u
+                if i > ready_fu:
+                    if kind_rmw:
+                        rmw += i - ready_fu
+                    else:
+                        mem += i - ready_fu
+                    if other:
+                        shared_wait += i - ready_fu
+                if wz:
+                    end = i + hold_rmw + wr_z
+                    if shared and wid:
+                        end += wr_id
+                    z_rmw[b] = True
+                elif shared and wid:
+                    end = i + hold_rmw + wr_id
+                    z_rmw[b] = True
+                else:
+                    end = i + rd
+                    z_rmw[b] = False
+                z_free[b] = end
+                z_unit[b] = u
+                last_done = max(last_done, end, i + decide)
+                if reads_pz and not shared:
+                    p_free[b] = i + rd_z
+                    p_unit[b] = u
+                if wid and not shared:
+                    s = max(i_free[b], i + decide)
+                    i_free[b] = s + wr_id
+                    i_unit[b] = u
+                    last_done = max(last_done, s + wr_id)
+                fu_next[u] = i + issue
+                frag_out[u, m % frag_depth] = i
+                n_frag[u] = m + 1
+                last_issue = max(last_issue, i)
+            for j in range(reach):
+                u = (lo + j) % U
+                span_out[u, n_span[u] % span_depth] = it_next[u] - 1
+                n_span[u] += 1
+                it_free[u] = it_next[u]
+        if k1 > k0:
+            tail = tri_tail[t]
+            end = prev + row_clocks * tail - 1 if tail > 0 else prev - 1
+            sg_free = max(end + 1, prev)
+        else:
+            end = g + row_clocks * tri_rows[t] - 1
+            sg_free = end + 1
+        last_up = max(last_up, end, prev, bus)
+    stop = max(last_issue, last_up) + 1              # the clock loop's last clock + 1
+    busy = 0                                         # unit-clocks between an issue and the next possible one
+    for u in range(U):
+        busy += n_frag[u] * issue - max(0, fu_next[u] - stop) if n_frag[u] > 0 else 0
+    out[O_CYCLES] = max(stop, last_done)
+    out[O_EMPTY] = U * stop - busy - mem - rmw
+    out[O_MEM] = mem
+    out[O_RMW] = rmw
+    out[O_SHARED_WAIT] = shared_wait
+    out[O_UNIT_MAX] = n_frag.max()
+    return out[O_CYCLES]
 
 
-class AnalyticUnit(Unit):
-    """Functional images and counts; cycles from the closed-form model of the same config."""
+class AnalyticUnit(SpanUnit):
+    """Functional images and counts; cycles from the recurrence over the same spans and write flags."""
 
     fidelity = "analytic"
 
     def __init__(self, config, program, width, height, z_bits, subpixel_bits=16):
         super().__init__(config, program, width, height, z_bits, subpixel_bits)
-        self.timing = derive_timing(config, program, z_bits)
-        self.work = None
+        self.out_of_range: list[str] = []       # why passes were out of range, one line each
+        self._stream = None
 
     def load_faces(self, triangles: np.ndarray) -> None:
         super().load_faces(triangles)
-        t = self.tris
-        cfg = self.config
-        spans, frags = span_counts(t.X, t.Y, t.bias, t.area2, self.width, self.height, self.one)
-        rows, culled, per_unit, per_bank = frame_work(
-            t.X, t.Y, t.bias, t.area2, self.width, self.height, self.one, int(cfg.get("zunit.raster_units")),
-            int(cfg.get("memory.banks_x")), int(cfg.get("memory.banks_y")))
-        self.work = {"triangles": t.count, "spans": int(spans.sum()), "fragments": int(frags.sum()),
-                     "rows": int(rows), "culled": int(culled), "per_unit": per_unit, "per_bank": per_bank}
+        self.out_of_range = []
 
-    def stage_cycles(self, index: int, z_writes: int, id_writes: int) -> dict:
-        """Busy clocks of each block in pass `index` (the closed form above)."""
-        cfg, tm, w = self.config, self.timing, self.work
-        T = w["triangles"]
-        bus_pass = index == 0 or not bool(cfg.get("host.display_list"))
-        bpc = float(cfg.get("host.bus_bytes_per_s")) * tm.period_ns * 1e-9
-        F = max(w["fragments"], 1)
-        pw_z = z_writes / F
-        pw_id = id_writes / F
-        shared = bool(cfg.get("memory.shared_banks"))
-        pz = tm.reads_previous_z
-        rd = tm.read_cycles_z * (2 if shared and pz else 1)
-        z_hold = rd + pw_z * (max(rd + tm.turnaround, tm.decision_latency) - rd + tm.write_cycles_z)
-        if shared:
-            z_hold += pw_id * tm.write_cycles_id
-            if not pw_z:
-                z_hold += pw_id * (max(rd + tm.turnaround, tm.decision_latency) - rd)
-        bank = w["per_bank"].max(initial=0)
-        memory = bank * z_hold
-        if not shared:
-            memory = max(memory, bank * (tm.read_cycles_z if pz else 0), bank * pw_id * tm.write_cycles_id)
-        unit_max = w["per_unit"].max(initial=0)
-        return {
-            "bus": T * triangle_bytes(cfg) / bpc if bus_pass else float(T),
-            "setup": float(T * int(cfg.get("setup.cycles_per_triangle"))),
-            "span_gen": float(w["rows"] * int(cfg.get("span_gen.cycles_per_span"))),
-            "iterator": unit_max / float(cfg.get("zunit.pixels_per_clock")),
-            "fragment": float(unit_max * tm.issue_interval),
-            "memory": float(memory),
-        }
-
-    def fill_cycles(self, index: int) -> float:
-        """The first triangle's trip through the pipeline (and the last fragment's drain)."""
-        cfg, tm = self.config, self.timing
-        bus_pass = index == 0 or not bool(cfg.get("host.display_list"))
-        bpc = float(cfg.get("host.bus_bytes_per_s")) * tm.period_ns * 1e-9
-        first = math.ceil(triangle_bytes(cfg) / bpc) if bus_pass else 1
-        return (first + int(cfg.get("setup.cycles_per_triangle")) + int(cfg.get("span_gen.cycles_per_span"))
-                + 2 + tm.fragment_latency)
+    def _fragment_stream(self):
+        """(pixel, stored depth, id) of every fragment in draw order, from the frame's spans."""
+        if self._stream is None:
+            span0, _, _, spans, zs = self._frame_spans()
+            lengths = spans[:, S_HI] - spans[:, S_LO] + 1
+            first = np.repeat(spans[:, S_ROW] * self.width + spans[:, S_LO] - spans[:, S_Z0], lengths)
+            pixel = first + np.arange(zs.shape[0])
+            face = np.repeat(self.tris.ids[np.repeat(np.arange(self.tris.count), np.diff(span0))], lengths)
+            stream = (pixel, zs, face.astype(np.uint32))
+            if self._spans is None:              # over the cache limit: not kept
+                return stream
+            self._stream = stream
+        return self._stream
 
     def _draw(self, index: int) -> PassResult:
-        r = super()._draw(index)
-        stages = self.stage_cycles(index, r.z_writes, r.id_writes)
-        bound = max(stages, key=stages.get)
-        cycles = int(math.ceil(stages[bound] + self.fill_cycles(index)))
-        w, cfg, tm = self.work, self.config, self.timing
+        t = self.tris
+        cfg, tm = self.config, self.timing
+        span0, rows, tail, spans, zs = self._frame_spans()
+        pixel, depth, face = self._fragment_stream()
+        flags = np.empty(zs.shape[0], np.uint8)
+        frags, zw, iw, mod = replay_pass(pixel, depth, face, self.table, self.z_buffer.reshape(-1),
+                                         self.previous_z.reshape(-1), self.item_buffer.reshape(-1), flags)
+        r = PassResult(index, int(frags), int(zw), int(iw), bool(mod), t.count)
+        bus_pass = index == 0 or not bool(cfg.get("host.display_list"))
+        ip, fp = kernel_params(cfg, self.program, tm, self.depth, bus_pass, True, self.width, self.height, t.count)
+        units = int(cfg.get("zunit.raster_units"))
+        out = np.zeros(N_OUT, np.int64)
+        cycles = int(pass_clocks(span0, rows, tail, spans, flags, ip, fp, bus_pass, units, out))
+        reasons = []
+        if self._spans is None:
+            reasons.append(f"the frame's {frags:,} fragments exceed the fragment cache limit "
+                           f"({self.fragment_cache_limit:,})")
+        if out[O_SHARED_WAIT] > SHARED_BANK_LIMIT * cycles * units:
+            reasons.append(f"raster units waited {int(out[O_SHARED_WAIT]):,} unit-clocks for banks another unit "
+                           f"held (over {SHARED_BANK_LIMIT:.0%} of the pass; banks_x = {int(cfg.get('memory.banks_x'))}"
+                           f" with {units} raster units)")
+        for why in reasons:
+            self.out_of_range.append(f"pass {index}: {why}")
         zb = self.depth.word_bytes
         idb = (int(cfg.get("memory.id_bits")) + 7) // 8
-        bus_pass = index == 0 or not bool(cfg.get("host.display_list"))
         ncmp = sum(op.kind == "compare" for wd in self.program.words for op in wd)
         rb, rb_cycles, clear = host_pass_cycles(cfg, tm, self.depth, self.width, self.height)
-        counters = {
+        n_rows = int(rows.sum())
+        r.cycles = cycles
+        r.counters = {
             "pass.cycles": cycles,
-            "bus.triangles": w["triangles"] if bus_pass else 0,
-            "bus.bytes": w["triangles"] * triangle_bytes(cfg) if bus_pass else 0,
-            "display_list.triangles": 0 if bus_pass else w["triangles"],
-            "setup.triangles": w["triangles"],
-            "setup.culled": w["culled"],
-            "span_gen.rows": w["rows"],
-            "span_gen.spans": w["spans"],
+            "bus.triangles": t.count if bus_pass else 0,
+            "bus.bytes": t.count * triangle_bytes(cfg) if bus_pass else 0,
+            "display_list.triangles": 0 if bus_pass else t.count,
+            "setup.triangles": t.count,
+            "setup.culled": int(np.count_nonzero(rows == 0)),
+            "span_gen.rows": n_rows,
+            "span_gen.spans": int(spans.shape[0]),
             "zunit.fragments": r.fragments,
             "zunit.compares": r.fragments * ncmp,
             "zunit.z_writes": r.z_writes,
             "zunit.id_writes": r.id_writes,
+            "zunit.stall_cycles.fifo_empty": int(out[O_EMPTY]),
+            "zunit.stall_cycles.memory_bandwidth": int(out[O_MEM]),
+            "zunit.stall_cycles.rmw_turnaround": int(out[O_RMW]),
             "memory.z_buffer.reads": r.fragments,
             "memory.z_buffer.bytes_read": r.fragments * zb,
             "memory.z_buffer.writes": r.z_writes,
@@ -151,16 +350,24 @@ class AnalyticUnit(Unit):
             "readback.bytes": rb,
             "readback.cycles": rb_cycles,
             "clear.cycles": clear,
+            "analytic.in_range": int(not reasons),
+        }
+        stages = {                           # busy clocks of each block (the throughput bounds)
+            "bus": t.count * fp[F_TRI_BYTES] / fp[F_BUS_BPC] if bus_pass else float(t.count),
+            "setup": float(t.count * ip[P_SETUP]),
+            "span_gen": float(n_rows * ip[P_SPAN]),
+            "iterator": out[O_UNIT_MAX] / fp[F_PPC],
+            "fragment": float(out[O_UNIT_MAX] * ip[P_ISSUE]),
         }
         for name, value in stages.items():
-            counters[f"analytic.stage_cycles.{name}"] = int(math.ceil(value))
-        counters[f"analytic.bound.{bound}"] = 1
-        r.cycles = cycles
-        r.counters = counters
+            r.counters[f"analytic.stage_cycles.{name}"] = int(math.ceil(value))
+        r.counters[f"analytic.bound.{max(stages, key=stages.get)}"] = 1
         return r
 
     def timing_summary(self) -> dict:
-        out = summarize(self.timing, self.passes, self.config)
-        bounds = [k.split(".")[-1] for p in self.passes for k in p.counters if k.startswith("analytic.bound.")]
-        out["bound_by_pass"] = bounds
+        out = super().timing_summary()
+        out["bound_by_pass"] = [k.split(".")[-1] for p in self.passes for k in p.counters
+                                if k.startswith("analytic.bound.")]
+        out["analytic_in_range"] = not self.out_of_range
+        out["analytic_out_of_range"] = list(self.out_of_range)
         return out

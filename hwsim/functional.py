@@ -120,15 +120,22 @@ FRAGMENT_CACHE_LIMIT = 40_000_000
 
 
 @njit(cache=True)
-def replay_pass(pixel, depth, face, table, z_buffer, previous_z, item_buffer):
-    """One pass over a cached fragment stream (flat buffers); returns like `draw_pass`."""
+def replay_pass(pixel, depth, face, table, z_buffer, previous_z, item_buffer, flags_out):
+    """One pass over a cached fragment stream (flat buffers); returns like `draw_pass`.
+
+    `flags_out`: an array as long as the stream receives each fragment's write flags (the
+    analytic level's timing needs them); an empty array records nothing.
+    """
     z_writes = 0
     id_writes = 0
     modified = False
+    record = flags_out.shape[0] == pixel.shape[0]
     for n in range(pixel.shape[0]):
         p = pixel[n]
         z = depth[n]
         flags = table[relation_index(z, z_buffer[p], previous_z[p])]
+        if record:
+            flags_out[n] = flags
         if flags & WRITE_Z:
             z_buffer[p] = z
             z_writes += 1

@@ -729,23 +729,20 @@ def host_pass_cycles(config, timing, depth, width: int, height: int) -> tuple[in
     return rb, math.ceil(rb / bus_bpc), clear
 
 
-class CycleUnit(Unit):
-    """The unit simulated clock by clock (hwsim.pipeline.run_pass), images from the program itself."""
-
-    fidelity = "cycle"
-    execute_mode = "memo"           # "every": run microcode.execute.execute on every fragment
-    record_coverage = False         # True: self.coverage[pass] = per-pixel fragment counts (tests)
-    skip_quiet_clocks = True        # False: evaluate every clock (the reference the skip is tested against)
+class SpanUnit(Unit):
+    """Base of the timed levels (cycle, analytic): the config's Timing and the frame's spans."""
 
     def __init__(self, config, program, width, height, z_bits, subpixel_bits=16):
         super().__init__(config, program, width, height, z_bits, subpixel_bits)
         self.timing = derive_timing(config, program, z_bits)
-        self.coverage: list = []
         self._spans = None
 
     def load_faces(self, triangles: np.ndarray) -> None:
         super().load_faces(triangles)
         self._spans = None
+
+    def timing_summary(self) -> dict:
+        return summarize(self.timing, self.passes, self.config)
 
     def _frame_spans(self):
         """`frame_spans` of the resident triangles, kept for the frame when its fragments fit the
@@ -757,6 +754,19 @@ class CycleUnit(Unit):
         if spans[4].shape[0] <= self.fragment_cache_limit:
             self._spans = spans
         return spans
+
+
+class CycleUnit(SpanUnit):
+    """The unit simulated clock by clock (hwsim.pipeline.run_pass), images from the program itself."""
+
+    fidelity = "cycle"
+    execute_mode = "memo"           # "every": run microcode.execute.execute on every fragment
+    record_coverage = False         # True: self.coverage[pass] = per-pixel fragment counts (tests)
+    skip_quiet_clocks = True        # False: evaluate every clock (the reference the skip is tested against)
+
+    def __init__(self, config, program, width, height, z_bits, subpixel_bits=16):
+        super().__init__(config, program, width, height, z_bits, subpixel_bits)
+        self.coverage: list = []
 
     def _draw(self, index: int) -> PassResult:
         t = self.tris
@@ -781,6 +791,3 @@ class CycleUnit(Unit):
         out["clear.cycles"] = clear
         return PassResult(index, int(frags), int(zw), int(iw), bool(mod), t.count,
                           int(counters[C_PASS_CYCLES]), out)
-
-    def timing_summary(self) -> dict:
-        return summarize(self.timing, self.passes, self.config)

@@ -68,7 +68,7 @@ EXTRA: tuple[tuple[str, str, str], ...] = (
     ("analytic.stage_cycles.span_gen", "cycles", "analytic model: busy clocks of the span generator"),
     ("analytic.stage_cycles.iterator", "cycles", "analytic model: busy clocks of the busiest Z iterator"),
     ("analytic.stage_cycles.fragment", "cycles", "analytic model: busy clocks of the busiest fragment unit"),
-    ("analytic.stage_cycles.memory", "cycles", "analytic model: clocks the busiest bank is held"),
+    ("analytic.in_range", "flag", "analytic model: 1 when the pass is within the level's stated bound, 0 when not"),
 )
 
 INDEX = {name: i for i, (name, _, _) in enumerate(COUNTERS)}

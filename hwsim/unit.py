@@ -102,7 +102,8 @@ class Unit:
         stream = self._fragment_stream()
         if stream is not None:
             frags, zw, iw, mod = replay_pass(*stream, self.table, self.z_buffer.reshape(-1),
-                                             self.previous_z.reshape(-1), self.item_buffer.reshape(-1))
+                                             self.previous_z.reshape(-1), self.item_buffer.reshape(-1),
+                                             np.empty(0, np.uint8))
             return PassResult(index, int(frags), int(zw), int(iw), bool(mod), t.count)
         frags, zw, iw, mod = draw_pass(t.X, t.Y, t.Z, t.ids, t.area2, t.bias, t.rows, t.cols, self.one, self.table,
                                        self.depth.scale, self.z_buffer, self.previous_z, self.item_buffer)
