@@ -56,7 +56,7 @@ from hwsim.zunit import WRITE_ID, WRITE_Z
 # The pass is out of range when fragments waited, for banks that another raster unit held, more
 # unit-clocks than this fraction of the pass's unit-clocks (the recurrence orders such grabs by
 # draw order, not by clock).
-SHARED_BANK_LIMIT = 0.02
+SHARED_BANK_LIMIT = 0.005
 
 # Results of `pass_clocks` (int64 slots): cycles, and the fragment units' unit-clocks of waiting
 # (fifo_empty, a bank busy with a read / write, a bank held by a read-modify-write, of these the
@@ -66,7 +66,7 @@ N_OUT = 6
 
 
 @njit(cache=True)
-def pass_clocks(span0, tri_rows, tri_tail, spans, flags, ip, fp, bus_pass, units, out):
+def pass_clocks(span0, tri_rows, tri_tail, spans, flags, ip, fp, bus_pass, units, width, out):
     """The pass's clocks by the recurrence of the module docstring; fills `out` (O_* slots), returns cycles.
 
     `flags`: each fragment's write flags (WRITE_Z, WRITE_ID) in draw order (the order of `spans`).
@@ -106,6 +106,15 @@ def pass_clocks(span0, tri_rows, tri_tail, spans, flags, ip, fp, bus_pass, units
     it_next = np.zeros(U, np.int64)                  # first clock the iterator can push its next fragment
     it_credit = np.zeros(U)
     fu_next = np.zeros(U, np.int64)                  # first clock the fragment unit can issue
+    next_px = np.zeros(U, np.int64)                  # the unit's next pixel of the current span
+    exclusive = bx % U == 0                          # each bank (of a bank row) serves one raster unit
+    unit_of = np.empty(width + U, np.int64)          # px mod units, px mod banks_x: tables, no division
+    bank_x = np.empty(width + U, np.int64)
+    for px in range(width + U):
+        unit_of[px] = px % U
+        bank_x[px] = px % bx
+    ppc_one = ppc >= 1.0
+    frag_pos = np.zeros(U, np.int64)                 # n_frag[u] mod fragment_fifo_depth
     nb = bx * by
     z_free = np.zeros(nb, np.int64)                  # bank free clocks (all three buffers when shared)
     z_rmw = np.zeros(nb, np.bool_)                   # the Z bank's last hold was a read-modify-write
@@ -167,51 +176,77 @@ def pass_clocks(span0, tri_rows, tri_tail, spans, flags, ip, fp, bus_pass, units
             reach = min(U, hi - lo + 1)
             slot = ready + 1
             for j in range(reach):
-                u = (lo + j) % U
+                u = unit_of[lo + j]
                 slot = max(slot, span_out[u, n_span[u] % span_depth])
             prev = slot
             visible = slot + 1
             for j in range(reach):
-                u = (lo + j) % U
+                u = unit_of[lo + j]
                 it_next[u] = max(visible, it_free[u])
             yb = bx * (row % by)
-            for px in range(lo, hi + 1):
-                u = px % U
-                m = n_frag[u]
-                start = max(it_next[u], frag_out[u, m % frag_depth])
-                c = it_credit[u]
-                n = 0
-                while True:
-                    n += 1
-                    c += ppc
-                    if c >= 1.0:
-                        break
-                it_credit[u] = min(c - 1.0, 1.0)
-                fpush = start + n - 1
+            done_px = 0
+            for j in range(reach):
+                next_px[unit_of[lo + j]] = lo + j
+            for _ in range(hi - lo + 1):
+                # the next fragment to issue: in pixel order where each bank has one raster unit;
+                # else the unit whose next fragment can issue first (lower unit first on a tie,
+                # the order in which the cycle level evaluates them)
+                best = -1
+                best_i = best_px = best_push = best_ready = best_b = 0
+                best_f = flags[0]
+                best_credit = 0.0
+                for j in range(1 if exclusive else reach):
+                    if exclusive:
+                        px = lo + done_px
+                        u = unit_of[px]
+                    else:
+                        u = unit_of[lo + j]
+                        px = next_px[u]
+                        if px > hi:
+                            continue
+                    m = n_frag[u]
+                    start = max(it_next[u], frag_out[u, frag_pos[u]])
+                    c = it_credit[u]
+                    fpush = start
+                    if not ppc_one:                  # clocks of room until the credit reaches a pixel
+                        c += ppc
+                        while c < 1.0:
+                            c += ppc
+                            fpush += 1
+                        c = min(c - 1.0, 1.0)
+                    ready_fu = max(fpush + 1, fu_next[u])
+                    f = flags[z0 + px - lo]
+                    b = bank_x[px] + yb
+                    i = max(ready_fu, z_free[b])
+                    if reads_pz and not shared:
+                        i = max(i, p_free[b])
+                    if (f & WRITE_ID) != 0 and not shared:
+                        i = max(i, i_free[b] - decide)
+                    if best < 0 or i < best_i or i == best_i and u < best:
+                        best, best_i, best_px, best_push, best_credit, best_ready, best_f, best_b = \
+                            u, i, px, fpush, c, ready_fu, f, b
+                u, i, px, fpush, ready_fu, f, b = best, best_i, best_px, best_push, best_ready, best_f, best_b
+                done_px += 1
+                next_px[u] = px + U
+                it_credit[u] = best_credit
                 it_next[u] = fpush + 1
-                # ---- fragment unit
-                ready_fu = max(fpush + 1, fu_next[u])
-                f = flags[z0 + px - lo]
+                # ---- fragment unit: issue at i, hold the banks
                 wz = (f & WRITE_Z) != 0
                 wid = (f & WRITE_ID) != 0
-                b = px % bx + yb
-                i = max(ready_fu, z_free[b])
-                kind_rmw = z_rmw[b]
-                other = z_unit[b] != u and z_free[b] > ready_fu
-                if reads_pz and not shared and p_free[b] > i:
-                    i = p_free[b]
-                    kind_rmw = False
-                    other = p_unit[b] != u
-                if wid and not shared and i_free[b] - decide > i:
-                    i = i_free[b] - decide
-                    kind_rmw = True
-                    other = i_unit[b] != u
                 if i > ready_fu:
+                    kind_rmw = z_rmw[b]
+                    holder = z_unit[b]
+                    if reads_pz and not shared and p_free[b] == i:
+                        kind_rmw = False
+                        holder = p_unit[b]
+                    if wid and not shared and i_free[b] - decide == i:
+                        kind_rmw = True
+                        holder = i_unit[b]
                     if kind_rmw:
                         rmw += i - ready_fu
                     else:
                         mem += i - ready_fu
-                    if other:
+                    if holder != u:
                         shared_wait += i - ready_fu
                 if wz:
                     end = i + hold_rmw + wr_z
@@ -236,11 +271,12 @@ def pass_clocks(span0, tri_rows, tri_tail, spans, flags, ip, fp, bus_pass, units
                     i_unit[b] = u
                     last_done = max(last_done, s + wr_id)
                 fu_next[u] = i + issue
-                frag_out[u, m % frag_depth] = i
-                n_frag[u] = m + 1
+                frag_out[u, frag_pos[u]] = i
+                frag_pos[u] = frag_pos[u] + 1 if frag_pos[u] + 1 < frag_depth else 0
+                n_frag[u] += 1
                 last_issue = max(last_issue, i)
             for j in range(reach):
-                u = (lo + j) % U
+                u = unit_of[lo + j]
                 span_out[u, n_span[u] % span_depth] = it_next[u] - 1
                 n_span[u] += 1
                 it_free[u] = it_next[u]
@@ -306,7 +342,7 @@ class AnalyticUnit(SpanUnit):
         ip, fp = kernel_params(cfg, self.program, tm, self.depth, bus_pass, True, self.width, self.height, t.count)
         units = int(cfg.get("zunit.raster_units"))
         out = np.zeros(N_OUT, np.int64)
-        cycles = int(pass_clocks(span0, rows, tail, spans, flags, ip, fp, bus_pass, units, out))
+        cycles = int(pass_clocks(span0, rows, tail, spans, flags, ip, fp, bus_pass, units, self.width, out))
         reasons = []
         if self._spans is None:
             reasons.append(f"the frame's {frags:,} fragments exceed the fragment cache limit "
