@@ -59,8 +59,9 @@ def run_scene(scene: Scene, *, method: str = "peel", fidelity: str = "functional
               tolerance: float = 0.05) -> tuple[np.ndarray, dict]:
     """Render a scene; returns (premultiplied RGBA (H, W, 4), stats dict).  Writes only the layer folder.
 
-    fidelity "auto" picks the cheapest level (hwsim/fidelity.toml) that gives images and, when `timed`,
-    whole-frame cycles within `tolerance` (relative) of the cycle level.
+    fidelity "auto" picks the cheapest level that gives images and, when `timed`, whole-frame cycles
+    within `tolerance` (relative) of the cycle level: the analytic level checked against the cycle
+    level on sampled passes (hwsim/auto.py), which falls back to the cycle level when it is off.
     """
     t0 = time.perf_counter()
     config = resolve_config(scene, hw, overrides)

@@ -37,5 +37,11 @@ def summary(stats: dict) -> str:
         mem = stats.get("memory_bytes", {})
         if mem:
             lines.append("  memory: " + ", ".join(f"{k} {_bytes(v)}" for k, v in mem.items()))
+    if "auto" in stats:
+        a = stats["auto"]
+        lines.append(f"  auto: {a['level']} cycles ({a['reason']}; passes {a['sampled_passes']} checked at the cycle level)")
+    if stats.get("analytic_out_of_range"):
+        lines.append(f"  warning: analytic level out of range, its cycles are not within its bound: "
+                     f"{stats['analytic_out_of_range'][0]}")
     lines.append(f"  wall time {stats['wall_seconds']:.2f} s")
     return "\n".join(lines)

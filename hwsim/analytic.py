@@ -349,7 +349,7 @@ class AnalyticUnit(SpanUnit):
                            f"({self.fragment_cache_limit:,})")
         if out[O_SHARED_WAIT] > SHARED_BANK_LIMIT * cycles * units:
             reasons.append(f"raster units waited {int(out[O_SHARED_WAIT]):,} unit-clocks for banks another unit "
-                           f"held (over {SHARED_BANK_LIMIT:.0%} of the pass; banks_x = {int(cfg.get('memory.banks_x'))}"
+                           f"held (over {SHARED_BANK_LIMIT:.1%} of the pass; banks_x = {int(cfg.get('memory.banks_x'))}"
                            f" with {units} raster units)")
         for why in reasons:
             self.out_of_range.append(f"pass {index}: {why}")

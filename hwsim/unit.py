@@ -77,6 +77,15 @@ class Unit:
         self.passes.append(result)
         return result
 
+    def draw_from(self, index: int, previous_z: np.ndarray) -> PassResult:
+        """Pass `index` of the frame drawn from `previous_z` (what Z_buffer held after pass index - 1),
+        outside the frame's pass list: the auto level's sampled passes.  Leaves the memories as
+        that pass does."""
+        self.previous_z[...] = previous_z
+        self.z_buffer.fill(self.depth.start_values(self.program.order)[1])
+        self.item_buffer.fill(0)
+        return self._draw(index)
+
     def read_back(self) -> tuple[np.ndarray, np.ndarray]:
         """(item buffer as (H, W, 3 or 4) uint8 RGB(A), z_buffer stored depths (H, W) float64)."""
         return encode_rgb(self.item_buffer, 3 if self.id_bits <= 24 else 4), self.z_buffer.copy()
@@ -119,7 +128,12 @@ FIDELITIES = ("functional", "layers", "analytic", "cycle")
 
 def make_unit(fidelity: str, config: HardwareConfig, program: Program, width: int, height: int,
               z_bits, subpixel_bits: int = 16) -> Unit:
-    """The unit at a fidelity level (functional | analytic | cycle)."""
+    """The unit at a fidelity level (functional | layers | analytic | cycle), or "auto:T": the
+    analytic level checked against the cycle level on sampled passes, falling back to the cycle
+    level when a sampled pass is off by more than T (relative; hwsim.auto)."""
+    if fidelity.startswith("auto:"):
+        from hwsim.auto import AutoUnit
+        return AutoUnit(config, program, width, height, z_bits, subpixel_bits, tolerance=float(fidelity[5:]))
     if fidelity == "functional":
         cls = Unit
     elif fidelity == "layers":
@@ -142,11 +156,14 @@ def fidelity_levels() -> dict:
 
 
 def choose_fidelity(needs_timing: bool, unit_kind: str, tolerance: float) -> str:
-    """`auto`: the cheapest level giving images (and cycles within `tolerance`, relative, if timed)."""
-    for name, level in fidelity_levels().items():
-        if not needs_timing:
-            return name
-        bound = level.get("cycles_error", {}).get(unit_kind)
-        if bound is not None and bound <= tolerance:
-            return name
+    """`auto`: the cheapest level giving images; when timed, cycles within `tolerance` (relative).
+
+    Timed, the stated bounds of hwsim/fidelity.toml can only rule a level out: the analytic level
+    is used as "auto:<tolerance>" (checked against the cycle level on sampled passes, hwsim.auto)
+    when its bound is within the tolerance, else the cycle level runs."""
+    if not needs_timing:
+        return next(iter(fidelity_levels()))
+    bound = fidelity_levels()["analytic"]["cycles_error"].get(unit_kind)
+    if bound is not None and bound <= tolerance:
+        return f"auto:{tolerance!r}"
     return "cycle"
