@@ -71,6 +71,7 @@ class Timing:
     reads_previous_z: bool
     logic_depth: int                # logic ops on the longest compare -> write path
     notes: dict = field(default_factory=dict)
+    shared_banks: bool = False      # memory.shared_banks: the three buffers in one bank set
 
     @property
     def clock_hz(self) -> float:
@@ -88,8 +89,16 @@ class Timing:
 
     @property
     def fragment_latency(self) -> int:
-        """Clocks from read issue to the Z write's completion (the pass's pipeline drain)."""
-        return self.decision_latency + self.turnaround + self.write_cycles_z
+        """Clocks from a writing fragment's read issue until its last write ends (the pass's drain).
+
+        The cycle level's read-modify-write hold: the write starts when both the read has turned
+        around (read + turnaround, the read twice when previous_Z shares the bank) and the
+        decision is known, then takes the Z write (and, on shared banks, the id write); an id
+        write on its own banks starts at the decision."""
+        read = self.read_cycles_z * (2 if self.shared_banks and self.reads_previous_z else 1)
+        write = self.write_cycles_z + (self.write_cycles_id if self.shared_banks else 0)
+        hold = max(read + self.turnaround, self.decision_latency) + write
+        return hold if self.shared_banks else max(hold, self.decision_latency + self.write_cycles_id)
 
 
 def _ns(cfg: HardwareConfig, key: str) -> float:
@@ -212,7 +221,9 @@ def derive_timing(cfg: HardwareConfig, program: Program, z_bits=24) -> Timing:
         word_cycles = tuple(c for c, _ in costs)
         notes["word_limits"] = [why for _, why in costs]
         issue = sum(word_cycles)
-        # the write decision is ready at the start of the word holding the first write
+        # the write decision reaches the memory at the end of the word holding the first write:
+        # a word's ops take effect at the clock edge that ends it (as the compare word's
+        # conditions do), so that word's cycles are counted before the bank's write cycles
         first_write = next((i for i, w in enumerate(program.words) if any(op.kind == "write" for op in w)),
                            len(program.words) - 1)
         execute = max(1, sum(word_cycles[1:first_write + 1]))
@@ -227,7 +238,7 @@ def derive_timing(cfg: HardwareConfig, program: Program, z_bits=24) -> Timing:
     turn = math.ceil(float(cfg.get("memory.rmw_turnaround_ns")) / period - 1e-9)
     return Timing(unit, period, stages, critical, word_cycles, issue, execute, read_latency, rd_z,
                   _mem_cycles(float(cfg.get("memory.read_ns")), id_bits, width, period), wr_z, wr_id, turn,
-                  program.reads_previous_z, int(paths["depth"]), notes)
+                  program.reads_previous_z, int(paths["depth"]), notes, bool(cfg.get("memory.shared_banks")))
 
 
 def triangle_bytes(cfg: HardwareConfig) -> int:

@@ -128,3 +128,45 @@ def test_presets_load_and_satisfy_the_schema():
         c = load_config(name)
         assert c.name == name
         derive_timing(c, FTB)
+
+
+def _one_fragment_cycles(preset, program, sets):
+    """Pass cycles of a scene of one triangle covering one pixel (the drain is the pass's tail)."""
+    import numpy as np
+    from hwsim.setup import TRIANGLE_DTYPE
+    from hwsim.unit import make_unit
+    c = cfg(preset, *sets)
+    tri = np.zeros(1, TRIANGLE_DTYPE)
+    tri["x"] = [[10.2, 11.0, 10.2]]
+    tri["y"] = [[10.2, 10.2, 11.0]]
+    tri["z"] = 0.5
+    tri["id"] = 1
+    unit = make_unit("cycle", c, program, 32, 32, 24)
+    unit.load_faces(tri)
+    r = unit.start_pass()
+    assert r.fragments == 1 and r.z_writes == 1
+    return r.cycles, derive_timing(c, program)
+
+
+@pytest.mark.parametrize("preset", ["ws1991", "ws1991_microcoded", "modern"])
+@pytest.mark.parametrize("program", [CLASSIC, FTB])
+def test_fragment_latency_is_the_cycle_levels_drain(preset, program):
+    """A writing fragment's last write ends fragment_latency clocks after its issue: the pass of one
+    fragment takes the same front-end clocks plus fragment_latency whatever the memory timing."""
+    memory = [(), ("memory.rmw_turnaround_ns=0",), ("memory.rmw_turnaround_ns=400",), ("memory.read_latency_ns=10",),
+              ("memory.read_latency_ns=400",), ("memory.write_ns=120",), ("memory.read_ns=300",),
+              ("memory.shared_banks=true",), ("memory.shared_banks=false",)]
+    fronts = set()
+    for sets in memory:
+        cycles, timing = _one_fragment_cycles(preset, program, sets)
+        fronts.add(cycles - timing.fragment_latency)
+    assert len(fronts) == 1
+
+
+def test_fragment_latency_of_the_presets():
+    # hardwired classic: read 2, turnaround 1, decision 4 + 1, write 2: max(3, 5) + 2
+    assert derive_timing(cfg("ws1991"), CLASSIC).fragment_latency == 7
+    # microcoded classic: read 2, turnaround 1, decision 3 + the compare and write words, write 2
+    assert derive_timing(cfg("ws1991_microcoded"), CLASSIC).fragment_latency == 7
+    # modern double Z on shared banks: reads 2 x 5, turnaround 2, decision 9; Z and id writes 5 + 5
+    assert derive_timing(cfg("modern"), FTB).fragment_latency == 22
