@@ -25,7 +25,10 @@ microcoded (`unit = "microcoded"`)
     (comparator, logic unit, memory port, ...) than [microcode] provides: n ops on a resource
     with k units issue in ceil(n / k) rounds.  previous_z_ports = 0 means previous_Z sits behind
     the Z_buffer port, so `rdp` competes with `rdz` for z_ports.  Cycles per fragment = the
-    sum over words; the sequencer starts the next fragment when the last word ends.
+    sum over words; the sequencer starts the next fragment when the last word ends.  A word's
+    ops take effect at the clock edge that ends it, so the write decision reaches the memory
+    when the word holding the first write ends: execute_cycles = the cycles of the words after
+    the read word, up to and including that one.
 
 Memory accesses are in ns in the config and become whole clocks here (a synchronous memory
 controller rounds up).
