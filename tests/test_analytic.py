@@ -1,13 +1,16 @@
-"""Analytic level (hwsim.analytic): functional images, cycles from the closed form, against the cycle level.
+"""Analytic level (hwsim.analytic): functional images, cycles from the event-time recurrences, against
+the cycle level.
 
-Tolerances are what the model achieves (hwsim/README.md): the closed form leaves out short-term
-stalls (bank conflicts between neighbouring rows, FIFO hiccups), so it is optimistic by a few
-percent where those exist.
+The stated bound (hwsim/fidelity.toml) is 2 % for passes the level marks in range; where each bank
+serves one raster unit the recurrence is the cycle level's schedule, so the cycles are equal.
 """
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
+from analytic_cases import PRESETS, cases, run_case
 
 from host.camera import make_camera
 from host.faces import face_table
@@ -63,23 +66,75 @@ def test_analytic_images_and_counts_are_the_functional_ones():
             assert pa.counters[k] == pc.counters[k], k
 
 
-@pytest.mark.parametrize("preset, program, tol", [
-    ("ws1991", CLASSIC, 0.05), ("ws1991", FTB, 0.05),
-    ("ws1991_microcoded", CLASSIC, 0.05), ("ws1991_microcoded", FTB, 0.05),
-])
-def test_analytic_cycles_near_cycle_level_on_calibration_soup(preset, program, tol):
+@pytest.mark.parametrize("preset", PRESETS)
+@pytest.mark.parametrize("program", [CLASSIC, FTB])
+def test_analytic_cycles_equal_the_cycle_level_on_calibration_soup(preset, program):
     w = h = 512
     tris = triangle_soup(count=20000, pixels=50, width=w, height=h)
-    a, c = both(preset, program, tris, w, h, passes=1)
-    err = rel_err(a, c)
-    assert -tol <= err <= 0.01                     # optimistic: no short-term stalls in the closed form
+    a, c = both(preset, program, tris, w, h, passes=2)
+    assert a.timing_summary()["analytic_in_range"]
+    assert [p.cycles for p in a.passes] == [p.cycles for p in c.passes]
 
 
-@pytest.mark.parametrize("preset, tol", [("ws1991", 0.05), ("ws1991_microcoded", 0.08)])
-def test_analytic_cycles_near_cycle_level_on_a_grid_peel(preset, tol):
+@pytest.mark.parametrize("preset", PRESETS)
+def test_analytic_cycles_equal_the_cycle_level_on_a_grid_peel(preset):
     tris = grid_triangles((9, 9, 9), 96, 96)
     a, c = both(preset, FTB, tris, 96, 96)
-    assert abs(rel_err(a, c)) <= tol
+    assert [p.cycles for p in a.passes] == [p.cycles for p in c.passes]
+
+
+@pytest.mark.parametrize("case", [
+    "--hw ws1991_microcoded --set memory.banks_x=1", "--set zunit.raster_units=4", "modern"])
+def test_the_issues_examples_are_timed_or_refused(case):
+    """Issue 9's cases: --set banks_x=1 on the microcoded preset (-52 % before), raster_units=4 (-29 %),
+    modern (85 %)."""
+    preset, sets = {"--hw ws1991_microcoded --set memory.banks_x=1": ("ws1991_microcoded", ["memory.banks_x=1"]),
+                    "--set zunit.raster_units=4": ("ws1991", ["zunit.raster_units=4"]),
+                    "modern": ("modern", [])}[case]
+    tris = grid_triangles((7, 7, 7), 64, 64)
+    a, c = both(preset, FTB, tris, 64, 64, sets=sets)
+    summary = a.timing_summary()
+    if summary["analytic_in_range"]:
+        assert abs(rel_err(a, c)) <= 0.02
+    else:
+        assert summary["analytic_out_of_range"] and all(p.counters["analytic.in_range"] in (0, 1) for p in a.passes)
+        assert any(p.counters["analytic.in_range"] == 0 for p in a.passes)
+
+
+def _check_cases(selected):
+    """Every case: analytic within 2 % of the cycle level or out of range; auto within its tolerance."""
+    worst = {}
+    refused = 0
+    for case in selected:
+        cycle = run_case(case, "cycle").timing_summary()["cycles"]
+        ana = run_case(case, "analytic").timing_summary()
+        err = abs(ana["cycles"] - cycle) / cycle
+        if ana["analytic_in_range"]:
+            assert err <= 0.02, f"{case}: analytic {ana['cycles']} vs cycle {cycle} ({err:.2%}) in range"
+            worst[case.preset] = max(worst.get(case.preset, 0.0), err)
+        else:
+            assert ana["analytic_out_of_range"], case
+            refused += 1
+        for tol in (0.02, 0.05):
+            auto = run_case(case, f"auto:{tol}").timing_summary()
+            assert abs(auto["cycles"] - cycle) <= tol * cycle, f"{case}: auto:{tol} {auto['cycles']} vs {cycle}"
+            assert auto["fidelity"] == auto["auto"]["level"]
+            if not ana["analytic_in_range"]:
+                assert auto["fidelity"] == "cycle"
+    assert set(worst) == set(PRESETS)         # every preset has cases the level times
+    assert refused < len(selected) / 4
+    return worst
+
+
+def test_analytic_within_its_bound_or_refusing_on_generated_cases():
+    """120 generated workload x preset x knob cases (tests/analytic_cases.py, seed 9)."""
+    _check_cases(cases(120, seed=9))
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(os.environ.get("DZSIM_SLOW") != "1", reason="long sweep: set DZSIM_SLOW=1")
+def test_analytic_within_its_bound_or_refusing_on_a_long_sweep():
+    _check_cases(cases(900, seed=1991))
 
 
 def test_analytic_follows_the_config():
