@@ -48,7 +48,8 @@ class Case:
         return f"{w}/{self.preset}/{self.program}/{','.join(self.sets) or 'default'}"
 
 
-def _project(grid, azimuth, elevation, size):
+def project(grid, azimuth, elevation, size):
+    """Every face of a grid as the host projects it: triangles for the unit (TRIANGLE_DTYPE)."""
     table = face_table([grid])
     cam = make_camera(table.nodes, width=size, height=size, azimuth=azimuth, elevation=elevation)
     x, y, z = cam.project(table.nodes)
@@ -71,7 +72,7 @@ def triangles(workload: tuple, size: int = SIZE) -> np.ndarray:
         return tris
     _, dims, azimuth, elevation = workload
     grid = {"box": warped_box, "shell": spherical_shell, "tets": warped_box_tets}[kind](dims)
-    return _project(grid, azimuth, elevation, size)
+    return project(grid, azimuth, elevation, size)
 
 
 def _workload(rng) -> tuple:

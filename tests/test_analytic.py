@@ -10,13 +10,10 @@ import os
 
 import numpy as np
 import pytest
-from analytic_cases import PRESETS, cases, run_case
+from analytic_cases import PRESETS, cases, project, run_case
 
-from host.camera import make_camera
-from host.faces import face_table
 from host.synthetic import triangle_soup, warped_box
 from hwsim.config import load_config
-from hwsim.setup import TRIANGLE_DTYPE
 from hwsim.unit import make_unit
 from microcode.assembler import builtin_program
 
@@ -24,15 +21,9 @@ FTB = builtin_program("double_z_front_to_back")
 CLASSIC = builtin_program("classic")
 
 
-def grid_triangles(dims=(9, 9, 9), width=96, height=96, azimuth=30.0, elevation=20.0):
+def grid_triangles(dims=(9, 9, 9), size=96, azimuth=30.0, elevation=20.0):
     """A real multi-layer scene: every face of a warped box, projected as the host would."""
-    table = face_table([warped_box(dims)])
-    cam = make_camera(table.nodes, width=width, height=height, azimuth=azimuth, elevation=elevation)
-    x, y, z = cam.project(table.nodes)
-    nodes, ids = table.triangles()
-    tris = np.empty(len(ids), TRIANGLE_DTYPE)
-    tris["x"], tris["y"], tris["z"], tris["id"] = x[nodes], y[nodes], z[nodes], ids
-    return tris
+    return project(warped_box(dims), azimuth, elevation, size)
 
 
 def both(preset, program, tris, w, h, sets=(), passes=None):
@@ -78,7 +69,7 @@ def test_analytic_cycles_equal_the_cycle_level_on_calibration_soup(preset, progr
 
 @pytest.mark.parametrize("preset", PRESETS)
 def test_analytic_cycles_equal_the_cycle_level_on_a_grid_peel(preset):
-    tris = grid_triangles((9, 9, 9), 96, 96)
+    tris = grid_triangles((9, 9, 9), 96)
     a, c = both(preset, FTB, tris, 96, 96)
     assert [p.cycles for p in a.passes] == [p.cycles for p in c.passes]
 
@@ -91,7 +82,7 @@ def test_the_issues_examples_are_timed_or_refused(case):
     preset, sets = {"--hw ws1991_microcoded --set memory.banks_x=1": ("ws1991_microcoded", ["memory.banks_x=1"]),
                     "--set zunit.raster_units=4": ("ws1991", ["zunit.raster_units=4"]),
                     "modern": ("modern", [])}[case]
-    tris = grid_triangles((7, 7, 7), 64, 64)
+    tris = grid_triangles((7, 7, 7), 64)
     a, c = both(preset, FTB, tris, 64, 64, sets=sets)
     summary = a.timing_summary()
     if summary["analytic_in_range"]:
