@@ -403,9 +403,10 @@ def section_fidelity(rep: Report) -> list[dict]:
     rep.section("6. Fidelity levels: model no more than a scene needs",
                 "Each level renders the shared data sets; the cycle level is the reference. functional: the "
                 "truth-table peel replaying the frame's fragment stream, no timing. layers: every layer from one "
-                "per-pixel sort. analytic: the functional images plus cycles from a closed-form model of the same "
-                "config. All four give the same image bit for bit; the analytic cycles' error against the cycle "
-                "level is what `--fidelity auto` checks against the requested tolerance. Wall times are one render "
+                "per-pixel sort. analytic: the functional images plus cycles from the cycle level's rules evaluated "
+                "as event-time recurrences (no clock loop) on the same config. All four give the same image bit "
+                "for bit; `--fidelity auto` runs the analytic level and checks sampled passes against the cycle "
+                "level (hwsim/auto.py). Wall times are one render "
                 "each on a shared machine whose speed varies up to 2x between runs; `dzsim bench` repeats renders "
                 "and gives the fastest and the median.")
     rep.markdown_table(["scene", "fidelity", "wall s", "speed-up vs cycle", "image identical", "cycles",

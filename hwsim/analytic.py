@@ -27,15 +27,15 @@ waits on, in draw order, as a max-plus recurrence (one evaluation per triangle, 
   pass       cycles = max(clock after the last event, last bank release / decision)
 
 These are the cycle level's rules (hwsim/pipeline.py), so the per-row bank conflicts, the
-read-modify-write hold and the raster-unit interleave are in the recurrence.  What it leaves
-out is the order in which two raster units that share a bank get it: each fragment reserves
-its banks in draw order, not in clock order.  Where raster units share banks (banks_x not a
-multiple of raster_units) that order can differ, and the pass is marked out of range when the
-clocks fragments waited for a bank another unit held exceed `SHARED_BANK_LIMIT` of the
-pass (`analytic.in_range` = 0 with the reason in `AnalyticUnit.out_of_range`).  Frames whose
-spans exceed the fragment cache limit are not timed (out of range as well): their fragments'
-write flags would need a second copy of the frame.  Bound: hwsim/fidelity.toml, tested in
-tests/test_analytic.py on generated workloads x presets x knobs.
+read-modify-write hold and the raster-unit interleave are in the recurrence.  Where each bank
+of a bank row serves one raster unit (banks_x a multiple of raster_units) a bank sees its
+fragments in that unit's order and the recurrence is the cycle level's schedule: equal cycles.
+Where units share banks, the fragments of a span are taken in the order in which they can
+issue (lower unit first on a tie, as the kernel evaluates them), but spans in draw order,
+while the kernel's units may be spans apart; the pass is marked out of range when fragments
+waited for banks another unit held more than `SHARED_BANK_LIMIT` of its unit-clocks
+(`analytic.in_range` = 0, the reason in `AnalyticUnit.out_of_range`).  Bound: hwsim/fidelity.toml,
+tested in tests/test_analytic.py on generated workloads x presets x knobs.
 """
 from __future__ import annotations
 
@@ -315,10 +315,10 @@ class AnalyticUnit(SpanUnit):
         super().load_faces(triangles)
         self.out_of_range = []
 
-    def _fragment_stream(self):
-        """(pixel, stored depth, id) of every fragment in draw order, from the frame's spans."""
+    def _stream_of(self, span0, spans, zs):
+        """(pixel, stored depth, id) of every fragment in draw order, from the frame's spans; kept for
+        the frame when its spans are (under the fragment cache limit)."""
         if self._stream is None:
-            span0, _, _, spans, zs = self._frame_spans()
             lengths = spans[:, S_HI] - spans[:, S_LO] + 1
             first = np.repeat(spans[:, S_ROW] * self.width + spans[:, S_LO] - spans[:, S_Z0], lengths)
             pixel = first + np.arange(zs.shape[0])
@@ -333,7 +333,7 @@ class AnalyticUnit(SpanUnit):
         t = self.tris
         cfg, tm = self.config, self.timing
         span0, rows, tail, spans, zs = self._frame_spans()
-        pixel, depth, face = self._fragment_stream()
+        pixel, depth, face = self._stream_of(span0, spans, zs)
         flags = np.empty(zs.shape[0], np.uint8)
         frags, zw, iw, mod = replay_pass(pixel, depth, face, self.table, self.z_buffer.reshape(-1),
                                          self.previous_z.reshape(-1), self.item_buffer.reshape(-1), flags)
@@ -344,9 +344,6 @@ class AnalyticUnit(SpanUnit):
         out = np.zeros(N_OUT, np.int64)
         cycles = int(pass_clocks(span0, rows, tail, spans, flags, ip, fp, bus_pass, units, self.width, out))
         reasons = []
-        if self._spans is None:
-            reasons.append(f"the frame's {frags:,} fragments exceed the fragment cache limit "
-                           f"({self.fragment_cache_limit:,})")
         if out[O_SHARED_WAIT] > SHARED_BANK_LIMIT * cycles * units:
             reasons.append(f"raster units waited {int(out[O_SHARED_WAIT]):,} unit-clocks for banks another unit "
                            f"held (over {SHARED_BANK_LIMIT:.1%} of the pass; banks_x = {int(cfg.get('memory.banks_x'))}"

@@ -3,8 +3,9 @@
 Every fidelity level implements `Unit`:
   functional  images only (truth-table peel, no timing)
   layers      (hwsim.layers) the same layers from one per-pixel sort, no timing
-  analytic    (hwsim.analytic) the functional images plus cycles from a closed-form model
+  analytic    (hwsim.analytic) the functional images plus cycles from event-time recurrences
   cycle       (hwsim.pipeline) the program executed per fragment in a cycle-by-cycle pipeline
+  auto:T      (hwsim.auto) analytic, checked on sampled passes against cycle; cycle when off by > T
 so the host drives any of them the same way.  `make_unit` picks one by name.
 """
 from __future__ import annotations

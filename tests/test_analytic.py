@@ -74,6 +74,16 @@ def test_analytic_cycles_equal_the_cycle_level_on_a_grid_peel(preset):
     assert [p.cycles for p in a.passes] == [p.cycles for p in c.passes]
 
 
+def test_analytic_over_the_fragment_cache_limit_is_the_same():
+    """Frames too big to keep their spans are timed from spans recomputed each pass: same cycles."""
+    case = cases(3, seed=5)[1]
+    kept = run_case(case, "analytic")
+    again = run_case(case, "analytic", fragment_cache_limit=0)
+    assert again._spans is None and again._stream is None
+    assert [p.cycles for p in again.passes] == [p.cycles for p in kept.passes]
+    assert np.array_equal(again.item_buffer, kept.item_buffer)
+
+
 @pytest.mark.parametrize("case", [
     "--hw ws1991_microcoded --set memory.banks_x=1", "--set zunit.raster_units=4", "modern"])
 def test_the_issues_examples_are_timed_or_refused(case):
@@ -129,7 +139,7 @@ def test_analytic_within_its_bound_or_refusing_on_a_long_sweep():
 
 
 def test_analytic_follows_the_config():
-    """The closed form moves with the config the way the cycle level does."""
+    """The analytic level moves with the config the way the cycle level does."""
     w = h = 256
     tris = triangle_soup(count=4000, pixels=50, width=w, height=h)
     base_a, base_c = both("ws1991", FTB, tris, w, h, passes=2)
