@@ -65,6 +65,9 @@ def test_analytic_cycles_equal_the_cycle_level_on_calibration_soup(preset, progr
     a, c = both(preset, program, tris, w, h, passes=2)
     assert a.timing_summary()["analytic_in_range"]
     assert [p.cycles for p in a.passes] == [p.cycles for p in c.passes]
+    for k in ("zunit.stall_cycles.fifo_empty", "zunit.stall_cycles.memory_bandwidth",
+              "zunit.stall_cycles.rmw_turnaround"):
+        assert [p.counters[k] for p in a.passes] == [p.counters[k] for p in c.passes], k
 
 
 @pytest.mark.parametrize("preset", PRESETS)
