@@ -113,6 +113,10 @@ def _check_cases(selected):
         cycle = run_case(case, "cycle").timing_summary()["cycles"]
         ana = run_case(case, "analytic").timing_summary()
         err = abs(ana["cycles"] - cycle) / cycle
+        cfg = load_config(case.preset, list(case.sets))
+        if int(cfg.get("memory.banks_x")) % int(cfg.get("zunit.raster_units")) == 0:
+            # each bank serves one raster unit: the recurrence is the cycle level's schedule
+            assert ana["analytic_in_range"] and ana["cycles"] == cycle, f"{case}: {ana['cycles']} vs {cycle}"
         if ana["analytic_in_range"]:
             assert err <= 0.02, f"{case}: analytic {ana['cycles']} vs cycle {cycle} ({err:.2%}) in range"
             worst[case.preset] = max(worst.get(case.preset, 0.0), err)
