@@ -63,6 +63,7 @@ SHARED_BANK_LIMIT = 0.005
 # clocks a bank another raster unit held), and the most fragments one raster unit took.
 O_CYCLES, O_EMPTY, O_MEM, O_RMW, O_SHARED_WAIT, O_UNIT_MAX = range(6)
 N_OUT = 6
+LONG_WAIT = 4096        # clocks: a bus or iterator credit this far off is stepped at once
 
 
 @njit(cache=True)
@@ -142,7 +143,12 @@ def pass_clocks(span0, tri_rows, tri_tail, spans, flags, ip, fp, bus_pass, units
             q = bus_prev + 1
             if credit < tri_bytes:
                 q = bus_prev
-                while credit < tri_bytes:
+                gap = (tri_bytes - credit) / bpc
+                if gap > LONG_WAIT:                  # a slow bus: the clocks at once (float sums differ)
+                    n = np.int64(math.ceil(gap))
+                    credit += n * bpc
+                    q += n
+                while credit < tri_bytes:            # clock by clock: the cycle level's float sums
                     credit += bpc
                     q += 1
             bus = max(q, room)
@@ -204,12 +210,15 @@ def pass_clocks(span0, tri_rows, tri_tail, spans, flags, ip, fp, bus_pass, units
                         px = next_px[u]
                         if px > hi:
                             continue
-                    m = n_frag[u]
                     start = max(it_next[u], frag_out[u, frag_pos[u]])
                     c = it_credit[u]
                     fpush = start
                     if not ppc_one:                  # clocks of room until the credit reaches a pixel
                         c += ppc
+                        if (1.0 - c) / ppc > LONG_WAIT:
+                            n = np.int64(math.ceil((1.0 - c) / ppc))
+                            c += n * ppc
+                            fpush += n
                         while c < 1.0:
                             c += ppc
                             fpush += 1
