@@ -136,12 +136,49 @@ def far_cell_of_triangle(face, k, dvec, cells, normal, tri_nodes, nodes):
 
 
 @njit(cache=True)
+def seam_partner(o, dvec, face, partner_ptr, partner_face, cells, tri_nodes, nodes):
+    """Across a non-conforming seam: the partner face triangle the ray's hit on `face` lies in.
+
+    Returns (face g, triangle k, g's cell), g = -1 when `face` has no partners.  The triangle is the one
+    the hit is most inside of (barycentric weights of the ray's hit on its plane), so a hit on a
+    partner's edge still picks one.
+    """
+    best_g, best_k, best_in = -1, -1, -np.inf
+    for q in range(partner_ptr[face], partner_ptr[face + 1]):
+        g = partner_face[q]
+        for k in range(2):
+            a = tri_nodes[g, k, 0]
+            if a < 0:
+                continue
+            t, u, v = ray_triangle(o, dvec, nodes[a], nodes[tri_nodes[g, k, 1]], nodes[tri_nodes[g, k, 2]])
+            if np.isnan(t):
+                continue
+            inside = min(1.0 - u - v, min(u, v))
+            if inside > best_in:
+                best_g, best_k, best_in = g, k, inside
+    if best_g < 0:
+        return -1, -1, -1
+    return best_g, best_k, cells[best_g, 0] if cells[best_g, 0] >= 0 else cells[best_g, 1]
+
+
+@njit(cache=True)
+def far_cell_across(face, k, o, dvec, cells, normal, tri_nodes, nodes, partner_ptr, partner_face):
+    """`far_cell_of_triangle`, continued across a non-conforming seam when the face leads out of the grid."""
+    cell = far_cell_of_triangle(face, k, dvec, cells, normal, tri_nodes, nodes)
+    if cell < 0 and partner_ptr[face + 1] > partner_ptr[face]:
+        cell = seam_partner(o, dvec, face, partner_ptr, partner_face, cells, tri_nodes, nodes)[2]
+    return cell
+
+
+@njit(cache=True)
 def composite_layer(ids, depth, origin, direction, tri_nodes, cells, normal, nodes, cell_active, scalar,
-                    points, lo, hi, diagonal, exact, front_to_back, prev_id, prev_d, prev_s, prev_k, rgba, counts):
+                    cell_scalar, partner_ptr, partner_face, points, lo, hi, diagonal, exact, front_to_back,
+                    prev_id, prev_d, prev_s, prev_k, rgba, counts):
     """Fold one layer (ids (H, W) uint32, depth (H, W) from the decoded stored z) into the image.
 
-    prev_* hold each pixel's previous layer; counts[0..3] += layers, segments composited,
-    empty segments, interpolations.
+    A segment's value is the mean of its end values, or its cell's value when `cell_scalar` (n_cells,)
+    is given (length 0: node values).  prev_* hold each pixel's previous layer; counts[0..3] +=
+    layers, segments composited, empty segments, interpolations.
     """
     height, width = ids.shape
     for py in range(height):
@@ -160,12 +197,15 @@ def composite_layer(ids, depth, origin, direction, tri_nodes, cells, normal, nod
             last = prev_id[py, px]
             if last != 0:
                 if front_to_back:
-                    cell = far_cell_of_triangle(last, prev_k[py, px], dv, cells, normal, tri_nodes, nodes)
+                    cell = far_cell_across(last, prev_k[py, px], o, dv, cells, normal, tri_nodes, nodes,
+                                           partner_ptr, partner_face)
                 else:
-                    cell = far_cell_of_triangle(face, k, dv, cells, normal, tri_nodes, nodes)
+                    cell = far_cell_across(face, k, o, dv, cells, normal, tri_nodes, nodes, partner_ptr,
+                                           partner_face)
                 if cell >= 0 and cell_active[cell]:
                     norm = math.sqrt(dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2])
-                    segment(rgba, py, px, prev_s[py, px], s, abs(d - prev_d[py, px]) * norm, lo, hi, points,
+                    s0, s1 = (prev_s[py, px], s) if len(cell_scalar) == 0 else (cell_scalar[cell], cell_scalar[cell])
+                    segment(rgba, py, px, s0, s1, abs(d - prev_d[py, px]) * norm, lo, hi, points,
                             diagonal, front_to_back)
                     counts[1] += 1
                 else:
@@ -190,6 +230,7 @@ class Compositor:
     direction: np.ndarray
     exact: bool
     front_to_back: bool
+    cell_scalar: np.ndarray | None = None    # (n_cells,) a constant per cell (a VTK cell array), or None
     rgba: np.ndarray = field(init=False)
     counts: np.ndarray = field(init=False)
 
@@ -205,9 +246,12 @@ class Compositor:
     def add_layer(self, ids: np.ndarray, depth: np.ndarray) -> None:
         """ids (H, W) uint32 (0 = none); depth (H, W) world depth of the stored z."""
         f = self.faces
+        cell_scalar = np.zeros(0) if self.cell_scalar is None else self.cell_scalar
+        partner_ptr, partner_face = f.partners()
         composite_layer(ids, depth, self.origin, self.direction, f.tri_nodes, f.cells, f.normal, f.nodes,
-                        f.cell_active, self.scalar, self.points, self.lo, self.hi, self.diagonal, self.exact,
-                        self.front_to_back, self._id, self._d, self._s, self._k, self.rgba, self.counts)
+                        f.cell_active, self.scalar, cell_scalar, partner_ptr, partner_face, self.points, self.lo,
+                        self.hi, self.diagonal, self.exact, self.front_to_back, self._id, self._d, self._s, self._k,
+                        self.rgba, self.counts)
 
     def stats(self) -> dict:
         return dict(zip(("layers", "segments", "empty_segments", "interpolations"), map(int, self.counts)))

@@ -16,8 +16,9 @@ import numpy as np
 from host.camera import Camera, make_camera
 from host.composite import Compositor
 from host.errors import DzsimError
-from host.faces import FaceTable, check_id_capacity, decode_rgb, face_table
-from host.loaders import load_grid, scene_scalar
+from host.faces import FaceTable, check_id_capacity, decode_rgb, grid_faces, merge_tables
+from host.loaders import load_grid, scene_scalars
+from host.meshcheck import mesh_warnings
 from host.scene import Scene
 from hwsim.config import HardwareConfig, load_config
 from hwsim.setup import MAX_IMAGE_SIDE, TRIANGLE_DTYPE
@@ -37,6 +38,8 @@ class Prepared:
     transfer_lo: float
     transfer_hi: float
     transfer_points: np.ndarray      # (P, 5)
+    cell_scalar: np.ndarray | None = None    # (n_cells,) when the scalar is a VTK cell array
+    mesh_warnings: tuple[str, ...] = ()      # host.meshcheck findings, already printed on stderr
 
     @property
     def width(self) -> int:
@@ -65,16 +68,21 @@ def prepare(scene: Scene, config: HardwareConfig) -> Prepared:
         check_id_capacity(int(tris["id"].max(initial=0)), int(config.get("memory.id_bits")), scene.path)
         return Prepared(scene, None, None, None, tris, 0.0, 1.0, np.array(scene.transfer_points))
     grids = [load_grid(spec) for spec in scene.grids]
-    faces = face_table(grids)
+    tables = [grid_faces(g) for g in grids]
+    faces = merge_tables(tables)
     if faces.n_faces == 0:
         raise DzsimError(f"{scene.path}: the grid has no faces to draw")
     check_id_capacity(faces.max_id, int(config.get("memory.id_bits")), scene.path)
-    scalar = scene_scalar(grids, scene.grids)
+    scalar, cell_scalar = scene_scalars(grids, scene.grids)
     camera = make_camera(faces.nodes, cam["projection"], cam["azimuth"], cam["elevation"], cam["fov"],
                          cam["width"], cam["height"], scene.render["depth_margin"], f"{Path(scene.path).name} [render]")
-    lo, hi = scene.transfer_range or (float(scalar.min()), float(scalar.max()))
+    values = scalar if cell_scalar is None else cell_scalar
+    lo, hi = scene.transfer_range or (float(values.min()), float(values.max()))
+    notes = [line for g, t, spec in zip(grids, tables, scene.grids) for line in mesh_warnings(g, t, spec.where)]
+    for line in notes:
+        print(f"dzsim: warning: {line}", file=sys.stderr)
     return Prepared(scene, faces, scalar, camera, screen_triangles(faces, camera), lo, hi,
-                    np.array(scene.transfer_points, np.float64))
+                    np.array(scene.transfer_points, np.float64), cell_scalar, tuple(notes))
 
 
 def resolve_program(scene: Scene) -> Program:
@@ -112,7 +120,7 @@ def compositor_for(prepared: Prepared) -> Compositor | None:
     r = prepared.scene.render
     return Compositor(prepared.faces, prepared.scalar, prepared.transfer_points, prepared.transfer_lo,
                       prepared.transfer_hi, 2.0 * prepared.camera.radius, origin, direction,
-                      r["thickness"] == "exact", r["order"] == "front_to_back")
+                      r["thickness"] == "exact", r["order"] == "front_to_back", prepared.cell_scalar)
 
 
 class Progress:

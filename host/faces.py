@@ -49,6 +49,21 @@ class FaceTable:
     nodes: np.ndarray        # (N, 3) float64 world coordinates of all nodes of all grids
     cell_active: np.ndarray  # (n_cells,) bool: False for blanked cells (a node with IBLANK 0)
     seam_faces: int = 0      # boundary faces joined to a coincident partner (SPEC §5)
+    # Non-conforming seams (README "Mesh checks"): CSR id -> the faces covering it from the other side,
+    # (n_ids + 1,) and (P,) int64; None for none.  Those faces keep -1 on their open side.
+    partner_ptr: np.ndarray | None = None
+    partner_face: np.ndarray | None = None
+
+    @property
+    def nonconforming_faces(self) -> int:
+        """Boundary faces joined across a non-conforming seam."""
+        return 0 if self.partner_ptr is None else int(np.count_nonzero(np.diff(self.partner_ptr)))
+
+    def partners(self) -> tuple[np.ndarray, np.ndarray]:
+        """(partner_ptr, partner_face), empty when the grid has no non-conforming seam."""
+        if self.partner_ptr is None:
+            return np.zeros(self.n_ids + 1, np.int64), np.zeros(0, np.int64)
+        return self.partner_ptr, self.partner_face
 
     @property
     def n_ids(self) -> int:
@@ -164,6 +179,65 @@ def _join_seams(nodes, quads, cells, normal):
     return joined
 
 
+def _nonconforming_seams(nodes, quads, cells, normal) -> np.ndarray:
+    """(P, 2) rows (a, b) of boundary faces that cover each other across a non-conforming seam.
+
+    A patch is a boundary quadrilateral face or two boundary triangles sharing an edge.  Two patches
+    with the same four corner coordinates (bit for bit), whose cells lie on opposite sides, are the two
+    sides of one seam quadrilateral split with different diagonals (or a quadrilateral face against two
+    triangles): every face of one is paired with every face of the other, both ways.
+    """
+    boundary = np.flatnonzero((cells[:, 0] < 0) ^ (cells[:, 1] < 0))
+    tri = boundary[quads[boundary, 3] < 0]
+    quad = boundary[quads[boundary, 3] >= 0]
+    t = quads[tri, :3]
+    edges = np.sort(np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), axis=1)
+    owner = np.tile(tri, 3)
+    opposite = np.concatenate([t[:, 2], t[:, 0], t[:, 1]])
+    order = np.lexsort((edges[:, 1], edges[:, 0]))
+    edges, owner, opposite = edges[order], owner[order], opposite[order]
+    first, second = [], []
+    for d in (1, 2, 3):                      # every pair among up to 4 triangles on one edge
+        i = np.flatnonzero(np.all(edges[d:] == edges[:-d], axis=1)) if len(edges) > d else np.zeros(0, np.int64)
+        first.append(i)
+        second.append(i + d)
+    i, j = np.concatenate(first), np.concatenate(second)
+    members = np.concatenate([np.stack([owner[i], owner[j]], axis=1), np.stack([quad, np.full(len(quad), -1)], 1)])
+    corners = np.concatenate([np.column_stack([edges[i], opposite[i], opposite[j]]), quads[quad]])
+    if len(members) < 2:
+        return np.zeros((0, 2), np.int64)
+    xyz = nodes[corners]                                                      # (M, 4, 3)
+    srt = np.lexsort((xyz[..., 2], xyz[..., 1], xyz[..., 0]), axis=1)
+    keyed = np.ascontiguousarray(np.take_along_axis(xyz, srt[..., None], axis=1).reshape(len(xyz), -1))
+    keys = keyed.view(np.dtype((np.void, keyed.dtype.itemsize * keyed.shape[1]))).ravel()
+    _, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
+    inverse = inverse.ravel()
+    pairs = []
+    for g in np.flatnonzero(counts >= 2):
+        patches = np.flatnonzero(inverse == g)
+        for n, p in enumerate(patches):
+            for q in patches[n + 1:]:
+                mp, mq = members[p][members[p] >= 0], members[q][members[q] >= 0]
+                if np.intersect1d(mp, mq).size:
+                    continue
+                a, b = mp[0], mq[0]
+                dir_missing_a = normal[a] * (1 if cells[a, 1] < 0 else -1)
+                dir_cell_b = normal[b] * (-1 if cells[b, 1] < 0 else 1)
+                if np.dot(dir_missing_a, dir_cell_b) > 0:        # opposite sides of one surface
+                    pairs += [(x, y) for x in mp for y in mq] + [(y, x) for x in mp for y in mq]
+    return np.unique(np.array(pairs, np.int64).reshape(-1, 2), axis=0)
+
+
+def _partner_csr(n_ids: int, pairs_by_id: np.ndarray):
+    """(P, 2) id pairs sorted by the first -> CSR (ptr (n_ids + 1,), partner ids), or (None, None)."""
+    if len(pairs_by_id) == 0:
+        return None, None
+    pairs_by_id = pairs_by_id[np.lexsort((pairs_by_id[:, 1], pairs_by_id[:, 0]))]
+    ptr = np.zeros(n_ids + 1, np.int64)
+    np.cumsum(np.bincount(pairs_by_id[:, 0], minlength=n_ids), out=ptr[1:])
+    return ptr, np.ascontiguousarray(pairs_by_id[:, 1])
+
+
 def _table(n_ids, ids, quads, cells, normal, nodes, cell_active):
     valid = np.zeros(n_ids, bool)
     valid[ids] = True
@@ -201,8 +275,9 @@ def structured_faces(grid: StructuredGrid) -> FaceTable:
         id_off += 3 * b.n_nodes
     ids, quads, cells, normal = [np.concatenate(p) for p in zip(*parts)]
     seams = _join_seams(nodes, quads, cells, normal)
+    ptr, partner = _partner_csr(id_off + 1, ids[_nonconforming_seams(nodes, quads, cells, normal)])
     full_cells, full_normal, tri_nodes, valid = _table(id_off + 1, ids, quads, cells, normal, nodes, None)
-    return FaceTable(valid, tri_nodes, full_cells, full_normal, nodes, np.concatenate(active), seams)
+    return FaceTable(valid, tri_nodes, full_cells, full_normal, nodes, np.concatenate(active), seams, ptr, partner)
 
 
 def unstructured_faces(grid: UnstructuredGrid) -> FaceTable:
@@ -245,31 +320,41 @@ def unstructured_faces(grid: UnstructuredGrid) -> FaceTable:
     normal = _orient(_quad_normal(nodes, quads), centre - centroid[cells[:, 0]])
     seams = _join_seams(nodes, quads, cells, normal)
     ids = np.arange(1, n_faces + 1)
+    ptr, partner = _partner_csr(n_faces + 1, ids[_nonconforming_seams(nodes, quads, cells, normal)])
     full_cells, full_normal, tri_nodes, valid = _table(n_faces + 1, ids, quads, cells, normal, nodes, None)
-    return FaceTable(valid, tri_nodes, full_cells, full_normal, nodes, np.ones(cell_off, bool), seams)
+    return FaceTable(valid, tri_nodes, full_cells, full_normal, nodes, np.ones(cell_off, bool), seams, ptr, partner)
+
+
+def grid_faces(grid) -> FaceTable:
+    """One grid's table (structured or unstructured)."""
+    return structured_faces(grid) if isinstance(grid, StructuredGrid) else unstructured_faces(grid)
 
 
 def face_table(grids) -> FaceTable:
     """One table for a list of grids: ids and nodes numbered consecutively across grids (SPEC §1)."""
-    return merge_tables([structured_faces(g) if isinstance(g, StructuredGrid) else unstructured_faces(g)
-                         for g in grids])
+    return merge_tables([grid_faces(g) for g in grids])
 
 
 def merge_tables(tables: list[FaceTable]) -> FaceTable:
     """Concatenate face tables: ids, nodes and cells of each follow the previous tables'."""
     if len(tables) == 1:
         return tables[0]
-    node_off = cell_off = 0
+    node_off = cell_off = id_off = 0
     valid, tri, cells, normal, active = [np.zeros(1, bool)], [np.full((1, 2, 3), -1)], [np.full((1, 2), -1)], \
         [np.zeros((1, 3))], []
+    pairs = []
     for t in tables:
         valid.append(t.valid[1:])
         tri.append(np.where(t.tri_nodes[1:] >= 0, t.tri_nodes[1:] + node_off, -1))
         cells.append(np.where(t.cells[1:] >= 0, t.cells[1:] + cell_off, -1))
         normal.append(t.normal[1:])
         active.append(t.cell_active)
+        ptr, partner = t.partners()
+        pairs.append(np.column_stack([np.repeat(np.arange(t.n_ids), np.diff(ptr)), partner]) + id_off)
         node_off += len(t.nodes)
         cell_off += len(t.cell_active)
+        id_off += t.n_ids - 1
+    ptr, partner = _partner_csr(id_off + 1, np.concatenate(pairs))
     return FaceTable(np.concatenate(valid), np.concatenate(tri), np.concatenate(cells), np.concatenate(normal),
                      np.concatenate([t.nodes for t in tables]), np.concatenate(active),
-                     sum(t.seam_faces for t in tables))
+                     sum(t.seam_faces for t in tables), ptr, partner)

@@ -32,6 +32,26 @@ def _q_scalar(q: np.ndarray, name: str) -> np.ndarray:
         return (GAMMA - 1.0) * (energy - np.einsum("ij,ij->i", mom, mom) / (2.0 * rho))
 
 
+def _check_finite(values: np.ndarray, name: str, what: str, where: str) -> np.ndarray:
+    if not np.all(np.isfinite(values)):
+        bad = int(np.flatnonzero(~np.isfinite(values))[0])
+        raise DzsimError(f"{where}: scalar {name!r} is not finite at {what} {bad} (e.g. zero density)")
+    return values
+
+
+def grid_scalar(grid, name: str | None, where: str) -> tuple[np.ndarray, np.ndarray | None]:
+    """(node values (N,), cell values (n_cells,) or None) of `name`.
+
+    A VTK cell array (README "Cell data") gives a constant per cell: the node values are then zeros and
+    unused.  A point array wins over a cell array of the same name.
+    """
+    name = name or default_scalar(grid)
+    if isinstance(grid, UnstructuredGrid) and name not in grid.point_data and name in grid.cell_data:
+        cell = _check_finite(np.asarray(grid.cell_data[name], np.float64), name, "cell", where)
+        return np.zeros(len(grid.points)), cell
+    return node_scalar(grid, name, where), None
+
+
 def node_scalar(grid, name: str | None, where: str) -> np.ndarray:
     """(N,) float64 node values of `name` over all nodes of the grid (blocks concatenated)."""
     name = name or default_scalar(grid)
@@ -41,9 +61,13 @@ def node_scalar(grid, name: str | None, where: str) -> np.ndarray:
             values = np.asarray(grid.point_data[name], np.float64)
         elif name in axes:
             values = grid.points[:, axes[name]].astype(np.float64)
+        elif name in grid.cell_data:
+            raise DzsimError(f"{where}: scalar = {name!r} is a cell array of {grid.source}; cell-data scalars "
+                             f"are for scenes of one grid (no [[surfaces]], [[primitives]] or overset keys)")
         else:
-            raise DzsimError(f"{where}: scalar = {name!r} is not a point array of {grid.source}; "
-                             f"it has {', '.join(grid.point_data) or 'none'} (or use x, y, z)")
+            raise DzsimError(f"{where}: scalar = {name!r} is not an array of {grid.source}; it has point "
+                             f"arrays: {', '.join(map(repr, grid.point_data)) or 'none'}; cell arrays: "
+                             f"{', '.join(map(repr, grid.cell_data)) or 'none'} (or use x, y, z)")
     else:
         parts = []
         for n, b in enumerate(grid.blocks):
@@ -60,7 +84,4 @@ def node_scalar(grid, name: str | None, where: str) -> np.ndarray:
                 known = ", ".join(PLOT3D_SCALARS + ("q<n>",) + tuple(b.fields))
                 raise DzsimError(f"{where}: scalar = {name!r} is unknown; expected one of {known}")
         values = np.concatenate(parts)
-    if not np.all(np.isfinite(values)):
-        bad = int(np.flatnonzero(~np.isfinite(values))[0])
-        raise DzsimError(f"{where}: scalar {name!r} is not finite at node {bad} (e.g. zero density)")
-    return values
+    return _check_finite(values, name, "node", where)

@@ -47,6 +47,8 @@ class UnstructuredGrid:
     cells: tuple[tuple[str, np.ndarray], ...]
     point_data: dict[str, np.ndarray] = field(default_factory=dict)   # name -> (N,) float64
     source: str = ""
+    cell_data: dict[str, np.ndarray] = field(default_factory=dict)    # name -> (n_cells,) float64, cell order
+    warnings: tuple[str, ...] = ()                                    # reader notes (ignored cells), one line each
 
 
 Grid = StructuredGrid | UnstructuredGrid

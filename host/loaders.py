@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from host.errors import DzsimError
-from host.fields import node_scalar
+from host.fields import grid_scalar, node_scalar
 from host.grid import StructuredGrid
 from host.scene import GridSpec
 
@@ -107,5 +107,8 @@ def _cell_name(grid, n: int) -> str:
     return f"#{n} (file order)"
 
 
-def scene_scalar(grids, specs) -> np.ndarray:
-    return np.concatenate([node_scalar(g, s.scalar, s.where) for g, s in zip(grids, specs)])
+def scene_scalars(grids, specs) -> tuple[np.ndarray, np.ndarray | None]:
+    """(node values of all grids, cell values or None): a cell array (host.fields.grid_scalar) only for one grid."""
+    if len(grids) == 1:
+        return grid_scalar(grids[0], specs[0].scalar, specs[0].where)
+    return np.concatenate([node_scalar(g, s.scalar, s.where) for g, s in zip(grids, specs)]), None

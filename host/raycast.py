@@ -48,7 +48,7 @@ import math
 import numpy as np
 from numba import njit
 
-from host.composite import face_hit, far_cell, far_cell_of_triangle, ray_triangle, segment
+from host.composite import face_hit, far_cell, far_cell_of_triangle, ray_triangle, seam_partner, segment
 
 TOL = 1e-9          # barycentric tolerance of the bounded ray-face test (dimensionless)
 LOOSE_TOL = 1e-3    # rescue tolerance when no face of a cell passes the strict test
@@ -289,9 +289,9 @@ def _find_reentry(o, dv, pix, left, left_k, t_out, cand_ptr, cand_face, tri_node
 
 
 @njit(cache=True)
-def _cast(origin, direction, first_ids, tri_nodes, cells, normal, nodes, cell_active, scalar, points, lo, hi,
-          diagonal, cell_ptr, cell_face, twin, cand_ptr, cand_face, front_to_back, max_steps, tol, loose, eps,
-          rgba, counts):
+def _cast(origin, direction, first_ids, tri_nodes, cells, normal, nodes, cell_active, scalar, cell_scalar, points,
+          lo, hi, diagonal, cell_ptr, cell_face, twin, partner_ptr, partner_face, cand_ptr, cand_face, front_to_back,
+          max_steps, tol, loose, eps, rgba, counts):
     height, width = first_ids.shape
     seg_s0 = np.empty(max_steps + 1)
     seg_s1 = np.empty(max_steps + 1)
@@ -350,8 +350,8 @@ def _cast(origin, direction, first_ids, tri_nodes, cells, normal, nodes, cell_ac
                 sx = _face_scalar(x, xk, ux, vx, tri_nodes, scalar)
                 counts[_INTERP] += 1
                 if cell_active[cur]:
-                    seg_s0[n_seg] = s
-                    seg_s1[n_seg] = sx
+                    seg_s0[n_seg] = s if len(cell_scalar) == 0 else cell_scalar[cur]
+                    seg_s1[n_seg] = sx if len(cell_scalar) == 0 else cell_scalar[cur]
                     seg_len[n_seg] = abs(tx - t) * norm
                     n_seg += 1
                     counts[_SEGS] += 1
@@ -360,6 +360,10 @@ def _cast(origin, direction, first_ids, tri_nodes, cells, normal, nodes, cell_ac
                 nxt = cells[x, 1] if cells[x, 0] == cur else cells[x, 0]
                 if nxt == cur:
                     nxt = -1
+                if nxt < 0 and partner_ptr[x + 1] > partner_ptr[x]:      # across a non-conforming seam
+                    g, gk, c = seam_partner(o, dv, x, partner_ptr, partner_face, cells, tri_nodes, nodes)
+                    if c >= 0:
+                        x, xk, nxt = g, gk, c
                 t, s, entry, entry_k, cur = tx, sx, x, xk, nxt
             # composite the ray's segments: in order front to back, or reversed with the over operator
             for i in range(n_seg):
@@ -403,14 +407,15 @@ def first_hits(faces, camera, tol: float = TOL) -> np.ndarray:
 
 def raycast(faces, camera, scalar: np.ndarray, points: np.ndarray, lo: float, hi: float,
             first_ids: np.ndarray | None, front_to_back: bool = True, max_steps: int | None = None,
-            tol: float = TOL) -> tuple[np.ndarray, dict]:
+            tol: float = TOL, cell_scalar: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
     """Ray cast one image by cell stepping (Garrity 1990); returns ((H, W, 4) premultiplied RGBA, counters).
 
     faces: `host.faces.FaceTable`; camera: `host.camera.Camera`; scalar: (N,) node values;
     points: (P, 5) transfer points (t, r, g, b, sigma) over [lo, hi]; first_ids: (H, W) uint32,
     the item buffer of one classic item-buffer pass (nearest face id per pixel, 0 = background),
     or None to find it with `first_hits`.  front_to_back=False composites the same segments back
-    to front with the over operator (equal to front-to-back within rounding).
+    to front with the over operator (equal to front-to-back within rounding).  cell_scalar: (n_cells,)
+    a constant value per cell (a VTK cell array) that replaces the segments' mean node values.
 
     Counters (ints):
       rays             pixels processed (H * W)
@@ -448,10 +453,12 @@ def raycast(faces, camera, scalar: np.ndarray, points: np.ndarray, lo: float, hi
     twin = seam_twins(faces)
     cell_ptr, cell_face = cell_faces(faces, twin)
     cand_ptr, cand_face = boundary_candidates(faces, camera)
+    partner_ptr, partner_face = faces.partners()
+    cell_scalar = np.zeros(0) if cell_scalar is None else np.ascontiguousarray(cell_scalar, dtype=np.float64)
     rgba = np.zeros((camera.height, camera.width, 4))
     counts = np.zeros(len(COUNTERS), np.int64)
     _cast(origin, direction, first_ids, faces.tri_nodes, faces.cells, faces.normal, faces.nodes,
-          np.ascontiguousarray(faces.cell_active), scalar, points, float(lo), float(hi), diagonal, cell_ptr,
-          cell_face, twin, cand_ptr, cand_face, bool(front_to_back), int(max_steps), float(tol), LOOSE_TOL,
-          EPS_REL * diagonal, rgba, counts)
+          np.ascontiguousarray(faces.cell_active), scalar, cell_scalar, points, float(lo), float(hi), diagonal,
+          cell_ptr, cell_face, twin, partner_ptr, partner_face, cand_ptr, cand_face, bool(front_to_back),
+          int(max_steps), float(tol), LOOSE_TOL, EPS_REL * diagonal, rgba, counts)
     return rgba, dict(zip(COUNTERS, map(int, counts)))

@@ -104,6 +104,9 @@ def _render_grid(scene, config, program, method, fidelity, writer, bar) -> tuple
         image = comp.rgba if comp is not None else np.zeros((prepared.height, prepared.width, 4))
         stats = _peel_stats(prepared, unit, passes, comp)
     stats["prepare_seconds"] = t_prep
+    if prepared.faces is not None:
+        stats["mesh_warnings"] = list(prepared.mesh_warnings)
+        stats["nonconforming_seam_faces"] = prepared.faces.nonconforming_faces
     stats["scene"] = _scene_record(scene, prepared)
     return image, stats
 
@@ -149,7 +152,7 @@ def _raycast(prepared, config, fidelity, bar) -> tuple[np.ndarray, dict]:
     bar.update("first faces found; stepping rays")
     image, counters = raycast(prepared.faces, prepared.camera, prepared.scalar, prepared.transfer_points,
                               prepared.transfer_lo, prepared.transfer_hi, decode_rgb(rgb),
-                              prepared.scene.render["order"] == "front_to_back")
+                              prepared.scene.render["order"] == "front_to_back", cell_scalar=prepared.cell_scalar)
     return image, {"method": "raycast", "faces": int(prepared.faces.n_faces), "raycast": counters}
 
 

@@ -418,10 +418,10 @@ def _check_grids(scene, checked: set, where: str, label: str, desc: str) -> None
     sig = json.dumps([[str(g.file), str(g.q), g.scalar, g.synthetic, g.keys] for g in scene.grids], sort_keys=True)
     if sig in checked:
         return
-    from host.loaders import load_grid, scene_scalar
+    from host.loaders import load_grid, scene_scalars
     try:
         grids = [load_grid(spec) for spec in scene.grids]
-        scene_scalar(grids, scene.grids)
+        scene_scalars(grids, scene.grids)
     except DzsimError as e:
         raise DzsimError(f"{where}: scene {label!r} with {desc}: {e}") from None
     checked.add(sig)

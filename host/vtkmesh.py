@@ -1,63 +1,185 @@
-"""VTK unstructured meshes (legacy .vtk, ASCII or binary, and XML .vtu) read through meshio.
+"""VTK unstructured meshes: legacy .vtk (versions 2 to 5.1, ASCII or binary) and XML .vtu through meshio;
+files meshio cannot parse (and the other XML datasets .pvtu, .vts, .vtr, .vti) through VTK's own readers,
+the optional extra `dzsim[vtk]`.
 
-Only linear 3-D cells are kept: tetra, hexahedron, wedge, pyramid, in file order and
-with VTK's node order.  Lower-dimensional cells (vertex, line, triangle, quad, ...)
-are dropped.  Cell validity (inverted or flat cells) is checked elsewhere.
+Only linear volume cells are kept: tetra, hexahedron (and voxel, reordered as a hexahedron), wedge,
+pyramid, in file order and with VTK's node order.  Lower-dimensional cells (vertex, line, triangle,
+quad, ...) are ignored with a warning (`UnstructuredGrid.warnings`), and the points are renumbered to
+those the volume cells use, so ignored cells stretch neither the camera box nor the scalar range.
+Array names are decoded (legacy files write a space as %20).  Cell validity is checked elsewhere.
 """
 from __future__ import annotations
 
 import contextlib
 import io
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
+from urllib.parse import unquote
 
 import numpy as np
 
 from host.errors import DzsimError
 from host.grid import CELL_NODES, UnstructuredGrid
 
-_READERS = {".vtk": "vtk", ".vtu": "vtu"}
-_LOWER_DIMENSIONAL = ("vertex", "line", "triangle", "quad", "polygon")
+MESHIO_SUFFIXES = (".vtk", ".vtu")
+VTK_ONLY_SUFFIXES = (".pvtu", ".vts", ".vtr", ".vti")
+SUFFIXES = MESHIO_SUFFIXES + VTK_ONLY_SUFFIXES
+VTK_EXTRA = "pip install 'dzsim[vtk]'"
+_LOWER_DIMENSIONAL = ("vertex", "line", "triangle", "quad", "polygon", "pixel")
+# VTK cell type numbers (vtkCellType.h) -> meshio's names, for files read through VTK.
+_VTK_TYPES = {1: "vertex", 2: "polyvertex", 3: "line", 4: "polyline", 5: "triangle", 6: "triangle_strip",
+              7: "polygon", 8: "pixel", 9: "quad", 10: "tetra", 11: "voxel", 12: "hexahedron", 13: "wedge",
+              14: "pyramid", 15: "pentagonal_prism", 16: "hexagonal_prism", 21: "line3", 22: "triangle6",
+              23: "quad8", 24: "tetra10", 25: "hexahedron20", 26: "wedge15", 27: "pyramid13", 42: "polyhedron"}
+_VOXEL_AS_HEX = [0, 1, 3, 2, 4, 5, 7, 6]
+# Data type names of legacy 5.1 arrays.  meshio 5.3's table maps "int" to numpy's int (64-bit) and lacks
+# the other classic names, so binary 5.1 files with such arrays fail; these are the sizes VTK writes.
+_LEGACY_TYPES = {"bit": "uint8", "unsigned_char": "uint8", "char": "int8", "unsigned_short": "uint16",
+                 "short": "int16", "unsigned_int": "uint32", "int": "int32", "unsigned_long": "uint64",
+                 "long": "int64", "vtkidtype": "int64"}
 
 
-def _read_mesh(path: Path):
-    """meshio's reader for the extension, with its console warnings silenced.
+@dataclass
+class _Raw:
+    """A mesh as read: blocks of one cell type in file order; per-cell data over all cells in file order."""
+
+    points: np.ndarray
+    blocks: list            # [(type name, (M, n) connectivity)]
+    point_data: dict
+    cell_data: dict
+
+
+class _Unreadable(Exception):
+    """meshio could not parse the file; the message is meshio's."""
+
+
+def _meshio(path: Path) -> _Raw:
+    """meshio's reader for the extension, with its console output silenced.
 
     The format readers are called directly: meshio.read prints and calls sys.exit(1) on a parse failure.
     """
     import meshio
     import meshio.vtk
+    import meshio.vtk._vtk_51 as vtk51
     import meshio.vtu
 
-    reader = {"vtk": meshio.vtk.read, "vtu": meshio.vtu.read}[_READERS[path.suffix.lower()]]
+    for name, dtype in _LEGACY_TYPES.items():
+        vtk51.vtk_to_numpy_dtype_name[name] = dtype
+    reader = meshio.vtk.read if path.suffix.lower() == ".vtk" else meshio.vtu.read
     with warnings.catch_warnings(), contextlib.redirect_stderr(io.StringIO()), \
             contextlib.redirect_stdout(io.StringIO()):
         warnings.simplefilter("ignore")
         try:
-            return reader(str(path))
-        except Exception as e:   # meshio raises many kinds (ReadError, ValueError, KeyError, ...)
-            detail = " ".join(str(e).split()) or f"meshio {type(e).__name__} while parsing"
-            raise DzsimError(f"{path}: not a readable VTK {path.suffix} mesh ({detail})") from None
+            mesh = reader(str(path))
+        except Exception as e:   # meshio raises many kinds (ReadError, ValueError, KeyError, AssertionError ...)
+            raise _Unreadable(" ".join(str(e).split()) or f"meshio {type(e).__name__} while parsing") from None
+    decode = unquote if path.suffix.lower() == ".vtk" else str        # XML names are not encoded
+    cell_data = {}
+    for name, parts in mesh.cell_data.items():
+        if len(parts) == len(mesh.cells) and all(np.asarray(p).dtype.kind in "biuf" for p in parts):
+            try:
+                cell_data[decode(name)] = np.concatenate([np.asarray(p).reshape(len(p), -1) for p in parts])
+            except ValueError:
+                continue        # blocks with different component counts: not a usable scalar
+    return _Raw(np.asarray(mesh.points), [(b.type, np.asarray(b.data)) for b in mesh.cells],
+                {decode(k): v for k, v in mesh.point_data.items()}, cell_data)
 
 
-def _is_3d(cell_type: str) -> bool:
-    """False for meshio's 0-, 1- and 2-D cell types (vertex, line*, triangle*, quad*, polygon, ...)."""
-    return not cell_type.lower().removeprefix("vtk_lagrange_").startswith(_LOWER_DIMENSIONAL)
+def _vtk(path: Path, why: str) -> _Raw:
+    """VTK's own reader for the file (the `dzsim[vtk]` extra); `why` says why meshio did not do."""
+    try:
+        from vtkmodules.util.numpy_support import vtk_to_numpy
+        from vtkmodules.vtkCommonCore import vtkLogger, vtkObject
+        from vtkmodules.vtkFiltersCore import vtkAppendFilter
+        from vtkmodules.vtkIOLegacy import vtkDataSetReader
+        from vtkmodules.vtkIOXML import (vtkXMLImageDataReader, vtkXMLPUnstructuredGridReader,
+                                         vtkXMLRectilinearGridReader, vtkXMLStructuredGridReader,
+                                         vtkXMLUnstructuredGridReader)
+    except ImportError:
+        raise DzsimError(f"{path}: {why}; VTK's own reader can read it: {VTK_EXTRA}") from None
+    readers = {".vtk": vtkDataSetReader, ".vtu": vtkXMLUnstructuredGridReader,
+               ".pvtu": vtkXMLPUnstructuredGridReader, ".vts": vtkXMLStructuredGridReader,
+               ".vtr": vtkXMLRectilinearGridReader, ".vti": vtkXMLImageDataReader}
+    vtkObject.GlobalWarningDisplayOff()                  # VTK's console chatter: our messages say it all
+    vtkLogger.SetStderrVerbosity(vtkLogger.VERBOSITY_OFF)
+    reader = readers[path.suffix.lower()]()
+    reader.SetFileName(str(path))
+    reader.Update()
+    data = reader.GetOutputDataObject(0)
+    bad = data is None or reader.GetErrorCode() != 0 or data.GetNumberOfPoints() == 0
+    if path.suffix.lower() in (".vtu", ".pvtu", ".vtk"):
+        bad = bad or not data.IsA("vtkUnstructuredGrid")
+    if bad:
+        raise DzsimError(f"{path}: not a readable VTK {path.suffix} volume mesh ({why}, and VTK's reader found "
+                         f"no unstructured grid, structured grid or image in it)")
+    if not data.IsA("vtkUnstructuredGrid"):
+        append = vtkAppendFilter()
+        append.SetInputData(data)
+        append.Update()
+        data = append.GetOutput()
+    points = vtk_to_numpy(data.GetPoints().GetData()).astype(np.float64)
+    cells = data.GetCells()
+    conn = vtk_to_numpy(cells.GetConnectivityArray()).astype(np.int64)
+    offsets = vtk_to_numpy(cells.GetOffsetsArray()).astype(np.int64)
+    types = vtk_to_numpy(data.GetCellTypesArray()).astype(np.int64)
+    blocks = []
+    start = 0
+    change = np.flatnonzero(np.diff(types)) + 1
+    for end in [*change.tolist(), len(types)]:
+        name = _VTK_TYPES.get(int(types[start]), f"VTK cell type {int(types[start])}")
+        lengths = np.diff(offsets[start:end + 1])
+        if name in CELL_NODES or name == "voxel":
+            if np.any(lengths != lengths[0]):
+                raise DzsimError(f"{path}: {name} cells with {int(lengths.min())} to {int(lengths.max())} nodes")
+            block = conn[offsets[start]:offsets[end]].reshape(end - start, -1)
+            blocks.append(("hexahedron", block[:, _VOXEL_AS_HEX]) if name == "voxel" else (name, block))
+        else:
+            blocks.append((name, np.zeros((end - start, 0), np.int64)))
+        start = end
+
+    def arrays(attrs):
+        out = {}
+        for n in range(attrs.GetNumberOfArrays()):
+            a = attrs.GetArray(n)          # None for string and other non-numeric arrays
+            if a is not None and a.GetName():
+                out[a.GetName()] = vtk_to_numpy(a)
+        return out
+    return _Raw(points, blocks, arrays(data.GetPointData()), arrays(data.GetCellData()))
+
+
+def _scalar_arrays(arrays: dict, n: int, keep=None) -> dict:
+    """Numeric arrays of n rows -> (n,) float64 (multi-component arrays as their magnitude), rows `keep`."""
+    out = {}
+    for name, values in arrays.items():
+        values = np.asarray(values)
+        if values.dtype.kind not in "biuf" or len(values) != n:
+            continue
+        values = values.astype(np.float64).reshape(n, -1)
+        if keep is not None:
+            values = values[keep]
+        out[name] = values[:, 0].copy() if values.shape[1] == 1 else np.linalg.norm(values, axis=1)
+    return out
 
 
 def load_vtk(path) -> UnstructuredGrid:
-    """Read a .vtk or .vtu mesh: points (N, 3) float64, linear 3-D cells, 1-component point data.
-
-    Multi-component point arrays are stored as their per-point magnitude under the same name.
-    """
+    """Read a VTK mesh: points (N, 3) float64 (those the volume cells use), linear volume cells,
+    1-component point and cell data (cell data for the kept cells, in their order)."""
     path = Path(path)
-    if path.suffix.lower() not in _READERS:
-        raise DzsimError(f"{path}: unknown mesh extension '{path.suffix}', expected .vtk or .vtu")
+    suffix = path.suffix.lower()
+    if suffix not in SUFFIXES:
+        raise DzsimError(f"{path}: unknown mesh extension '{path.suffix}', expected {', '.join(SUFFIXES)}")
     if not path.is_file():
-        raise DzsimError(f"{path}: no such file (expected a VTK .vtk or .vtu mesh)")
-    mesh = _read_mesh(path)
+        raise DzsimError(f"{path}: no such file (expected a VTK {' or '.join(SUFFIXES)} mesh)")
+    if suffix in VTK_ONLY_SUFFIXES:
+        raw = _vtk(path, f"meshio does not read {suffix} files")
+    else:
+        try:
+            raw = _meshio(path)
+        except _Unreadable as e:
+            raw = _vtk(path, f"meshio cannot read it ({e})")
 
-    points = np.asarray(mesh.points, dtype=np.float64)
+    points = np.asarray(raw.points, dtype=np.float64)
     if points.ndim != 2 or points.shape[1] not in (2, 3):
         raise DzsimError(f"{path}: points have shape {points.shape}, expected (N, 3)")
     if points.shape[1] == 2:
@@ -67,33 +189,39 @@ def load_vtk(path) -> UnstructuredGrid:
         raise DzsimError(f"{path}: point {int(np.argmax(bad))} (0-based) has a non-finite coordinate, "
                          "expected finite coordinates")
 
-    cells = []
+    cells, kept_rows, ignored = [], [], {}
     first = 0
-    for block in mesh.cells:
-        if not _is_3d(block.type):
-            first += len(block.data)
+    for kind, data in raw.blocks:
+        if kind.lower().removeprefix("vtk_lagrange_").startswith(_LOWER_DIMENSIONAL) or kind == "polyvertex":
+            ignored[kind] = ignored.get(kind, 0) + len(data)
+            first += len(data)
             continue
-        if block.type not in CELL_NODES:
-            raise DzsimError(f"{path}: has cells of type '{block.type}', expected only linear "
+        if kind not in CELL_NODES:
+            raise DzsimError(f"{path}: has cells of type '{kind}', expected only linear "
                              f"3-D cells ({', '.join(CELL_NODES)})")
-        conn = np.asarray(block.data, dtype=np.int64).reshape(-1, CELL_NODES[block.type])
+        conn = np.asarray(data, dtype=np.int64).reshape(-1, CELL_NODES[kind])
         out = (conn < 0) | (conn >= len(points))
         if out.any():
             c = int(np.argmax(out.any(axis=1)))
-            raise DzsimError(f"{path}: {block.type} cell {first + c} (0-based, in file order) refers to "
+            raise DzsimError(f"{path}: {kind} cell {first + c} (0-based, in file order) refers to "
                              f"point {int(conn[c][out[c]][0])}, expected indices 0 to {len(points) - 1}")
-        cells.append((block.type, conn))
+        cells.append((kind, conn))
+        kept_rows.append(np.arange(first, first + len(conn)))
         first += len(conn)
     if not cells:
-        types = ", ".join(sorted({b.type for b in mesh.cells})) or "none"
+        types = ", ".join(sorted({k for k, _ in raw.blocks})) or "none"
         raise DzsimError(f"{path}: has no 3-D cells (cell types: {types}), expected "
                          f"{', '.join(CELL_NODES)} cells")
 
-    point_data = {}
-    for name, values in mesh.point_data.items():
-        values = np.asarray(values)
-        if values.dtype.kind not in "biuf" or len(values) != len(points):
-            continue
-        values = values.astype(np.float64).reshape(len(points), -1)
-        point_data[name] = values[:, 0].copy() if values.shape[1] == 1 else np.linalg.norm(values, axis=1)
-    return UnstructuredGrid(points, tuple(cells), point_data, str(path))
+    used = np.unique(np.concatenate([conn.ravel() for _, conn in cells]))
+    renumber = np.full(len(points), -1, np.int64)
+    renumber[used] = np.arange(len(used))
+    cells = [(kind, renumber[conn]) for kind, conn in cells]
+    notes = []
+    if ignored:
+        what = ", ".join(f"{n:,} {k}" for k, n in ignored.items())
+        notes.append(f"{path}: ignored {what} cell(s), which are not volume cells; the camera box and the "
+                     f"scalar range use only the {len(used):,} nodes of the volume cells")
+    point_data = _scalar_arrays(raw.point_data, len(points), used)
+    cell_data = _scalar_arrays(raw.cell_data, first, np.concatenate(kept_rows))
+    return UnstructuredGrid(points[used], tuple(cells), point_data, str(path), cell_data, tuple(notes))

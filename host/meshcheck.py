@@ -1,0 +1,200 @@
+"""Mesh checks (README "Mesh checks"), run once per grid on its face table: each finding is one line
+for stderr and for the stats' `mesh_warnings`.  They warn; they do not change the image.
+
+- Overlapping or folded cells.  Cell volumes come from the divergence theorem over each cell's faces
+  (the face table's own triangles, oriented by its normals), so a valid mesh's volumes add up,
+  to rounding, to the volume its boundary encloses; a folded cell counts negative there and its
+  absolute volume makes the sum exceed the enclosed volume.
+- Overlapping pieces.  Cells in separate pieces (no face in common) may overlap each other, which the
+  divergence sum cannot see (the enclosed volume then counts the overlap twice too): the generalized
+  winding number of each piece's boundary is evaluated at the centroids of the other pieces' cells
+  inside its bounding box.
+- Non-conforming seams: boundary faces that cover each other with different diagonals; host.faces joins
+  them (the ray goes on into the cell on the other side), the warning says how many.
+
+Units: volumes in world units^3; `VOLUME_REL_TOL` is relative to the sum of the cells' volumes.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from host.raycast import cell_faces
+
+VOLUME_REL_TOL = 1e-6     # volumes agree to rounding (~1e-12 relative) in a valid mesh
+WINDING_WORK = 2e8        # point x triangle evaluations at most per pair of pieces (points are strided past it)
+
+
+def _face_flux(faces, centre):
+    """Per id: (1/6) sum over the face's triangles of a . (b x c), oriented along `normal` (toward cells[:, 1])."""
+    tri = faces.tri_nodes
+    p = faces.nodes - centre
+    flux = np.zeros(faces.n_ids)
+    area = np.zeros((faces.n_ids, 3))
+    for k in range(2):
+        ok = tri[:, k, 0] >= 0
+        a, b, c = (p[tri[ok, k, m]] for m in range(3))
+        flux[ok] += np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0
+        area[ok] += np.cross(b - a, c - a)
+    sign = np.where(np.einsum("ij,ij->i", area, faces.normal) < 0, -1.0, 1.0)
+    return flux * sign, sign
+
+
+def cell_volumes_by_faces(faces) -> tuple[np.ndarray, float]:
+    """((n_cells,) signed cell volumes, volume enclosed by the boundary faces), both by divergence."""
+    centre = 0.5 * (faces.nodes.min(axis=0) + faces.nodes.max(axis=0))
+    flux, _ = _face_flux(faces, centre)
+    n_cells = len(faces.cell_active)
+    ptr, fid = cell_faces(faces)
+    cell = np.repeat(np.arange(n_cells), np.diff(ptr))
+    outward = np.where(faces.cells[fid, 0] == cell, 1.0, -1.0)
+    volumes = np.bincount(cell, weights=outward * flux[fid], minlength=n_cells)
+    c = faces.cells
+    boundary = faces.valid & ((c[:, 0] < 0) ^ (c[:, 1] < 0))
+    enclosed = float(np.sum(np.where(c[boundary, 0] >= 0, 1.0, -1.0) * flux[boundary]))
+    return volumes, enclosed
+
+
+@njit(cache=True)
+def _find(parent, x):
+    while parent[x] != x:
+        parent[x] = parent[parent[x]]
+        x = parent[x]
+    return x
+
+
+@njit(cache=True)
+def _label(n_cells, pairs):
+    """Connected components of cells joined by (M, 2) cell pairs: (n_cells,) labels 0, 1, ..."""
+    parent = np.arange(n_cells)
+    for m in range(len(pairs)):
+        a, b = _find(parent, pairs[m, 0]), _find(parent, pairs[m, 1])
+        if a != b:
+            parent[max(a, b)] = min(a, b)
+    label = np.full(n_cells, -1, np.int64)
+    n = 0
+    for c in range(n_cells):
+        r = _find(parent, c)
+        if label[r] < 0:
+            label[r] = n
+            n += 1
+        label[c] = label[r]
+    return label
+
+
+@njit(cache=True)
+def _winding(points, tris, nodes, out):
+    """Generalized winding number of the closed, outward triangles (T, 3) at each point (P, 3)."""
+    for i in range(len(points)):
+        w = 0.0
+        for t in range(len(tris)):
+            ax, ay, az = nodes[tris[t, 0], 0] - points[i, 0], nodes[tris[t, 0], 1] - points[i, 1], \
+                nodes[tris[t, 0], 2] - points[i, 2]
+            bx, by, bz = nodes[tris[t, 1], 0] - points[i, 0], nodes[tris[t, 1], 1] - points[i, 1], \
+                nodes[tris[t, 1], 2] - points[i, 2]
+            cx, cy, cz = nodes[tris[t, 2], 0] - points[i, 0], nodes[tris[t, 2], 1] - points[i, 1], \
+                nodes[tris[t, 2], 2] - points[i, 2]
+            la = math.sqrt(ax * ax + ay * ay + az * az)
+            lb = math.sqrt(bx * bx + by * by + bz * bz)
+            lc = math.sqrt(cx * cx + cy * cy + cz * cz)
+            det = ax * (by * cz - bz * cy) + ay * (bz * cx - bx * cz) + az * (bx * cy - by * cx)
+            den = la * lb * lc + (ax * bx + ay * by + az * bz) * lc + (ax * cx + ay * cy + az * cz) * lb \
+                + (bx * cx + by * cy + bz * cz) * la
+            w += 2.0 * math.atan2(det, den)
+        out[i] = w / (4.0 * math.pi)
+
+
+def _pieces_overlap(faces, centroids) -> tuple[int, int, int]:
+    """(pieces, pairs of pieces that overlap, cells found inside another piece)."""
+    c = faces.cells
+    valid = faces.valid
+    inner = valid & (c[:, 0] >= 0) & (c[:, 1] >= 0)
+    pairs = [c[inner]]
+    ptr, partner = faces.partners()
+    if len(partner):
+        face = np.repeat(np.arange(faces.n_ids), np.diff(ptr))
+        own = np.where(c[:, 0] >= 0, c[:, 0], c[:, 1])
+        pairs.append(np.column_stack([own[face], own[partner]]))
+    n_cells = len(faces.cell_active)
+    label = _label(n_cells, np.ascontiguousarray(np.concatenate(pairs).astype(np.int64)))
+    n_pieces = int(label.max()) + 1 if n_cells else 0
+    if n_pieces < 2:
+        return n_pieces, 0, 0
+    boundary = np.flatnonzero(valid & ((c[:, 0] < 0) ^ (c[:, 1] < 0)))
+    if len(partner):
+        boundary = boundary[np.diff(ptr)[boundary] == 0]          # seam faces are inside the piece
+    _, sign = _face_flux(faces, np.zeros(3))
+    out = np.where(c[boundary, 0] >= 0, 1.0, -1.0) * sign[boundary]     # triangle winding is outward
+    piece = label[np.where(c[boundary, 0] >= 0, c[boundary, 0], c[boundary, 1])]
+    tris, tri_piece = [], []
+    for k in range(2):
+        t = faces.tri_nodes[boundary, k]
+        ok = t[:, 0] >= 0
+        t = np.where((out[ok] < 0)[:, None], t[ok][:, [0, 2, 1]], t[ok])
+        tris.append(t)
+        tri_piece.append(piece[ok])
+    tris, tri_piece = np.concatenate(tris), np.concatenate(tri_piece)
+    lo = np.full((n_pieces, 3), np.inf)
+    hi = np.full((n_pieces, 3), -np.inf)
+    np.minimum.at(lo, label, centroids)
+    np.maximum.at(hi, label, centroids)
+    corner = faces.nodes[tris].reshape(-1, 3)
+    np.minimum.at(lo, np.repeat(tri_piece, 3), corner)
+    np.maximum.at(hi, np.repeat(tri_piece, 3), corner)
+    overlapping, inside = 0, 0
+    for a in range(n_pieces):
+        ta = np.ascontiguousarray(tris[tri_piece == a])
+        for b in range(n_pieces):
+            if a == b or np.any(lo[b] >= hi[a]) or np.any(hi[b] <= lo[a]):
+                continue
+            pts = centroids[(label == b) & np.all((centroids > lo[a]) & (centroids < hi[a]), axis=1)]
+            if len(pts) == 0 or len(ta) == 0:
+                continue
+            stride = max(1, math.ceil(len(pts) * len(ta) / WINDING_WORK))
+            pts = np.ascontiguousarray(pts[::stride])
+            w = np.empty(len(pts))
+            _winding(pts, ta, faces.nodes, w)
+            found = int(np.count_nonzero(np.abs(w) > 0.5))
+            if found:
+                overlapping += 1
+                inside += found * stride
+    return n_pieces, overlapping, inside
+
+
+def mesh_warnings(grid, faces, where: str) -> list[str]:
+    """One-line findings for one grid's face table (its reader's notes first)."""
+    notes = list(getattr(grid, "warnings", ()))
+    volumes, enclosed = cell_volumes_by_faces(faces)
+    total = float(np.abs(volumes).sum())
+    if total > 0 and total - abs(enclosed) > VOLUME_REL_TOL * total:
+        folded = int(np.count_nonzero(volumes < -VOLUME_REL_TOL * total / max(len(volumes), 1)))
+        notes.append(f"{where}: cells overlap: their volumes sum to {total:.6g} but the boundary encloses "
+                     f"{abs(enclosed):.6g} ({100 * (total / abs(enclosed) - 1) if enclosed else math.inf:.3g}% more; "
+                     f"{folded:,} cell(s) folded or inverted); the image there is not a volume rendering of one "
+                     f"field")
+    n_pieces, overlapping, inside = _pieces_overlap(faces, _centroids(faces))
+    if overlapping:
+        notes.append(f"{where}: cells overlap: of the mesh's {n_pieces:,} separate pieces, {overlapping} pair(s) "
+                     f"overlap (about {inside:,} cell centroid(s) lie inside another piece); rays composite both "
+                     f"there")
+    if faces.nonconforming_faces:
+        notes.append(f"{where}: non-conforming seam: {faces.nonconforming_faces:,} boundary faces cover each "
+                     f"other with different diagonals; joined as one interior surface (results there are within "
+                     f"tolerance, not exact)")
+    return notes
+
+
+def _centroids(faces) -> np.ndarray:
+    """(n_cells, 3) the mean of each cell's face corners (a point inside every convex cell)."""
+    n_cells = len(faces.cell_active)
+    ptr, fid = cell_faces(faces)
+    cell = np.repeat(np.arange(n_cells), np.diff(ptr))
+    q = faces.tri_nodes[fid]
+    corners = np.concatenate([q[:, 0], q[:, 1, 2:]], axis=1)          # a, b, c, (d)
+    ok = corners >= 0
+    s = np.where(ok[..., None], faces.nodes[np.maximum(corners, 0)], 0.0).sum(axis=1) / ok.sum(axis=1)[:, None]
+    out = np.zeros((n_cells, 3))
+    np.add.at(out, cell, s)
+    return out / np.maximum(np.bincount(cell, minlength=n_cells), 1)[:, None]
