@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from host import vtkmesh
 from host.errors import DzsimError
 from host.fields import grid_scalar, node_scalar
 from host.grid import StructuredGrid
@@ -23,11 +24,10 @@ def load_grid(spec: GridSpec):
     if spec.synthetic is not None:
         from host import synthetic
         grid = synthetic.make(spec.synthetic, spec.keys, spec.where)
-    elif spec.file.suffix.lower() in (".vtk", ".vtu"):
+    elif spec.file.suffix.lower() in vtkmesh.SUFFIXES:
         if spec.q is not None:
             raise DzsimError(f"{spec.where}: q = ... is for PLOT3D grids; {spec.file.name} is a VTK mesh")
-        from host.vtkmesh import load_vtk
-        grid = load_vtk(spec.file)
+        grid = vtkmesh.load_vtk(spec.file)
     else:
         from host.plot3d import load_plot3d
         grid = load_plot3d(spec.file, spec.q)
@@ -47,21 +47,25 @@ def _hex_volumes(corners):
     return sum(_tet_volumes(*(corners[:, n] for n in tet)) for tet in HEX_TETS)
 
 
-def cell_volumes(grid) -> np.ndarray:
-    """Signed volume of every cell (world units^3), in global cell order."""
+def cell_corner_blocks(grid):
+    """Yield (VTK cell type, (M, n, 3) corner coordinates in VTK node order) per block, in global cell order."""
     if isinstance(grid, StructuredGrid):
-        out = []
         for b in grid.blocks:
             ni, nj, nk = b.dims
             x = b.xyz.reshape(nk, nj, ni, 3)
             c = [x[dk:nk - 1 + dk, dj:nj - 1 + dj, di:ni - 1 + di].reshape(-1, 3)
                  for dk, dj, di in ((0, 0, 0), (0, 0, 1), (0, 1, 1), (0, 1, 0), (1, 0, 0), (1, 0, 1), (1, 1, 1),
                                     (1, 1, 0))]
-            out.append(_hex_volumes(np.stack(c, axis=1)))
-        return np.concatenate(out)
+            yield "hexahedron", np.stack(c, axis=1)
+    else:
+        for ctype, conn in grid.cells:
+            yield ctype, grid.points[conn]
+
+
+def cell_volumes(grid) -> np.ndarray:
+    """Signed volume of every cell (world units^3), in global cell order."""
     out = []
-    for ctype, conn in grid.cells:
-        p = grid.points[conn]
+    for ctype, p in cell_corner_blocks(grid):
         if ctype == "tetra":
             out.append(_tet_volumes(p[:, 0], p[:, 1], p[:, 2], p[:, 3]))
         elif ctype == "hexahedron":

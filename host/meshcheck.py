@@ -1,14 +1,14 @@
 """Mesh checks (README "Mesh checks"), run once per grid on its face table: each finding is one line
 for stderr and for the stats' `mesh_warnings`.  They warn; they do not change the image.
 
-- Overlapping or folded cells.  Cell volumes come from the divergence theorem over each cell's faces
-  (the face table's own triangles, oriented by its normals), so a valid mesh's volumes add up,
-  to rounding, to the volume its boundary encloses; a folded cell counts negative there and its
-  absolute volume makes the sum exceed the enclosed volume.
+- Overlapping or folded cells.  Each cell's volume (by the divergence theorem over its own faces) and
+  the volume the boundary faces enclose are sums of the same per-face terms, so in a valid mesh the
+  cells' absolute volumes add up, to rounding, to the enclosed volume; a folded cell counts negative in
+  the enclosed volume, and its absolute volume makes the sum exceed it.
 - Overlapping pieces.  Cells in separate pieces (no face in common) may overlap each other, which the
   divergence sum cannot see (the enclosed volume then counts the overlap twice too): the generalized
-  winding number of each piece's boundary is evaluated at the centroids of the other pieces' cells
-  inside its bounding box.
+  winding number of each piece's boundary (1 inside, 1/2 on it, 0 outside) is evaluated at the other
+  pieces' cell centroids and boundary nodes inside its bounding box.
 - Non-conforming seams: boundary faces that cover each other with different diagonals; host.faces joins
   them (the ray goes on into the cell on the other side), the warning says how many.
 
@@ -21,40 +21,55 @@ import math
 import numpy as np
 from numba import njit
 
-from host.raycast import cell_faces
+from host.faces import VTK_FACES
+from host.loaders import cell_corner_blocks
+from host.raycast import cell_faces, face_corners
 
 VOLUME_REL_TOL = 1e-6     # volumes agree to rounding (~1e-12 relative) in a valid mesh
 WINDING_WORK = 2e8        # point x triangle evaluations at most per pair of pieces (points are strided past it)
 
 
-def _face_flux(faces, centre):
-    """Per id: (1/6) sum over the face's triangles of a . (b x c), oriented along `normal` (toward cells[:, 1])."""
-    tri = faces.tri_nodes
-    p = faces.nodes - centre
-    flux = np.zeros(faces.n_ids)
-    area = np.zeros((faces.n_ids, 3))
-    for k in range(2):
-        ok = tri[:, k, 0] >= 0
-        a, b, c = (p[tri[ok, k, m]] for m in range(3))
-        flux[ok] += np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0
-        area[ok] += np.cross(b - a, c - a)
-    sign = np.where(np.einsum("ij,ij->i", area, faces.normal) < 0, -1.0, 1.0)
-    return flux * sign, sign
+def polygon_flux(p: np.ndarray) -> np.ndarray:
+    """(F, 3 or 4, 3) corners in winding order -> (F,) (1/3) of the flux of x through each face.
+
+    A triangle gives a . (b x c) / 6; a quadrilateral the mean over its two triangulations, so the value
+    depends only on the corners' cyclic order and the two cells sharing a face get exactly opposite values.
+    """
+    a, b, c = p[:, 0], p[:, 1], p[:, 2]
+    if p.shape[1] == 3:
+        return np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0
+    d = p[:, 3]
+    return (np.einsum("ij,ij->i", a, np.cross(b, c) + np.cross(c, d))
+            + np.einsum("ij,ij->i", b, np.cross(c, d) + np.cross(d, a))) / 12.0
 
 
-def cell_volumes_by_faces(faces) -> tuple[np.ndarray, float]:
-    """((n_cells,) signed cell volumes, volume enclosed by the boundary faces), both by divergence."""
+def cell_volumes_by_faces(grid, faces) -> tuple[np.ndarray, float]:
+    """((n_cells,) signed cell volumes, each in its own node order; the volume the boundary faces enclose).
+
+    Both are sums of `polygon_flux` over faces (relative to the bounding-box centre): the cells' own
+    faces (VTK's local face order) and the table's boundary faces, oriented outward by their normals.
+    """
     centre = 0.5 * (faces.nodes.min(axis=0) + faces.nodes.max(axis=0))
-    flux, _ = _face_flux(faces, centre)
-    n_cells = len(faces.cell_active)
-    ptr, fid = cell_faces(faces)
-    cell = np.repeat(np.arange(n_cells), np.diff(ptr))
-    outward = np.where(faces.cells[fid, 0] == cell, 1.0, -1.0)
-    volumes = np.bincount(cell, weights=outward * flux[fid], minlength=n_cells)
+    volumes = []
+    for ctype, corners in cell_corner_blocks(grid):
+        corners = corners - centre
+        v = np.zeros(len(corners))
+        for local in VTK_FACES[ctype]:
+            v += polygon_flux(corners[:, list(local)])
+        volumes.append(v)
     c = faces.cells
-    boundary = faces.valid & ((c[:, 0] < 0) ^ (c[:, 1] < 0))
-    enclosed = float(np.sum(np.where(c[boundary, 0] >= 0, 1.0, -1.0) * flux[boundary]))
-    return volumes, enclosed
+    boundary = np.flatnonzero(faces.valid & ((c[:, 0] < 0) ^ (c[:, 1] < 0)))
+    q = face_corners(faces.tri_nodes)[boundary]
+    p = faces.nodes[np.maximum(q, 0)] - centre
+    area = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    quad = q[:, 3] >= 0
+    area[quad] += np.cross(p[quad, 2] - p[quad, 0], p[quad, 3] - p[quad, 0])
+    outward = np.where(c[boundary, 0] >= 0, 1.0, -1.0) * np.where(
+        np.einsum("ij,ij->i", area, faces.normal[boundary]) < 0, -1.0, 1.0)
+    flux = np.zeros(len(boundary))
+    flux[~quad] = polygon_flux(p[~quad, :3])
+    flux[quad] = polygon_flux(p[quad])
+    return np.concatenate(volumes), float(np.sum(outward * flux))
 
 
 @njit(cache=True)
@@ -107,7 +122,7 @@ def _winding(points, tris, nodes, out):
 
 
 def _pieces_overlap(faces, centroids) -> tuple[int, int, int]:
-    """(pieces, pairs of pieces that overlap, cells found inside another piece)."""
+    """(pieces, ordered pairs (a, b) where b has points inside a, points found inside another piece)."""
     c = faces.cells
     valid = faces.valid
     inner = valid & (c[:, 0] >= 0) & (c[:, 1] >= 0)
@@ -125,8 +140,10 @@ def _pieces_overlap(faces, centroids) -> tuple[int, int, int]:
     boundary = np.flatnonzero(valid & ((c[:, 0] < 0) ^ (c[:, 1] < 0)))
     if len(partner):
         boundary = boundary[np.diff(ptr)[boundary] == 0]          # seam faces are inside the piece
-    _, sign = _face_flux(faces, np.zeros(3))
-    out = np.where(c[boundary, 0] >= 0, 1.0, -1.0) * sign[boundary]     # triangle winding is outward
+    q = faces.tri_nodes[boundary, 0]
+    area = np.cross(faces.nodes[q[:, 1]] - faces.nodes[q[:, 0]], faces.nodes[q[:, 2]] - faces.nodes[q[:, 0]])
+    sign = np.where(np.einsum("ij,ij->i", area, faces.normal[boundary]) < 0, -1.0, 1.0)
+    out = np.where(c[boundary, 0] >= 0, 1.0, -1.0) * sign             # > 0: the triangles wind outward
     piece = label[np.where(c[boundary, 0] >= 0, c[boundary, 0], c[boundary, 1])]
     tris, tri_piece = [], []
     for k in range(2):
@@ -149,14 +166,15 @@ def _pieces_overlap(faces, centroids) -> tuple[int, int, int]:
         for b in range(n_pieces):
             if a == b or np.any(lo[b] >= hi[a]) or np.any(hi[b] <= lo[a]):
                 continue
-            pts = centroids[(label == b) & np.all((centroids > lo[a]) & (centroids < hi[a]), axis=1)]
+            pts = np.concatenate([centroids[label == b], faces.nodes[np.unique(tris[tri_piece == b])]])
+            pts = pts[np.all((pts > lo[a]) & (pts < hi[a]), axis=1)]
             if len(pts) == 0 or len(ta) == 0:
                 continue
             stride = max(1, math.ceil(len(pts) * len(ta) / WINDING_WORK))
             pts = np.ascontiguousarray(pts[::stride])
             w = np.empty(len(pts))
             _winding(pts, ta, faces.nodes, w)
-            found = int(np.count_nonzero(np.abs(w) > 0.5))
+            found = int(np.count_nonzero(np.abs(w) > 0.75))       # 1 inside, 1/2 on the surface, 0 outside
             if found:
                 overlapping += 1
                 inside += found * stride
@@ -166,18 +184,17 @@ def _pieces_overlap(faces, centroids) -> tuple[int, int, int]:
 def mesh_warnings(grid, faces, where: str) -> list[str]:
     """One-line findings for one grid's face table (its reader's notes first)."""
     notes = list(getattr(grid, "warnings", ()))
-    volumes, enclosed = cell_volumes_by_faces(faces)
+    volumes, enclosed = cell_volumes_by_faces(grid, faces)
     total = float(np.abs(volumes).sum())
     if total > 0 and total - abs(enclosed) > VOLUME_REL_TOL * total:
-        folded = int(np.count_nonzero(volumes < -VOLUME_REL_TOL * total / max(len(volumes), 1)))
-        notes.append(f"{where}: cells overlap: their volumes sum to {total:.6g} but the boundary encloses "
-                     f"{abs(enclosed):.6g} ({100 * (total / abs(enclosed) - 1) if enclosed else math.inf:.3g}% more; "
-                     f"{folded:,} cell(s) folded or inverted); the image there is not a volume rendering of one "
-                     f"field")
+        notes.append(f"{where}: cells overlap (folded or inverted cells): their volumes sum to {total:.6g} but "
+                     f"the boundary encloses {abs(enclosed):.6g} "
+                     f"({100 * (total / abs(enclosed) - 1) if enclosed else math.inf:.3g}% more); rays composite "
+                     f"the overlap twice there")
     n_pieces, overlapping, inside = _pieces_overlap(faces, _centroids(faces))
     if overlapping:
         notes.append(f"{where}: cells overlap: of the mesh's {n_pieces:,} separate pieces, {overlapping} pair(s) "
-                     f"overlap (about {inside:,} cell centroid(s) lie inside another piece); rays composite both "
+                     f"overlap ({inside:,} cell centroid(s) or boundary node(s) lie inside another piece); rays composite both "
                      f"there")
     if faces.nonconforming_faces:
         notes.append(f"{where}: non-conforming seam: {faces.nonconforming_faces:,} boundary faces cover each "

@@ -122,7 +122,10 @@ def _vtk(path: Path, why: str) -> _Raw:
     cells = data.GetCells()
     conn = vtk_to_numpy(cells.GetConnectivityArray()).astype(np.int64)
     offsets = vtk_to_numpy(cells.GetOffsetsArray()).astype(np.int64)
-    types = vtk_to_numpy(data.GetCellTypesArray()).astype(np.int64)
+    try:
+        types = vtk_to_numpy(data.GetCellTypes()).astype(np.int64)          # VTK 9.6 and later
+    except TypeError:
+        types = vtk_to_numpy(data.GetCellTypesArray()).astype(np.int64)
     blocks = []
     start = 0
     change = np.flatnonzero(np.diff(types)) + 1
