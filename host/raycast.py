@@ -34,8 +34,13 @@ seam twin), the exit is the nearest hit with t > t_entry + eps (eps = 1e-9 D); h
 of t_entry (the ray enters at an edge or vertex, or across a quad's diagonal) are used only when
 nothing lies beyond, as a zero-length step.  If no triangle passes, the one beyond t_entry that
 the ray misses by the least is taken when its weights are >= -1e-3 (`loose_exits`); failing that
-the cell is abandoned to the re-entry search (`lost`).  The next cell is the exit face's other
-cell (topology, not the normal).  The first face and re-entry faces decide the cell they lead
+the cell is `lost`.  A ray exactly along an edge or through a vertex can circle the cells around it
+in zero-length steps (each cell's exit lies at its entry depth); after STALL_STEPS such steps in a
+row, or in a lost cell, the ray is degenerate: it is cast again from the start, its origin and
+direction moved 1e-4 of a pixel on the screen (then 1e-3; `nudged`), its first face found by the
+re-entry search.  A ray still degenerate after both goes on by re-entry search beyond that point
+(`degenerate`).  The next cell is the exit face's other cell (topology, not the normal), or, across
+a non-conforming seam (`FaceTable.partners`), the cell of the partner face the exit point lies in.  The first face and re-entry faces decide the cell they lead
 into with the normal of the triangle actually hit (oriented like the face normal), which is
 `far_cell` for planar faces.  Every walk is capped at `max_steps` steps (default
 4 * cells + 16; `gave_up`).  Overlapping grids are not interleaved: the walk stays in the grid
@@ -54,10 +59,15 @@ TOL = 1e-9          # barycentric tolerance of the bounded ray-face test (dimens
 LOOSE_TOL = 1e-3    # rescue tolerance when no face of a cell passes the strict test
 EPS_REL = 1e-9      # t tolerance, as a fraction of the bounding-box diagonal
 
+STALL_STEPS = 64     # zero-length steps in a row that mark a ray circling an edge or a vertex
+NUDGE_PIXELS = (1e-4, 1e-3)           # restart offsets of a degenerate ray, in pixels
+NUDGE_X, NUDGE_Y = 0.7548776662, 0.5698402910   # the offset's direction on screen (no lattice aligns with it)
+
 COUNTERS = ("rays", "rays_hit", "cells_stepped", "exit_tests", "reentry_searches", "reentry_tests",
-            "interpolations", "segments", "empty_segments", "gave_up", "lost", "loose_exits")
+            "interpolations", "segments", "empty_segments", "gave_up", "lost", "loose_exits", "nudged",
+            "degenerate")
 (_RAYS, _HIT, _CELLS, _EXIT_TESTS, _RE_SEARCH, _RE_TESTS, _INTERP, _SEGS, _EMPTY, _GAVE_UP, _LOST,
- _LOOSE) = range(len(COUNTERS))
+ _LOOSE, _NUDGED, _DEGENERATE) = range(len(COUNTERS))
 
 
 # ---------------------------------------------------------------- tables (numpy, once per grid / image)
@@ -289,6 +299,91 @@ def _find_reentry(o, dv, pix, left, left_k, t_out, cand_ptr, cand_face, tri_node
 
 
 @njit(cache=True)
+def _walk(o, dv, face, pix, tri_nodes, cells, normal, nodes, cell_active, scalar, cell_scalar, cell_ptr, cell_face,
+          twin, partner_ptr, partner_face, cand_ptr, cand_face, max_steps, tol, loose, eps, restart, seg_s0, seg_s1,
+          seg_len, counts):
+    """One ray's cell walk from its first face; fills seg_* and returns (segments, degenerate).
+
+    degenerate: the walk met a configuration it cannot step through: a cell with no exit face, or
+    STALL_STEPS zero-length steps in a row (a ray running exactly along an edge or through a vertex,
+    circling the cells around it).  With `restart` the walk stops there (the caller restarts the ray
+    nudged, `_cast`); without, it goes on by re-entry search beyond that point.
+    """
+    norm = math.sqrt(dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2])
+    # The first face: its nearest bounded triangle hit; else (the rasterizer covered a pixel the
+    # exact ray just misses) `face_hit`'s clamped hit on the triangle it is most inside of.  A nudged
+    # ray (face = -1) finds its first face by the re-entry search instead.
+    entry, entry_k = face, -1
+    s = 0.0
+    cur = -1
+    t = -np.inf
+    if face >= 0:
+        counts[_INTERP] += 1
+        t, k, u, v = ray_face_bounded(o, dv, face, tri_nodes, nodes, tol, -np.inf)
+        if not np.isnan(t):
+            entry_k = k
+            s = _face_scalar(face, k, u, v, tri_nodes, scalar)
+            cur = far_cell_of_triangle(face, k, dv, cells, normal, tri_nodes, nodes)
+        else:
+            t, s, _ = face_hit(o, dv, face, tri_nodes, nodes, scalar)
+            cur = far_cell(face, dv, cells, normal)
+            if np.isnan(t):           # parallel to the first face: find the grid by search
+                cur = -1
+                t = -np.inf
+    n_seg = 0
+    steps = 0
+    stall = 0
+    degenerate = False
+    while True:
+        if steps >= max_steps:
+            counts[_GAVE_UP] += 1
+            break
+        steps += 1
+        if cur < 0:
+            counts[_RE_SEARCH] += 1
+            g, gk, tg, ug, vg, cg = _find_reentry(o, dv, pix, entry, entry_k, t, cand_ptr, cand_face,
+                                                  tri_nodes, cells, normal, nodes, tol, eps, counts)
+            if g < 0:
+                break
+            if not np.isinf(t):
+                counts[_EMPTY] += 1   # the gap between the grids
+            counts[_INTERP] += 1
+            t, s, entry, entry_k, cur = tg, _face_scalar(g, gk, ug, vg, tri_nodes, scalar), g, gk, cg
+            continue
+        counts[_CELLS] += 1
+        x, xk, tx, ux, vx = _find_exit(o, dv, cur, entry, entry_k, t, cell_ptr, cell_face, twin,
+                                       tri_nodes, nodes, tol, loose, eps, counts)
+        stall = stall + 1 if x >= 0 and tx <= t + eps else 0
+        if x < 0 or stall > STALL_STEPS:
+            if x < 0:
+                counts[_LOST] += 1
+            if restart:
+                return n_seg, True
+            degenerate = True
+            stall = 0
+            cur = -1                  # go on by re-entry search beyond the entry point
+            continue
+        sx = _face_scalar(x, xk, ux, vx, tri_nodes, scalar)
+        counts[_INTERP] += 1
+        if cell_active[cur]:
+            seg_s0[n_seg] = s if len(cell_scalar) == 0 else cell_scalar[cur]
+            seg_s1[n_seg] = sx if len(cell_scalar) == 0 else cell_scalar[cur]
+            seg_len[n_seg] = abs(tx - t) * norm
+            n_seg += 1
+        else:
+            counts[_EMPTY] += 1
+        nxt = cells[x, 1] if cells[x, 0] == cur else cells[x, 0]
+        if nxt == cur:
+            nxt = -1
+        if nxt < 0 and partner_ptr[x + 1] > partner_ptr[x]:      # across a non-conforming seam
+            g, gk, c = seam_partner(o, dv, x, partner_ptr, partner_face, cells, tri_nodes, nodes)
+            if c >= 0:
+                x, xk, nxt = g, gk, c
+        t, s, entry, entry_k, cur = tx, sx, x, xk, nxt
+    return n_seg, degenerate
+
+
+@njit(cache=True)
 def _cast(origin, direction, first_ids, tri_nodes, cells, normal, nodes, cell_active, scalar, cell_scalar, points,
           lo, hi, diagonal, cell_ptr, cell_face, twin, partner_ptr, partner_face, cand_ptr, cand_face, front_to_back,
           max_steps, tol, loose, eps, rgba, counts):
@@ -296,6 +391,8 @@ def _cast(origin, direction, first_ids, tri_nodes, cells, normal, nodes, cell_ac
     seg_s0 = np.empty(max_steps + 1)
     seg_s1 = np.empty(max_steps + 1)
     seg_len = np.empty(max_steps + 1)
+    o = np.empty(3)
+    dv = np.empty(3)
     for py in range(height):
         for px in range(width):
             counts[_RAYS] += 1
@@ -303,68 +400,28 @@ def _cast(origin, direction, first_ids, tri_nodes, cells, normal, nodes, cell_ac
             if face == 0:
                 continue
             counts[_HIT] += 1
-            o = origin[py, px]
-            dv = direction[py, px]
-            norm = math.sqrt(dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2])
-            pix = py * width + px
-            # The first face: its nearest bounded triangle hit; else (the rasterizer covered a pixel the
-            # exact ray just misses) `face_hit`'s clamped hit on the triangle it is most inside of.
-            entry, entry_k = face, -1
-            t, k, u, v = ray_face_bounded(o, dv, face, tri_nodes, nodes, tol, -np.inf)
-            if not np.isnan(t):
-                entry_k = k
-                s = _face_scalar(face, k, u, v, tri_nodes, scalar)
-                cur = far_cell_of_triangle(face, k, dv, cells, normal, tri_nodes, nodes)
-            else:
-                t, s, _ = face_hit(o, dv, face, tri_nodes, nodes, scalar)
-                cur = far_cell(face, dv, cells, normal)
-                if np.isnan(t):               # parallel to the first face: find the grid by search
-                    cur = -1
-                    t = -np.inf
-            counts[_INTERP] += 1
-            n_seg = 0
-            steps = 0
-            while True:
-                if steps >= max_steps:
-                    counts[_GAVE_UP] += 1
+            # Screen steps of the ray (one pixel right, one down) for nudging a degenerate ray.
+            qx = px + 1 if px + 1 < width else px - 1
+            qy = py + 1 if py + 1 < height else py - 1
+            n_nudges = len(NUDGE_PIXELS) if width * height > 1 else 0
+            for attempt in range(n_nudges + 1):
+                f = 0.0 if attempt == 0 else NUDGE_PIXELS[attempt - 1]
+                for c in range(3):
+                    o[c] = origin[py, px, c] + f * (NUDGE_X * (origin[py, qx, c] - origin[py, px, c])
+                                                    + NUDGE_Y * (origin[qy, px, c] - origin[py, px, c]))
+                    dv[c] = direction[py, px, c] + f * (NUDGE_X * (direction[py, qx, c] - direction[py, px, c])
+                                                        + NUDGE_Y * (direction[qy, px, c] - direction[py, px, c]))
+                n_seg, degenerate = _walk(o, dv, face if attempt == 0 else -1, py * width + px, tri_nodes, cells, normal, nodes, cell_active,
+                                          scalar, cell_scalar, cell_ptr, cell_face, twin, partner_ptr, partner_face,
+                                          cand_ptr, cand_face, max_steps, tol, loose, eps, attempt < n_nudges,
+                                          seg_s0, seg_s1, seg_len, counts)
+                if not degenerate:
                     break
-                steps += 1
-                if cur < 0:
-                    counts[_RE_SEARCH] += 1
-                    g, gk, tg, ug, vg, cg = _find_reentry(o, dv, pix, entry, entry_k, t, cand_ptr, cand_face,
-                                                          tri_nodes, cells, normal, nodes, tol, eps, counts)
-                    if g < 0:
-                        break
-                    if not np.isinf(t):
-                        counts[_EMPTY] += 1   # the gap between the grids
-                    counts[_INTERP] += 1
-                    t, s, entry, entry_k, cur = tg, _face_scalar(g, gk, ug, vg, tri_nodes, scalar), g, gk, cg
-                    continue
-                counts[_CELLS] += 1
-                x, xk, tx, ux, vx = _find_exit(o, dv, cur, entry, entry_k, t, cell_ptr, cell_face, twin,
-                                               tri_nodes, nodes, tol, loose, eps, counts)
-                if x < 0:
-                    counts[_LOST] += 1
-                    cur = -1
-                    continue
-                sx = _face_scalar(x, xk, ux, vx, tri_nodes, scalar)
-                counts[_INTERP] += 1
-                if cell_active[cur]:
-                    seg_s0[n_seg] = s if len(cell_scalar) == 0 else cell_scalar[cur]
-                    seg_s1[n_seg] = sx if len(cell_scalar) == 0 else cell_scalar[cur]
-                    seg_len[n_seg] = abs(tx - t) * norm
-                    n_seg += 1
-                    counts[_SEGS] += 1
-                else:
-                    counts[_EMPTY] += 1
-                nxt = cells[x, 1] if cells[x, 0] == cur else cells[x, 0]
-                if nxt == cur:
-                    nxt = -1
-                if nxt < 0 and partner_ptr[x + 1] > partner_ptr[x]:      # across a non-conforming seam
-                    g, gk, c = seam_partner(o, dv, x, partner_ptr, partner_face, cells, tri_nodes, nodes)
-                    if c >= 0:
-                        x, xk, nxt = g, gk, c
-                t, s, entry, entry_k, cur = tx, sx, x, xk, nxt
+                if attempt < n_nudges:
+                    counts[_NUDGED] += 1
+            if degenerate:
+                counts[_DEGENERATE] += 1
+            counts[_SEGS] += n_seg
             # composite the ray's segments: in order front to back, or reversed with the over operator
             for i in range(n_seg):
                 j = i if front_to_back else n_seg - 1 - i
@@ -431,9 +488,11 @@ def raycast(faces, camera, scalar: np.ndarray, points: np.ndarray, lo: float, hi
       segments         segments composited (active cells): the shading / compositing work
       empty_segments   segments in blanked cells plus gaps crossed between grids (nothing composited)
       gave_up          rays abandoned after `max_steps` steps (default 4 * cells + 16)
-      lost             cells in which no exit face was found even with the loose tolerance; the ray
-                       then goes on by re-entry search beyond its entry point
+      lost             cells in which no exit face was found even with the loose tolerance
       loose_exits      exits found only with the loose tolerance (barycentric weights >= -1e-3)
+      nudged           restarts of degenerate rays (a lost cell, or STALL_STEPS zero-length steps in a
+                       row), each moved by NUDGE_PIXELS on the screen
+      degenerate       rays still degenerate after every nudge (they go on by re-entry search)
     Stepping work = exit_tests + reentry_tests; interpolation + shading work = interpolations +
     segments.  (The first face's own two triangle tests belong to the item-buffer pass and are in
     neither.)  These feed the paper's "ordering < 1/10 of stepping" comparison.

@@ -345,14 +345,25 @@ def test_post_vtk_peel_and_raycast_agree(tmp_path):
         assert psnr(a, b) >= 60 and footprint_mismatch(a, b) == 0
 
 
-def test_large_tet_mesh_perspective_has_no_lost_pixel(tmp_path):
-    """The ray caster never leaves a pixel empty where the peel is not (the issue's one black pixel)."""
-    g = warped_box_tets((16, 15, 13))
-    path = tmp_path / "big.vtu"
-    meshio.write(path, meshio.Mesh(g.points, list(g.cells), point_data={"a": g.point_data["analytic"]}))
-    assert sum(len(c) for _, c in g.cells) > 15000
-    for az, el in ((30.0, 20.0), (-50.0, 35.0)):
-        sc = scene(tmp_path, path, "a", "perspective", size=96)
-        sc = type(sc)(**{**sc.__dict__, "camera": {**sc.camera, "azimuth": az, "elevation": el}})
-        a, b, _ = both(sc)
-        assert footprint_mismatch(a, b) == 0 and psnr(a, b) > 100
+@pytest.mark.parametrize("projection,azimuth,elevation", [
+    ("perspective", 45.0, 0.0),                 # the centre ray runs along a chain of tet edges
+    ("perspective", 30.0, 20.0),
+    ("orthographic", 45.0, 35.26438968),        # every ray parallel to the hexes' split diagonals
+])
+def test_large_tet_mesh_has_no_lost_pixel(tmp_path, projection, azimuth, elevation):
+    """The ray caster never leaves a pixel empty where the peel is not (the issue's one black pixel).
+
+    A lattice of 24,576 tets seen with an odd image size puts the centre pixel's ray exactly through the
+    centre node, along edges: the walk used to circle the cells around an edge until it gave up.
+    """
+    text = ('[grid]\nsynthetic = "warped_box_tets"\ndims = [17, 17, 17]\nwarp = 0.0\nscalar = "x"\n'
+            f'[camera]\nprojection = "{projection}"\nazimuth = {azimuth}\nelevation = {elevation}\n'
+            "width = 65\nheight = 65\n[transfer]\npoints = [[0.0, 0.0, 0.0, 0.3, 1.0], [0.5, 0.2, 0.6, 1.0, 3.0], "
+            "[1.0, 1.0, 0.8, 0.3, 12.0]]\n")
+    (tmp_path / "lattice.toml").write_text(text)
+    sc = load_scene(tmp_path / "lattice.toml")
+    a, _ = run_scene(sc, progress=False)
+    b, stats = run_scene(sc, method="raycast", progress=False)
+    assert np.count_nonzero((a[..., 3] > 1e-6) != (b[..., 3] > 1e-6)) == 0
+    assert np.abs(a - b).max() < 1e-2 and psnr(a, b) > 80
+    assert stats["raycast"]["gave_up"] == 0 and stats["raycast"]["degenerate"] == 0
