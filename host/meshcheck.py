@@ -8,7 +8,7 @@ for stderr and for the stats' `mesh_warnings`.  They warn; they do not change th
 - Overlapping pieces.  Cells in separate pieces (no face in common) may overlap each other, which the
   divergence sum cannot see (the enclosed volume then counts the overlap twice too): the generalized
   winding number of each piece's boundary (1 inside, 1/2 on it, 0 outside) is evaluated at the other
-  pieces' cell centroids and boundary nodes inside its bounding box.
+  pieces' boundary nodes and the centroids of their cells on the boundary, inside its bounding box.
 - Non-conforming seams: boundary faces that cover each other with different diagonals; host.faces joins
   them (the ray goes on into the cell on the other side), the warning says how many.
 
@@ -23,7 +23,7 @@ from numba import njit
 
 from host.faces import VTK_FACES
 from host.loaders import cell_corner_blocks
-from host.raycast import cell_faces, face_corners
+from host.raycast import face_corners
 
 VOLUME_REL_TOL = 1e-6     # volumes agree to rounding (~1e-12 relative) in a valid mesh
 WINDING_WORK = 2e8        # point x triangle evaluations at most per pair of pieces (points are strided past it)
@@ -43,6 +43,28 @@ def polygon_flux(p: np.ndarray) -> np.ndarray:
             + np.einsum("ij,ij->i", b, np.cross(c, d) + np.cross(d, a))) / 12.0
 
 
+@njit(cache=True)
+def _cell_flux(corners, centre, local, out):
+    """`polygon_flux` summed over each cell's local faces (M, n, 3) -> out (M,); local (F, 4), -1 padded."""
+    p = np.empty((4, 3))
+    for m in range(corners.shape[0]):
+        v = 0.0
+        for f in range(local.shape[0]):
+            n = 4 if local[f, 3] >= 0 else 3
+            for i in range(n):
+                for c in range(3):
+                    p[i, c] = corners[m, local[f, i], c] - centre[c]
+            v += _triple(p[0], p[1], p[2]) / 6.0 if n == 3 else (
+                _triple(p[0], p[1], p[2]) + _triple(p[0], p[2], p[3]) + _triple(p[1], p[2], p[3])
+                + _triple(p[1], p[3], p[0])) / 12.0
+        out[m] = v
+
+
+@njit(cache=True, inline="always")
+def _triple(a, b, c):
+    return a[0] * (b[1] * c[2] - b[2] * c[1]) + a[1] * (b[2] * c[0] - b[0] * c[2]) + a[2] * (b[0] * c[1] - b[1] * c[0])
+
+
 def cell_volumes_by_faces(grid, faces) -> tuple[np.ndarray, float]:
     """((n_cells,) signed cell volumes, each in its own node order; the volume the boundary faces enclose).
 
@@ -52,10 +74,9 @@ def cell_volumes_by_faces(grid, faces) -> tuple[np.ndarray, float]:
     centre = 0.5 * (faces.nodes.min(axis=0) + faces.nodes.max(axis=0))
     volumes = []
     for ctype, corners in cell_corner_blocks(grid):
-        corners = corners - centre
-        v = np.zeros(len(corners))
-        for local in VTK_FACES[ctype]:
-            v += polygon_flux(corners[:, list(local)])
+        local = np.array([f + (-1,) * (4 - len(f)) for f in VTK_FACES[ctype]], np.int64)
+        v = np.empty(len(corners))
+        _cell_flux(np.ascontiguousarray(corners), centre, local, v)
         volumes.append(v)
     c = faces.cells
     boundary = np.flatnonzero(faces.valid & ((c[:, 0] < 0) ^ (c[:, 1] < 0)))
@@ -121,7 +142,7 @@ def _winding(points, tris, nodes, out):
         out[i] = w / (4.0 * math.pi)
 
 
-def _pieces_overlap(faces, centroids) -> tuple[int, int, int]:
+def _pieces_overlap(grid, faces) -> tuple[int, int, int]:
     """(pieces, ordered pairs (a, b) where b has points inside a, points found inside another piece)."""
     c = faces.cells
     valid = faces.valid
@@ -153,20 +174,21 @@ def _pieces_overlap(faces, centroids) -> tuple[int, int, int]:
         tris.append(t)
         tri_piece.append(piece[ok])
     tris, tri_piece = np.concatenate(tris), np.concatenate(tri_piece)
-    lo = np.full((n_pieces, 3), np.inf)
-    hi = np.full((n_pieces, 3), -np.inf)
-    np.minimum.at(lo, label, centroids)
-    np.maximum.at(hi, label, centroids)
-    corner = faces.nodes[tris].reshape(-1, 3)
-    np.minimum.at(lo, np.repeat(tri_piece, 3), corner)
-    np.maximum.at(hi, np.repeat(tri_piece, 3), corner)
+    # Sample points of each piece: its boundary nodes and the centroids of its cells on the boundary.
+    own = np.where(c[boundary, 0] >= 0, c[boundary, 0], c[boundary, 1])
+    centroids = np.concatenate([corners.mean(axis=1) for _, corners in cell_corner_blocks(grid)])
+    edge_cells = np.unique(own)
+    samples = [np.concatenate([centroids[edge_cells[label[edge_cells] == b]],
+                               faces.nodes[np.unique(tris[tri_piece == b])]]) for b in range(n_pieces)]
+    lo = np.array([faces.nodes[np.unique(tris[tri_piece == b])].min(axis=0) for b in range(n_pieces)])
+    hi = np.array([faces.nodes[np.unique(tris[tri_piece == b])].max(axis=0) for b in range(n_pieces)])
     overlapping, inside = 0, 0
     for a in range(n_pieces):
         ta = np.ascontiguousarray(tris[tri_piece == a])
         for b in range(n_pieces):
             if a == b or np.any(lo[b] >= hi[a]) or np.any(hi[b] <= lo[a]):
                 continue
-            pts = np.concatenate([centroids[label == b], faces.nodes[np.unique(tris[tri_piece == b])]])
+            pts = samples[b]
             pts = pts[np.all((pts > lo[a]) & (pts < hi[a]), axis=1)]
             if len(pts) == 0 or len(ta) == 0:
                 continue
@@ -191,27 +213,13 @@ def mesh_warnings(grid, faces, where: str) -> list[str]:
                      f"the boundary encloses {abs(enclosed):.6g} "
                      f"({100 * (total / abs(enclosed) - 1) if enclosed else math.inf:.3g}% more); rays composite "
                      f"the overlap twice there")
-    n_pieces, overlapping, inside = _pieces_overlap(faces, _centroids(faces))
+    n_pieces, overlapping, inside = _pieces_overlap(grid, faces)
     if overlapping:
         notes.append(f"{where}: cells overlap: of the mesh's {n_pieces:,} separate pieces, {overlapping} pair(s) "
-                     f"overlap ({inside:,} cell centroid(s) or boundary node(s) lie inside another piece); rays composite both "
-                     f"there")
+                     f"overlap ({inside:,} boundary node(s) or boundary-cell centroid(s) lie inside another piece); "
+                     f"rays composite both there")
     if faces.nonconforming_faces:
         notes.append(f"{where}: non-conforming seam: {faces.nonconforming_faces:,} boundary faces cover each "
                      f"other with different diagonals; joined as one interior surface (results there are within "
                      f"tolerance, not exact)")
     return notes
-
-
-def _centroids(faces) -> np.ndarray:
-    """(n_cells, 3) the mean of each cell's face corners (a point inside every convex cell)."""
-    n_cells = len(faces.cell_active)
-    ptr, fid = cell_faces(faces)
-    cell = np.repeat(np.arange(n_cells), np.diff(ptr))
-    q = faces.tri_nodes[fid]
-    corners = np.concatenate([q[:, 0], q[:, 1, 2:]], axis=1)          # a, b, c, (d)
-    ok = corners >= 0
-    s = np.where(ok[..., None], faces.nodes[np.maximum(corners, 0)], 0.0).sum(axis=1) / ok.sum(axis=1)[:, None]
-    out = np.zeros((n_cells, 3))
-    np.add.at(out, cell, s)
-    return out / np.maximum(np.bincount(cell, minlength=n_cells), 1)[:, None]
