@@ -18,7 +18,7 @@ from host.composite import Compositor
 from host.errors import DzsimError
 from host.faces import FaceTable, check_id_capacity, decode_rgb, grid_faces, merge_tables
 from host.loaders import load_grid, scene_scalars
-from host.meshcheck import mesh_warnings
+from host.meshcheck import check_grids
 from host.scene import Scene
 from hwsim.config import HardwareConfig, load_config
 from hwsim.setup import MAX_IMAGE_SIDE, TRIANGLE_DTYPE
@@ -78,11 +78,9 @@ def prepare(scene: Scene, config: HardwareConfig) -> Prepared:
                          cam["width"], cam["height"], scene.render["depth_margin"], f"{Path(scene.path).name} [render]")
     values = scalar if cell_scalar is None else cell_scalar
     lo, hi = scene.transfer_range or (float(values.min()), float(values.max()))
-    notes = [line for g, t, spec in zip(grids, tables, scene.grids) for line in mesh_warnings(g, t, spec.where)]
-    for line in notes:
-        print(f"dzsim: warning: {line}", file=sys.stderr)
+    notes = check_grids(grids, tables, [spec.where for spec in scene.grids])
     return Prepared(scene, faces, scalar, camera, screen_triangles(faces, camera), lo, hi,
-                    np.array(scene.transfer_points, np.float64), cell_scalar, tuple(notes))
+                    np.array(scene.transfer_points, np.float64), cell_scalar, notes)
 
 
 def resolve_program(scene: Scene) -> Program:

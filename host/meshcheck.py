@@ -17,6 +17,7 @@ Units: volumes in world units^3; `VOLUME_REL_TOL` is relative to the sum of the 
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 from numba import njit
@@ -222,4 +223,12 @@ def mesh_warnings(grid, faces, where: str) -> list[str]:
         notes.append(f"{where}: non-conforming seam: {faces.nonconforming_faces:,} boundary faces cover each "
                      f"other with different diagonals; joined as one interior surface (results there are within "
                      f"tolerance, not exact)")
+    return notes
+
+
+def check_grids(grids, tables, wheres) -> tuple[str, ...]:
+    """`mesh_warnings` of every grid, each printed on stderr as `dzsim: warning: ...`."""
+    notes = tuple(line for g, t, w in zip(grids, tables, wheres) for line in mesh_warnings(g, t, w))
+    for line in notes:
+        print(f"dzsim: warning: {line}", file=sys.stderr)
     return notes

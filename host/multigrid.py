@@ -39,6 +39,7 @@ from host.composite import blend, face_hit, far_cell_of_triangle, transfer
 from host.errors import DzsimError
 from host.faces import FaceTable, check_id_capacity, face_table, merge_tables
 from host.grid import StructuredGrid, UnstructuredGrid
+from host.meshcheck import check_grids
 from host.surfaces import existing_file, integer, number, vector
 
 KIND_NONE, KIND_GRID, KIND_COLOUR, KIND_REGION = 0, 1, 2, 3
@@ -138,6 +139,7 @@ class MixedTable:
     blanked_cells: int = 0           # IBLANK 0 cells
     overridden_cells: int = 0        # cells overridden by a higher-precedence grid
     streamed: np.ndarray = field(default=None)    # (n_ids,) bool: the ids streamed to the unit
+    mesh_warnings: tuple = ()        # host.meshcheck findings per grid (printed on stderr)
 
 
 def build_table(scene, grids, iblanks) -> MixedTable:
@@ -154,6 +156,7 @@ def build_table(scene, grids, iblanks) -> MixedTable:
         grid_ids.append((next_id, next_id + t.n_ids - 2))
         next_id += t.n_ids - 1
         cell_grid.append(np.full(len(t.cell_active), g, np.int32))
+    notes = check_grids(grids, tables, [spec.where for spec in scene.grids])
     base = merge_tables(tables) if tables else FaceTable(np.zeros(1, bool), np.full((1, 2, 3), -1), np.full((1, 2), -1),
                                                    np.zeros((1, 3)), np.zeros((0, 3)), np.zeros(0, bool))
     blanked = int((~base.cell_active).sum())
@@ -215,7 +218,8 @@ def build_table(scene, grids, iblanks) -> MixedTable:
     win_order = np.array(sorted(range(len(scene.grids)), key=lambda g: (-prio[g], g)), np.int64)
     table = FaceTable(valid, tri, cells, normal, np.concatenate(nodes), base.cell_active.copy(), base.seam_faces)
     return MixedTable(table, kind, owner, cg, grid_ids, item_ids,
-                      np.array(colours, np.float64).reshape(-1, 4), regions, win_order, len(base.nodes), blanked)
+                      np.array(colours, np.float64).reshape(-1, 4), regions, win_order, len(base.nodes), blanked,
+                      mesh_warnings=notes)
 
 
 # ---------------------------------------------------------------- overset priority
@@ -546,7 +550,7 @@ def prepare_mixed(scene, config) -> MixedPrepared:
     camera = make_camera(t.nodes, cam["projection"], cam["azimuth"], cam["elevation"], cam["fov"], cam["width"],
                          cam["height"], scene.render["depth_margin"], f"{Path(scene.path).name} [render]")
     prepared = Prepared(scene, streamed, scalar, camera, screen_triangles(streamed, camera), lo, hi,
-                        np.array(scene.transfer_points, np.float64))
+                        np.array(scene.transfer_points, np.float64), mesh_warnings=mt.mesh_warnings)
     return MixedPrepared(prepared, mt, diagonal, total, int(total - keep.sum()))
 
 
@@ -588,6 +592,7 @@ def render_mixed(scene, config, program, method, fidelity, writer, bar):
         image = stack.finish()
         stats = _peel_stats(mp.prepared, unit, passes, stack)
     stats["uses"] = uses_record(mp)
+    stats["mesh_warnings"] = list(mp.mixed.mesh_warnings)
     stats["prepare_seconds"] = t_prep
     p = mp.prepared
     stats["scene"] = {"path": scene.path, "camera": scene.camera, "render": scene.render,

@@ -143,43 +143,34 @@ def _vtk_grid(pts, hexes):
     return vtk, ug
 
 
+def vtk_write(writer, path, data, *settings):
+    """Write `data` with a VTK writer after calling its no-argument `settings` methods."""
+    writer.SetFileName(str(path))
+    writer.SetInputData(data)
+    for name in settings:
+        getattr(writer, name)()
+    writer.Write()
+
+
 def test_files_vtk_writes(tmp_path):
     """Legacy 5.1 binary, XML with LZ4 compression (meshio cannot), .pvtu, and structured .vts and .vti."""
     pts, hexes, _ = _box_mesh()
     vtk, ug = _vtk_grid(pts, hexes)
-    w = vtk.vtkUnstructuredGridWriter()
-    w.SetFileName(str(tmp_path / "a.vtk"))
-    w.SetInputData(ug)
-    w.SetFileTypeToBinary()
-    w.Write()
-    w = vtk.vtkXMLUnstructuredGridWriter()
-    w.SetFileName(str(tmp_path / "b.vtu"))
-    w.SetInputData(ug)
-    w.SetCompressorTypeToLZ4()
-    w.Write()
-    w = vtk.vtkXMLPUnstructuredGridWriter()
-    w.SetFileName(str(tmp_path / "c.pvtu"))
-    w.SetInputData(ug)
-    w.SetNumberOfPieces(1)
-    w.Write()
+    vtk_write(vtk.vtkUnstructuredGridWriter(), tmp_path / "a.vtk", ug, "SetFileTypeToBinary")
+    vtk_write(vtk.vtkXMLUnstructuredGridWriter(), tmp_path / "b.vtu", ug, "SetCompressorTypeToLZ4")
+    vtk_write(vtk.vtkXMLPUnstructuredGridWriter(), tmp_path / "c.pvtu", ug)
+    from vtkmodules.util.numpy_support import numpy_to_vtk
     sg = vtk.vtkStructuredGrid()
     sg.SetDimensions(3, 3, 3)
     p = vtk.vtkPoints()
-    from vtkmodules.util.numpy_support import numpy_to_vtk
     p.SetData(numpy_to_vtk(pts))
     sg.SetPoints(p)
     sg.GetPointData().AddArray(ug.GetPointData().GetArray(0))
-    w = vtk.vtkXMLStructuredGridWriter()
-    w.SetFileName(str(tmp_path / "d.vts"))
-    w.SetInputData(sg)
-    w.Write()
+    vtk_write(vtk.vtkXMLStructuredGridWriter(), tmp_path / "d.vts", sg)
     im = vtk.vtkImageData()
     im.SetDimensions(3, 3, 3)
     im.GetPointData().AddArray(ug.GetPointData().GetArray(0))
-    w = vtk.vtkXMLImageDataWriter()
-    w.SetFileName(str(tmp_path / "e.vti"))
-    w.SetInputData(im)
-    w.Write()
+    vtk_write(vtk.vtkXMLImageDataWriter(), tmp_path / "e.vti", im)
     for name in ("a.vtk", "b.vtu", "c.pvtu", "d.vts", "e.vti"):
         g = load_vtk(tmp_path / name)
         assert [k for k, _ in g.cells] == ["hexahedron"] and len(g.cells[0][1]) == 8, name
@@ -194,11 +185,7 @@ def test_files_vtk_writes(tmp_path):
 def test_lz4_without_vtk_names_the_extra(tmp_path, monkeypatch):
     pts, hexes, _ = _box_mesh()
     vtk, ug = _vtk_grid(pts, hexes)
-    w = vtk.vtkXMLUnstructuredGridWriter()
-    w.SetFileName(str(tmp_path / "b.vtu"))
-    w.SetInputData(ug)
-    w.SetCompressorTypeToLZ4()
-    w.Write()
+    vtk_write(vtk.vtkXMLUnstructuredGridWriter(), tmp_path / "b.vtu", ug, "SetCompressorTypeToLZ4")
     block_vtk(monkeypatch)
     with pytest.raises(DzsimError, match=r"b\.vtu: meshio cannot read it .*pip install 'dzsim\[vtk\]'"):
         load_vtk(tmp_path / "b.vtu")
