@@ -107,12 +107,9 @@ def _vtk(path: Path, why: str) -> _Raw:
     reader.SetFileName(str(path))
     reader.Update()
     data = reader.GetOutputDataObject(0)
-    bad = data is None or reader.GetErrorCode() != 0 or data.GetNumberOfPoints() == 0
-    if path.suffix.lower() in (".vtu", ".pvtu", ".vtk"):
-        bad = bad or not data.IsA("vtkUnstructuredGrid")
-    if bad:
+    if data is None or not data.IsA("vtkDataSet") or reader.GetErrorCode() != 0 or data.GetNumberOfPoints() == 0:
         raise DzsimError(f"{path}: not a readable VTK {path.suffix} volume mesh ({why}, and VTK's reader found "
-                         f"no unstructured grid, structured grid or image in it)")
+                         f"no points in it)")
     if not data.IsA("vtkUnstructuredGrid"):
         append = vtkAppendFilter()
         append.SetInputData(data)

@@ -262,7 +262,7 @@ def test_clean_meshes_do_not_warn():
         assert mesh_warnings(g, face_table([g]), "g") == []
 
 
-def test_overlapping_blocks_warn():
+def test_overlapping_blocks_warn(tmp_path, capsys):
     """Two unit-cube blocks of hexahedra and tetrahedra overlapping by 0.0005 in x: volumes 2.0005 in a box of 2."""
     pa, ha = hex_block((3, 3, 3), spacing=(1.0005 / 2, 0.5, 0.5))
     pb, hb = hex_block((3, 3, 3), origin=(1.0, 0.0, 0.0), spacing=(0.5, 0.5, 0.5))
@@ -271,6 +271,11 @@ def test_overlapping_blocks_warn():
     g = _grid(np.vstack([pa, tb.points + [1.0, 0.0, 0.0]]), [("hexahedron", ha), ("tetra", tets)])
     warnings = mesh_warnings(g, face_table([g]), "two.vtu")
     assert len(warnings) == 1 and "2 separate pieces, 2 pair(s) overlap" in warnings[0]
+    path = tmp_path / "two.vtu"
+    meshio.write(path, meshio.Mesh(g.points, list(g.cells)))
+    _, stats = run_scene(scene(tmp_path, path, "x"), progress=False)
+    assert len(stats["mesh_warnings"]) == 1 and "cells overlap" in stats["mesh_warnings"][0]
+    assert capsys.readouterr().err.startswith("dzsim: warning: two.toml [grid]: cells overlap")
     # Apart by 0.0005 instead: no warning.
     g = _grid(np.vstack([pa * [1.0 / 1.0005, 1, 1], tb.points + [1.0005, 0.0, 0.0]]),
               [("hexahedron", ha), ("tetra", tets)])
