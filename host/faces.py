@@ -208,7 +208,10 @@ def _nonconforming_seams(nodes, quads, cells, normal) -> np.ndarray:
         return np.zeros((0, 2), np.int64)
     xyz = nodes[corners]                                                      # (M, 4, 3)
     srt = np.lexsort((xyz[..., 2], xyz[..., 1], xyz[..., 0]), axis=1)
-    keyed = np.ascontiguousarray(np.take_along_axis(xyz, srt[..., None], axis=1).reshape(len(xyz), -1))
+    keyed = np.take_along_axis(xyz, srt[..., None], axis=1)
+    distinct = np.all(np.any(keyed[:, 1:] != keyed[:, :-1], axis=2), axis=1)    # no collapsed corner
+    keyed = np.ascontiguousarray(keyed[distinct].reshape(int(distinct.sum()), -1))
+    members = members[distinct]
     keys = keyed.view(np.dtype((np.void, keyed.dtype.itemsize * keyed.shape[1]))).ravel()
     _, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
     inverse = inverse.ravel()
