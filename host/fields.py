@@ -16,7 +16,7 @@ def default_scalar(grid) -> str:
     if isinstance(grid, StructuredGrid):
         b = grid.blocks[0]
         return "density" if b.q is not None else ("analytic" if "analytic" in b.fields else "x")
-    return "analytic" if "analytic" in grid.point_data else next(iter(grid.point_data), "x")
+    return "analytic" if "analytic" in grid.point_data else next(iter(grid.point_data), next(iter(grid.cell_data), "x"))
 
 
 def _q_scalar(q: np.ndarray, name: str) -> np.ndarray:
@@ -35,7 +35,8 @@ def _q_scalar(q: np.ndarray, name: str) -> np.ndarray:
 def _check_finite(values: np.ndarray, name: str, what: str, where: str) -> np.ndarray:
     if not np.all(np.isfinite(values)):
         bad = int(np.flatnonzero(~np.isfinite(values))[0])
-        raise DzsimError(f"{where}: scalar {name!r} is not finite at {what} {bad} (e.g. zero density)")
+        raise DzsimError(f"{where}: scalar {name!r} is not finite at {what} {bad}"
+                         + (" (e.g. zero density)" if what == "node" else ""))
     return values
 
 

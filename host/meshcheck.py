@@ -9,7 +9,7 @@ for stderr and for the stats' `mesh_warnings`.  They warn; they do not change th
   divergence sum cannot see (the enclosed volume then counts the overlap twice too): the generalized
   winding number of each piece's boundary (1 inside, 1/2 on it, 0 outside) is evaluated at the other
   pieces' boundary nodes and the centroids of their cells on the boundary, inside its bounding box.
-- Non-conforming seams: boundary faces that cover each other with different diagonals; host.faces joins
+- Non-conforming seams: boundary faces that cover each other without being the same faces; host.faces joins
   them (the ray goes on into the cell on the other side), the warning says how many.
 
 Units: volumes in world units^3; `VOLUME_REL_TOL` is relative to the sum of the cells' volumes.
@@ -221,8 +221,8 @@ def mesh_warnings(grid, faces, where: str) -> list[str]:
                      f"rays composite both there")
     if faces.nonconforming_faces:
         notes.append(f"{where}: non-conforming seam: {faces.nonconforming_faces:,} boundary faces cover each "
-                     f"other with different diagonals; joined as one interior surface (results there are within "
-                     f"tolerance, not exact)")
+                     f"other without being the same faces (split with different diagonals, or a quadrilateral against two "
+                     f"triangles); joined as one interior surface (results there are within tolerance, not exact)")
     return notes
 
 

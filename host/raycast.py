@@ -40,11 +40,11 @@ row, or in a lost cell, the ray is degenerate: it is cast again from the start, 
 direction moved 1e-4 of a pixel on the screen (then 1e-3; `nudged`), its first face found by the
 re-entry search.  A ray still degenerate after both goes on by re-entry search beyond that point
 (`degenerate`).  The next cell is the exit face's other cell (topology, not the normal), or, across
-a non-conforming seam (`FaceTable.partners`), the cell of the partner face the exit point lies in.  The first face and re-entry faces decide the cell they lead
-into with the normal of the triangle actually hit (oriented like the face normal), which is
-`far_cell` for planar faces.  Every walk is capped at `max_steps` steps (default
-4 * cells + 16; `gave_up`).  Overlapping grids are not interleaved: the walk stays in the grid
-it is in until it leaves it.
+a non-conforming seam (`FaceTable.partners`), the cell of the partner face the exit point lies in.
+The first face and re-entry faces decide the cell they lead into with the normal of the triangle
+actually hit (oriented like the face normal), which is `far_cell` for planar faces.  Every walk is
+capped at `max_steps` steps (default 4 * cells + 16; `gave_up`).  Overlapping grids are not
+interleaved: the walk stays in the grid it is in until it leaves it.
 """
 from __future__ import annotations
 
@@ -411,7 +411,8 @@ def _cast(origin, direction, first_ids, tri_nodes, cells, normal, nodes, cell_ac
                                                     + NUDGE_Y * (origin[qy, px, c] - origin[py, px, c]))
                     dv[c] = direction[py, px, c] + f * (NUDGE_X * (direction[py, qx, c] - direction[py, px, c])
                                                         + NUDGE_Y * (direction[qy, px, c] - direction[py, px, c]))
-                n_seg, degenerate = _walk(o, dv, face if attempt == 0 else -1, py * width + px, tri_nodes, cells, normal, nodes, cell_active,
+                first = face if attempt == 0 else -1
+                n_seg, degenerate = _walk(o, dv, first, py * width + px, tri_nodes, cells, normal, nodes, cell_active,
                                           scalar, cell_scalar, cell_ptr, cell_face, twin, partner_ptr, partner_face,
                                           cand_ptr, cand_face, max_steps, tol, loose, eps, attempt < n_nudges,
                                           seg_s0, seg_s1, seg_len, counts)

@@ -35,9 +35,9 @@ _VTK_TYPES = {1: "vertex", 2: "polyvertex", 3: "line", 4: "polyline", 5: "triang
 _VOXEL_AS_HEX = [0, 1, 3, 2, 4, 5, 7, 6]
 # Data type names of legacy 5.1 arrays.  meshio 5.3's table maps "int" to numpy's int (64-bit) and lacks
 # the other classic names, so binary 5.1 files with such arrays fail; these are the sizes VTK writes.
-_LEGACY_TYPES = {"bit": "uint8", "unsigned_char": "uint8", "char": "int8", "unsigned_short": "uint16",
-                 "short": "int16", "unsigned_int": "uint32", "int": "int32", "unsigned_long": "uint64",
-                 "long": "int64", "vtkidtype": "int64"}
+# (bit arrays and the platform-sized long types are left to VTK's reader.)
+_LEGACY_TYPES = {"unsigned_char": "uint8", "char": "int8", "unsigned_short": "uint16", "short": "int16",
+                 "unsigned_int": "uint32", "int": "int32", "vtkidtype": "int64"}
 
 
 @dataclass
@@ -61,11 +61,12 @@ def _meshio(path: Path) -> _Raw:
     """
     import meshio
     import meshio.vtk
-    import meshio.vtk._vtk_51 as vtk51
     import meshio.vtu
-
-    for name, dtype in _LEGACY_TYPES.items():
-        vtk51.vtk_to_numpy_dtype_name[name] = dtype
+    try:
+        from meshio.vtk import _vtk_51
+        _vtk_51.vtk_to_numpy_dtype_name.update(_LEGACY_TYPES)
+    except (ImportError, AttributeError):
+        pass                    # another meshio layout: its own table, and VTK's reader as the fallback
     reader = meshio.vtk.read if path.suffix.lower() == ".vtk" else meshio.vtu.read
     with warnings.catch_warnings(), contextlib.redirect_stderr(io.StringIO()), \
             contextlib.redirect_stdout(io.StringIO()):

@@ -238,8 +238,8 @@ def test_non_volume_cells_are_ignored_with_a_warning(tmp_path, capsys):
     far = np.vstack([pts, [[0.5, 0.5, -3.0]]])
     values = np.concatenate([pts[:, 2], [100.0]])
     lines = np.array([[0, len(pts)]])
-    with_line = write_legacy_51(tmp_path / "l.vtk", far, [("hexahedron", hexes), ("line", lines), ("vertex", [[len(pts)]])],
-                                {"v": values})
+    with_line = write_legacy_51(tmp_path / "l.vtk", far,
+                                [("hexahedron", hexes), ("line", lines), ("vertex", [[len(pts)]])], {"v": values})
     clean = write_legacy_51(tmp_path / "c.vtk", pts, [("hexahedron", hexes)], {"v": pts[:, 2]})
     a, sa = run_scene(scene(tmp_path, with_line, "v"), progress=False)
     err = capsys.readouterr().err
@@ -359,3 +359,17 @@ def test_large_tet_mesh_has_no_lost_pixel(tmp_path, projection, azimuth, elevati
     assert np.count_nonzero((a[..., 3] > 1e-6) != (b[..., 3] > 1e-6)) == 0
     assert np.abs(a - b).max() < 1e-2 and psnr(a, b) > 80
     assert stats["raycast"]["gave_up"] == 0 and stats["raycast"]["degenerate"] == 0
+
+
+def test_wedges_and_pyramid_quad_against_triangles(tmp_path):
+    """A pyramid on two wedges: its quadrilateral base against their two top triangles is joined, so the
+    two methods agree; wedges and pyramids render."""
+    pts = np.array([(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0), (0, 0, 1), (1, 0, 1), (1, 1, 1), (0, 1, 1),
+                    (0.5, 0.5, 1.7)], float)
+    path = tmp_path / "wp.vtu"
+    meshio.write(path, meshio.Mesh(pts, [("wedge", [[0, 1, 2, 4, 5, 6], [0, 2, 3, 4, 6, 7]]),
+                                         ("pyramid", [[4, 5, 6, 7, 8]])], point_data={"z": pts[:, 2]}))
+    for projection in ("orthographic", "perspective"):
+        a, b, stats = both(scene(tmp_path, path, "z", projection, size=32))
+        assert stats["nonconforming_seam_faces"] == 3 and "a quadrilateral against two" in stats["mesh_warnings"][0]
+        assert a[..., 3].max() > 0.5 and footprint_mismatch(a, b) == 0 and psnr(a, b) > 100
