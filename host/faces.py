@@ -179,11 +179,14 @@ def _join_seams(nodes, quads, cells, normal):
     return joined
 
 
+COPLANAR_COS = 0.99     # cosine of the largest angle between the two triangles of a seam patch (about 8 degrees)
+
+
 def _nonconforming_seams(nodes, quads, cells, normal) -> np.ndarray:
     """(P, 2) rows (a, b) of boundary faces that cover each other across a non-conforming seam.
 
-    A patch is a boundary quadrilateral face or two boundary triangles sharing an edge.  Two patches
-    with the same four corner coordinates (bit for bit), whose cells lie on opposite sides, are the two
+    A patch is a boundary quadrilateral face or two flat-lying boundary triangles sharing an edge.  Two patches
+    with the same four corner coordinates (bit for bit), of different cells on opposite sides, are the two
     sides of one seam quadrilateral split with different diagonals (or a quadrilateral face against two
     triangles): every face of one is paired with every face of the other, both ways.
     """
@@ -202,6 +205,11 @@ def _nonconforming_seams(nodes, quads, cells, normal) -> np.ndarray:
         first.append(i)
         second.append(i + d)
     i, j = np.concatenate(first), np.concatenate(second)
+    # Two triangles make a patch when they lie flat: their outward normals within COPLANAR_COS.
+    out = normal * np.where(cells[:, 1] < 0, 1.0, -1.0)[:, None]
+    out = out / np.maximum(np.linalg.norm(out, axis=1), 1e-300)[:, None]
+    flat = np.einsum("ij,ij->i", out[owner[i]], out[owner[j]]) > COPLANAR_COS
+    i, j = i[flat], j[flat]
     members = np.concatenate([np.stack([owner[i], owner[j]], axis=1), np.stack([quad, np.full(len(quad), -1)], 1)])
     corners = np.concatenate([np.column_stack([edges[i], opposite[i], opposite[j]]), quads[quad]])
     if len(members) < 2:
@@ -221,7 +229,9 @@ def _nonconforming_seams(nodes, quads, cells, normal) -> np.ndarray:
         for n, p in enumerate(patches):
             for q in patches[n + 1:]:
                 mp, mq = members[p][members[p] >= 0], members[q][members[q] >= 0]
-                if np.intersect1d(mp, mq).size:
+                own_p = np.where(cells[mp, 0] >= 0, cells[mp, 0], cells[mp, 1])
+                own_q = np.where(cells[mq, 0] >= 0, cells[mq, 0], cells[mq, 1])
+                if np.intersect1d(mp, mq).size or np.intersect1d(own_p, own_q).size:
                     continue
                 a, b = mp[0], mq[0]
                 dir_missing_a = normal[a] * (1 if cells[a, 1] < 0 else -1)

@@ -28,6 +28,7 @@ from host.raycast import face_corners
 
 VOLUME_REL_TOL = 1e-6     # volumes agree to rounding (~1e-12 relative) in a valid mesh
 WINDING_WORK = 2e8        # point x triangle evaluations at most per pair of pieces (points are strided past it)
+MAX_PIECES = 256          # meshes of more pieces are not tested between pieces (the test is per pair)
 
 
 def polygon_flux(p: np.ndarray) -> np.ndarray:
@@ -157,7 +158,7 @@ def _pieces_overlap(grid, faces) -> tuple[int, int, int]:
     n_cells = len(faces.cell_active)
     label = _label(n_cells, np.ascontiguousarray(np.concatenate(pairs).astype(np.int64)))
     n_pieces = int(label.max()) + 1 if n_cells else 0
-    if n_pieces < 2:
+    if not 2 <= n_pieces <= MAX_PIECES:
         return n_pieces, 0, 0
     boundary = np.flatnonzero(valid & ((c[:, 0] < 0) ^ (c[:, 1] < 0)))
     if len(partner):
