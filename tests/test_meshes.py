@@ -258,7 +258,10 @@ def _grid(pts, blocks):
 
 
 def test_clean_meshes_do_not_warn():
-    for g in (warped_box_tets((6, 5, 4)), warped_box((6, 5, 4)), tetrahedralize(warped_box((4, 4, 4)))):
+    corners = np.array([(0, 0, 0), (1, 0, 0), (0, 1, 0), (0, 0, 1)], float) * 0.01
+    pts = (np.random.default_rng(0).random((300, 1, 3)) + corners).reshape(-1, 3)
+    soup = UnstructuredGrid(pts, (("tetra", np.arange(len(pts)).reshape(-1, 4)),))    # 300 separate tets
+    for g in (warped_box_tets((6, 5, 4)), warped_box((6, 5, 4)), tetrahedralize(warped_box((4, 4, 4))), soup):
         assert mesh_warnings(g, face_table([g]), "g") == []
 
 
