@@ -72,9 +72,9 @@ def test_a_colormap_data_scene_renders_bit_identical_to_its_points():
 
 
 def _node_values(text):
-    from host.loaders import load_grid, scene_scalar
+    from host.loaders import load_grid, scene_scalars
     s = parse_scene(text, "t.toml")
-    return scene_scalar([load_grid(g) for g in s.grids], s.grids)
+    return scene_scalars([load_grid(g) for g in s.grids], s.grids)[0]
 
 
 @pytest.mark.parametrize("table, how, pct", [("", "minmax", None), ('range = "minmax"\n', "minmax", None),
