@@ -54,7 +54,7 @@ import math
 import numpy as np
 from numba import njit
 
-from hwsim import fifo, stats
+from hwsim import fifo, stats, trace as tr
 from hwsim.span_generator import fragment_depth, row_range, row_span, span_counts
 from hwsim.timing import derive_timing, readback_bytes, summarize, triangle_bytes
 from hwsim.unit import PassResult, Unit
@@ -80,8 +80,8 @@ assert stats.INDEX["zunit.starved_by.fill_drain"] == C_BY_FILL and stats.INDEX["
 # Integer parameter slots of the kernel.
 (P_ISSUE, P_DECIDE, P_RD_Z, P_WR_Z, P_WR_ID, P_TURN, P_READS_PZ, P_BX, P_BY, P_SHARED,
  P_SETUP, P_SPAN, P_CMD_D, P_SETUP_D, P_SPAN_D, P_FRAG_D, P_BUS_PASS, P_MEMO, P_NCMP, P_NLOGIC,
- P_ZBYTES, P_IDBYTES, P_MAXCYC, P_SKIP) = range(24)
-N_IP = 24
+ P_ZBYTES, P_IDBYTES, P_MAXCYC, P_SKIP, P_TRACE0) = range(25)
+N_IP = 25
 F_BUS_BPC, F_TRI_BYTES, F_PPC = 0, 1, 2
 NEVER = 1 << 62
 
@@ -189,9 +189,66 @@ def push_span(span_buf, ru, unit_of, U, depth, t, row, lo, hi, z0, visible):
         span_buf[u, s, 5] = visible
 
 
+# ---- trace recording (hwsim.trace), compiled only into the kernel's traced variant -------------------
+
+@njit(cache=True)
+def trace_set(trace, row, col, value):
+    if 0 <= row < trace.shape[0]:
+        trace[row, col] = value
+
+
+@njit(cache=True)
+def trace_fill(trace, row0, row1, col, value):
+    """Rows row0 .. row1 - 1 (clipped to the window) of column `col` := value."""
+    for r in range(max(row0, 0), min(row1, trace.shape[0])):
+        trace[r, col] = value
+
+
+@njit(cache=True)
+def condition_bits(creg):
+    c = 0
+    for i in range(creg.shape[0]):
+        if creg[i]:
+            c |= 1 << i
+    return c
+
+
+@njit(cache=True)
+def trace_clock(trace, row, counters, before, cmd_n, set_n, su_tri, sg_tri):
+    """The bus, setup and span generator states of a clock (from the counter each added to in it) and
+    the upstream FIFO occupancies at its end."""
+    if not 0 <= row < trace.shape[0]:
+        return
+    d = counters - before
+    trace[row, tr.G_BUS] = (tr.ST_BUSY_FULL if d[C_BUS_BUSY] and d[C_BUS_FULL] else tr.ST_BUSY if d[C_BUS_BUSY] else
+                            tr.ST_FULL if d[C_BUS_FULL] else tr.ST_LIST if d[C_DL_TRIS] else tr.ST_IDLE)
+    trace[row, tr.G_SETUP] = (tr.ST_BUSY_FULL if d[C_SU_BUSY] and d[C_SU_FULL] else tr.ST_BUSY if d[C_SU_BUSY] else
+                              tr.ST_FULL if d[C_SU_FULL] else tr.ST_EMPTY if d[C_SU_EMPTY] else tr.ST_SEND)
+    trace[row, tr.G_SG] = tr.ST_BUSY if d[C_SG_BUSY] else tr.ST_FULL if d[C_SG_FULL] else tr.ST_EMPTY
+    trace[row, tr.G_CMD_FIFO] = cmd_n
+    trace[row, tr.G_SETUP_FIFO] = set_n
+    trace[row, tr.G_SETUP_TRI] = su_tri
+    trace[row, tr.G_SG_TRI] = sg_tri
+
+
+@njit(cache=True)
+def trace_window(window, now, t0, t1, decide, counters, fragments, z_writes, id_writes):
+    """window[0] / window[1]: the counters at the start of clock t0 / t1, then fragments, z and id writes
+    decided before t0 / t1 (issued before t - decide + 1).  Entries not reached stay -1 (filled at the end)."""
+    n = counters.shape[0]
+    for r in range(2):
+        t = t0 if r == 0 else t1
+        if now == t:
+            window[r, :n] = counters
+        if now == max(t - decide + 1, 0):
+            window[r, n] = fragments
+            window[r, n + 1] = z_writes
+            window[r, n + 2] = id_writes
+
+
 @njit(cache=True)
 def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous_z, item_buffer, ip, fp, counters,
-             cover, units):
+             cover, units, trace=None, window=None):
     """Simulate one pass clock by clock; updates the frame memories and `counters` in place.
 
     `units`: the number of raster units, or None for one (then numba compiles the kernel with the
@@ -201,6 +258,11 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
 
     `cover`: an (H, W) int32 array to count the fragments the fragment units execute per pixel
     (the cycle path's coverage, for tests), or any other shape to record nothing.
+
+    `trace`: None (the kernel is compiled without trace code), or an int32 (clocks, columns) buffer
+    (hwsim.trace) whose row k receives clock ip[P_TRACE0] + k, with `window` an int64
+    (2, N_COUNTERS + 3) array for `trace_window` (row 0 zeros, row 1 -1).  Tracing needs
+    ip[P_SKIP] = 0: the rows are written on the clocks the blocks are evaluated.
 
     Returns (fragments, z writes, id writes, modified).
     """
@@ -227,6 +289,7 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
     idbytes = ip[P_IDBYTES]
     max_cycles = ip[P_MAXCYC]
     skip_on = ip[P_SKIP] != 0
+    t0 = ip[P_TRACE0]
     bus_bpc = fp[F_BUS_BPC]
     tri_bytes = fp[F_TRI_BYTES]
     ppc = fp[F_PPC]
@@ -269,6 +332,10 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
     ru[:, R_FLAGS] = -1
     it_credit = np.zeros(U)                          # Z iterator's pixel credit
     memo = np.full(27, -1, np.int64)
+    cond_of = np.zeros(U, np.int64)       # traced: condition registers of each unit's head fragment
+    before = np.zeros_like(counters)      # traced: the counters at the start of the clock
+    ucol = tr.N_GLOBAL                    # traced: first column of a unit, of the banks
+    bcol = tr.N_GLOBAL + U * tr.N_PER_UNIT
     dreg = np.empty(3)                    # the fragment unit's register file, reused
     creg = np.zeros(8, np.bool_)
 
@@ -300,12 +367,17 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
     sg_hold = -1                        # clock whose raster units still see the span generator hold a span
     sg_sync = su_sync = bus_sync = 0    # their clocks before these are counted
     while True:
+        if trace is not None:
+            before[:] = counters
+            trace_window(window, now, t0, t0 + trace.shape[0], decide, counters, fragments, z_writes, id_writes)
         # ---- fragment units ---------------------------------------------------------------------
         for u in range(U):
             if now < ru[u, R_NEXT]:
                 continue
             if ru[u, R_FN] == 0:
                 counters[C_ZU_EMPTY] += 1
+                if trace is not None:
+                    trace_set(trace, now - t0, ucol + u * tr.N_PER_UNIT + tr.U_FRAG, tr.ST_EMPTY)
                 if ru[u, R_ACTIVE] != 0 or ru[u, R_SN] > 0 and span_buf[u, ru[u, R_SHEAD], 5] <= now:
                     counters[C_BY_ITER] += 1
                 elif sg_tri >= 0 or sg_pending or sg_hold == now or set_n > 0:
@@ -334,6 +406,9 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
                 else:
                     flags = np.int64(execute_regs(code, z, zb, pz, dreg, creg))
                 ru[u, R_FLAGS] = flags
+                if trace is not None:
+                    execute_regs(code, z, zb, pz, dreg, creg)
+                    cond_of[u] = condition_bits(creg)
             wz = (flags & WRITE_Z) != 0
             wid = (flags & WRITE_ID) != 0
             b = bank_x[px] + bank_y[py]
@@ -349,6 +424,9 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
                     counters[C_ZU_RMW] += 1
                 else:
                     counters[C_ZU_MEM] += 1
+                if trace is not None:
+                    trace_set(trace, now - t0, ucol + u * tr.N_PER_UNIT + tr.U_FRAG,
+                              tr.ST_RMW if blocked == 1 else tr.ST_MEM)
                 continue
             # issue: reads now, the program's decision after `decide` clocks, writes after that
             rd = rd_z * 2 if (shared and reads_pz) else rd_z
@@ -395,12 +473,27 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
             ru[u, R_FN] -= 1
             if now + decide > last_done:
                 last_done = now + decide
+            if trace is not None:
+                c = ucol + u * tr.N_PER_UNIT
+                trace_fill(trace, now - t0, now + issue - t0, c + tr.U_FRAG, tr.ST_BUSY)
+                trace_set(trace, now + decide - 1 - t0, c + tr.U_DECIDE, 1)
+                trace_set(trace, now + decide - 1 - t0, c + tr.U_COND, cond_of[u])
+                trace_set(trace, now + decide - 1 - t0, c + tr.U_FLAGS, flags)
+                trace_fill(trace, now - t0, end - t0, bcol + b, 1)
+                if reads_pz and not shared:
+                    trace_fill(trace, now - t0, now + rd_z - t0, bcol + mp * nb + b, 1)
+                if wid and not shared:
+                    trace_fill(trace, bank[mi, b, 0] - wr_id - t0, bank[mi, b, 0] - t0, bcol + mi * nb + b, 1)
 
         # ---- Z iterators ----------------------------------------------------------------------------
         for u in range(U):
+            if trace is not None:
+                trace_set(trace, now - t0, ucol + u * tr.N_PER_UNIT + tr.U_ITER, tr.ST_BUSY)
             if ru[u, R_ACTIVE] == 0:
                 if ru[u, R_SN] == 0 or span_buf[u, ru[u, R_SHEAD], 5] > now:
                     counters[C_IT_EMPTY] += 1
+                    if trace is not None:
+                        trace_set(trace, now - t0, ucol + u * tr.N_PER_UNIT + tr.U_ITER, tr.ST_EMPTY)
                     continue
                 s = ru[u, R_SHEAD]                    # the head span stays queued until iterated
                 ru[u, R_S] = s
@@ -415,6 +508,8 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
                 counters[C_IT_SPANS] += 1
             if ru[u, R_FN] >= frag_depth:
                 counters[C_IT_FULL] += 1
+                if trace is not None:
+                    trace_set(trace, now - t0, ucol + u * tr.N_PER_UNIT + tr.U_ITER, tr.ST_FULL)
                 continue
             c = it_credit[u] + ppc
             if c >= 1.0:
@@ -618,6 +713,11 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
                 elif cmd_n < cmd_depth:
                     bus_due = now + 1
 
+        if trace is not None:
+            trace_clock(trace, now - t0, counters, before, cmd_n, set_n, su_tri, sg_tri)
+            for u in range(U):
+                trace_set(trace, now - t0, ucol + u * tr.N_PER_UNIT + tr.U_SPAN_FIFO, ru[u, R_SN])
+                trace_set(trace, now - t0, ucol + u * tr.N_PER_UNIT + tr.U_FRAG_FIFO, ru[u, R_FN])
         now += 1
         if bus_next == T and cmd_n == 0 and su_tri < 0 and set_n == 0 and sg_tri < 0 and not sg_pending:
             idle = True
@@ -658,6 +758,14 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
                     counters[C_BY_FILL] += U * k
                 now += k
 
+    if trace is not None:                        # a window reaching past the loop: its end
+        n = counters.shape[0]
+        if window[1, 0] < 0:
+            window[1, :n] = counters
+        if window[1, n] < 0:
+            window[1, n] = fragments
+            window[1, n + 1] = z_writes
+            window[1, n + 2] = id_writes
     # the upstream's clocks since each was last evaluated
     counters[sg_waiting(sg_pending, sg_tri)] += now - sg_sync
     counters[su_waiting(su_tri, su_rem)] += now - su_sync
@@ -736,6 +844,7 @@ class CycleUnit(Unit):
     execute_mode = "memo"           # "every": run microcode.execute.execute on every fragment
     record_coverage = False         # True: self.coverage[pass] = per-pixel fragment counts (tests)
     skip_quiet_clocks = True        # False: evaluate every clock (the reference the skip is tested against)
+    trace_request = None            # hwsim.trace.TraceRequest: record a window of one pass (its .trace)
 
     def __init__(self, config, program, width, height, z_bits, subpixel_bits=16):
         super().__init__(config, program, width, height, z_bits, subpixel_bits)
@@ -761,17 +870,25 @@ class CycleUnit(Unit):
     def _draw(self, index: int) -> PassResult:
         t = self.tris
         bus_pass = index == 0 or not bool(self.config.get("host.display_list"))
+        req = self.trace_request
+        traced = req is not None and req.pass_index == index
         ip, fp = kernel_params(self.config, self.program, self.timing, self.depth, bus_pass,
                                self.execute_mode != "every", self.width, self.height, t.count,
-                               self.skip_quiet_clocks)
+                               self.skip_quiet_clocks and not traced)
         counters = np.zeros(stats.N_COUNTERS, np.int64)
         cover = np.zeros((self.height, self.width), np.int32) if self.record_coverage else np.zeros((0, 0), np.int32)
         units = int(self.config.get("zunit.raster_units"))
+        trace = window = None
+        if traced:
+            ip[P_TRACE0] = req.first
+            trace, window = self._trace_buffers(req, units)
         frags, zw, iw, mod = run_pass(*self._frame_spans(), t.ids, self.program.code, self.z_buffer,
                                       self.previous_z, self.item_buffer, ip, fp, counters, cover,
-                                      None if units == 1 else units)
+                                      None if units == 1 else units, trace, window)
         if counters[C_PASS_CYCLES] > ip[P_MAXCYC]:
             raise RuntimeError(f"cycle kernel did not drain within {ip[P_MAXCYC]} clocks (pass {index})")
+        if traced:
+            req.trace = self._trace(req, units, trace, window, int(counters[C_PASS_CYCLES]))
         out = stats.to_dict(counters)
         if self.record_coverage:
             self.coverage.append(cover)
@@ -781,6 +898,32 @@ class CycleUnit(Unit):
         out["clear.cycles"] = clear
         return PassResult(index, int(frags), int(zw), int(iw), bool(mod), t.count,
                           int(counters[C_PASS_CYCLES]), out)
+
+    def _trace_buffers(self, req, units: int):
+        banks = int(self.config.get("memory.banks_x")) * int(self.config.get("memory.banks_y"))
+        why = req.check(units, banks, bool(self.config.get("memory.shared_banks")))
+        if why is not None:
+            raise ValueError(f"trace window: {why}")
+        trace = np.zeros((req.last - req.first, tr.columns(units, banks, bool(self.config.get("memory.shared_banks")))),
+                         np.int32)
+        trace[:, [tr.G_SETUP_TRI, tr.G_SG_TRI]] = -1
+        window = np.zeros((2, stats.N_COUNTERS + 3), np.int64)
+        window[1] = -1
+        return trace, window
+
+    def _trace(self, req, units: int, trace, window, pass_cycles: int) -> tr.Trace:
+        """The recorded window, cut at the pass's end."""
+        delta = window[1] - window[0]
+        counters = {name: int(delta[stats.INDEX[name]]) for name in tr.WINDOW_COUNTERS}
+        counters.update(zip(tr.FRAGMENT_COUNTERS, (int(x) for x in delta[stats.N_COUNTERS:])))
+        c = self.config
+        return tr.Trace(req.pass_index, req.first, trace[:max(0, min(req.last, pass_cycles) - req.first)],
+                        units, int(c.get("memory.banks_x")) * int(c.get("memory.banks_y")),
+                        bool(c.get("memory.shared_banks")),
+                        {"cmd_fifo": int(c.get("host.command_fifo_depth")), "setup_fifo": int(c.get("setup.fifo_depth")),
+                         "span_fifo": int(c.get("span_gen.fifo_depth")),
+                         "fragment_fifo": int(c.get("zunit.fragment_fifo_depth"))},
+                        tr.condition_names(self.program), self.timing.period_ns, pass_cycles, counters)
 
     def timing_summary(self) -> dict:
         return summarize(self.timing, self.passes, self.config)
