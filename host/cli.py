@@ -37,6 +37,12 @@ def _parser() -> argparse.ArgumentParser:
                    help="cycle (default), analytic, or auto: the cheapest level within --tolerance")
     s.add_argument("--tolerance", type=float, default=0.05,
                    help="auto: largest relative error of cycles against the cycle level (default 0.05)")
+    s.add_argument("--trace", action="append", default=[], metavar="OUT",
+                   help="write a pipeline trace of one pass: .vcd (GTKWave, Surfer) or .json (Perfetto, "
+                        "chrome://tracing); may be given twice")
+    s.add_argument("--trace-pass", type=int, default=0, metavar="K", help="pass to trace (default 0)")
+    s.add_argument("--trace-cycles", default="0:20000", metavar="A:B",
+                   help="clocks A to B-1 of the pass (default 0:20000; at most 200,000 clocks)")
     s.add_argument("--quiet", action="store_true", help="no progress line")
     o = sub.add_parser("ordering", help="the paper's claim: Double Z ordering time vs ray-casting cell stepping")
     o.add_argument("scene", nargs="?", help="scene TOML (omit for the built-in default scene)")
@@ -148,15 +154,25 @@ def _simulate(args) -> int:
     from host.render import _check_out, run_scene, write_outputs
     from host.report_text import summary
     from host.scene import load_scene
+    from host.traces import recorded, trace_request, write_trace
     _check_out(args.output, ".exr", "-o")
     _check_out(args.stats, ".json", "--stats")
+    request = trace_request(args.trace, args.trace_pass, args.trace_cycles)
     scene = load_scene(args.scene)
     if not args.tolerance >= 0:
         from host.errors import DzsimError
         raise DzsimError(f"--tolerance {args.tolerance}: expected a relative error >= 0")
     image, stats = run_scene(scene, fidelity=args.fidelity, hw=args.hw, overrides=args.set,
-                             progress=False if args.quiet else None, timed=True, tolerance=args.tolerance)
+                             progress=False if args.quiet else None, timed=True, tolerance=args.tolerance,
+                             trace=request)
+    if request is not None:
+        trace = recorded(request, stats["passes"])
+        stats["trace"] = dict(trace.summary(), files=list(args.trace))
     write_outputs(image, stats, args.output, args.stats)
+    for path in args.trace:
+        n = write_trace(trace, path)
+        print(f"dzsim: {path}: pass {trace.pass_index}, clocks {trace.first:,}-{trace.last:,} of "
+              f"{trace.pass_cycles:,}, {n:,} changes/events", file=sys.stderr)
     print(summary(stats))
     return 0
 

@@ -56,11 +56,12 @@ class LayerWriter:
 
 def run_scene(scene: Scene, *, method: str = "peel", fidelity: str = "functional", hw: str | None = None,
               overrides=(), layers_dir=None, progress: bool | None = None, timed: bool = False,
-              tolerance: float = 0.05) -> tuple[np.ndarray, dict]:
+              tolerance: float = 0.05, trace=None) -> tuple[np.ndarray, dict]:
     """Render a scene; returns (premultiplied RGBA (H, W, 4), stats dict).  Writes only the layer folder.
 
     fidelity "auto" picks the cheapest level (hwsim/fidelity.toml) that gives images and, when `timed`,
-    whole-frame cycles within `tolerance` (relative) of the cycle level.
+    whole-frame cycles within `tolerance` (relative) of the cycle level.  `trace`: a
+    hwsim.trace.TraceRequest, filled in by the cycle level (scenes of one grid drawn by the peel).
     """
     t0 = time.perf_counter()
     config = resolve_config(scene, hw, overrides)
@@ -71,6 +72,13 @@ def run_scene(scene: Scene, *, method: str = "peel", fidelity: str = "functional
         from host.multigrid import render_mixed as body
     else:
         body = _render_grid
+    if trace is not None:
+        from functools import partial
+        from host.traces import check_machine
+        if fidelity != "cycle" or method != "peel" or scene.is_mixed:
+            raise DzsimError(f"{scene.path}: --trace needs the cycle level (--fidelity cycle) and a scene of one grid")
+        check_machine(trace, config)
+        body = partial(_render_grid, trace=trace)
     bar = Progress(f"dzsim {Path(scene.path).name}", progress)
     writer = LayerWriter(layers_dir) if layers_dir is not None else None
     try:
@@ -90,7 +98,7 @@ def run_scene(scene: Scene, *, method: str = "peel", fidelity: str = "functional
     return image, stats
 
 
-def _render_grid(scene, config, program, method, fidelity, writer, bar) -> tuple[np.ndarray, dict]:
+def _render_grid(scene, config, program, method, fidelity, writer, bar, trace=None) -> tuple[np.ndarray, dict]:
     """The body of `run_scene` for a scene of one grid (or the triangle soup)."""
     t0 = time.perf_counter()
     prepared = prepare(scene, config)
@@ -99,6 +107,8 @@ def _render_grid(scene, config, program, method, fidelity, writer, bar) -> tuple
         image, stats = _raycast(prepared, config, fidelity, bar)
     else:
         unit = build_unit(prepared, config, program, fidelity)
+        if trace is not None:
+            unit.trace_request = trace
         comp = compositor_for(prepared)
         passes = run_peel(prepared, unit, comp, writer, bar)
         image = comp.rgba if comp is not None else np.zeros((prepared.height, prepared.width, 4))

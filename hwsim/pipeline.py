@@ -214,7 +214,7 @@ def condition_bits(creg):
 
 
 @njit(cache=True)
-def trace_clock(trace, row, counters, before, cmd_n, set_n, su_tri, sg_tri):
+def trace_clock(trace, row, counters, before, cmd_n, set_n):
     """The bus, setup and span generator states of a clock (from the counter each added to in it) and
     the upstream FIFO occupancies at its end."""
     if not 0 <= row < trace.shape[0]:
@@ -227,8 +227,6 @@ def trace_clock(trace, row, counters, before, cmd_n, set_n, su_tri, sg_tri):
     trace[row, tr.G_SG] = tr.ST_BUSY if d[C_SG_BUSY] else tr.ST_FULL if d[C_SG_FULL] else tr.ST_EMPTY
     trace[row, tr.G_CMD_FIFO] = cmd_n
     trace[row, tr.G_SETUP_FIFO] = set_n
-    trace[row, tr.G_SETUP_TRI] = su_tri
-    trace[row, tr.G_SG_TRI] = sg_tri
 
 
 @njit(cache=True)
@@ -547,6 +545,8 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
                 if not sg_pending and sg_tri >= 0:
                     sg_timer += n
             if sg_pending:
+                if trace is not None:
+                    trace_set(trace, now - t0, tr.G_SG_TRI, sg_t)
                 if span_room(ru, unit_of, sg_lo, sg_hi, U, span_depth):
                     push_span(span_buf, ru, unit_of, U, span_depth, sg_t, sg_row, sg_lo, sg_hi, sg_z0, now + 1)
                     sg_pending = False
@@ -570,6 +570,8 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
                         counters[C_SG_EMPTY] += 1
                 if sg_tri >= 0:
                     # one row per row_clocks; rows without covered pixels pass with no span
+                    if trace is not None:
+                        trace_set(trace, now - t0, tr.G_SG_TRI, sg_tri)
                     sg_timer += 1
                     counters[C_SG_BUSY] += 1
                     if sg_timer >= sg_target:
@@ -626,6 +628,8 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
                 else:
                     counters[C_SU_EMPTY] += 1
             if su_tri >= 0:
+                if trace is not None:
+                    trace_set(trace, now - t0, tr.G_SETUP_TRI, su_tri)
                 if su_rem > 0:
                     su_rem -= 1
                     counters[C_SU_BUSY] += 1
@@ -714,7 +718,7 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
                     bus_due = now + 1
 
         if trace is not None:
-            trace_clock(trace, now - t0, counters, before, cmd_n, set_n, su_tri, sg_tri)
+            trace_clock(trace, now - t0, counters, before, cmd_n, set_n)
             for u in range(U):
                 trace_set(trace, now - t0, ucol + u * tr.N_PER_UNIT + tr.U_SPAN_FIFO, ru[u, R_SN])
                 trace_set(trace, now - t0, ucol + u * tr.N_PER_UNIT + tr.U_FRAG_FIFO, ru[u, R_FN])

@@ -6,8 +6,9 @@ clock of the window, columns below.  The buffer is allocated only for a traced p
 passes run the kernel compiled without any trace code (numba specializes on `trace=None`).
 
 Columns of a row (int32):
-  global      bus state, command FIFO occupancy, setup state, triangle in setup (-1 none),
-              setup FIFO occupancy, span generator state, triangle in the span generator
+  global      bus state, command FIFO occupancy, setup state, the triangle setup works on or
+              holds (-1 none), setup FIFO occupancy, span generator state, the triangle whose rows
+              it walks or whose span waits for room
   per unit u  span FIFO occupancy, iterator state, fragment FIFO occupancy, fragment unit state,
               `decide` (1 on the clock a fragment's condition is evaluated: issue + the decision
               latency - 1; its writes start the next clock), the program's condition registers on
@@ -119,21 +120,20 @@ class Trace:
         return self.first + self.samples.shape[0]
 
     def signals(self) -> list[Signal]:
-        d = self.fifo_depths
-        bits = lambda n: max(1, int(n).bit_length())                           # noqa: E731
+        d = {k: max(1, int(n).bit_length()) for k, n in self.fifo_depths.items()}     # occupancy bits
         out = [Signal("bus", "state", "state", 8, G_BUS),
-               Signal("cmd_fifo", "occupancy", "integer", bits(d["cmd_fifo"]), G_CMD_FIFO),
+               Signal("cmd_fifo", "occupancy", "integer", d["cmd_fifo"], G_CMD_FIFO),
                Signal("setup", "state", "state", 8, G_SETUP),
                Signal("setup", "triangle", "integer", 32, G_SETUP_TRI),
-               Signal("setup_fifo", "occupancy", "integer", bits(d["setup_fifo"]), G_SETUP_FIFO),
+               Signal("setup_fifo", "occupancy", "integer", d["setup_fifo"], G_SETUP_FIFO),
                Signal("span_gen", "state", "state", 8, G_SG),
                Signal("span_gen", "triangle", "integer", 32, G_SG_TRI)]
         for u in range(self.units):
             base = N_GLOBAL + u * N_PER_UNIT
             unit = f"unit{u}"
-            out += [Signal(f"{unit}.span_fifo", "occupancy", "integer", bits(d["span_fifo"]), base + U_SPAN_FIFO),
+            out += [Signal(f"{unit}.span_fifo", "occupancy", "integer", d["span_fifo"], base + U_SPAN_FIFO),
                     Signal(f"{unit}.iterator", "state", "state", 8, base + U_ITER),
-                    Signal(f"{unit}.fragment_fifo", "occupancy", "integer", bits(d["fragment_fifo"]),
+                    Signal(f"{unit}.fragment_fifo", "occupancy", "integer", d["fragment_fifo"],
                            base + U_FRAG_FIFO),
                     Signal(f"{unit}.fragment", "state", "state", 8, base + U_FRAG),
                     Signal(f"{unit}.fragment", "decide", "wire", 1, base + U_DECIDE, 0)]
