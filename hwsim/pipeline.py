@@ -875,24 +875,21 @@ class CycleUnit(Unit):
         t = self.tris
         bus_pass = index == 0 or not bool(self.config.get("host.display_list"))
         req = self.trace_request
-        traced = req is not None and req.pass_index == index
+        if req is not None and req.pass_index == index:
+            start = (self.z_buffer.copy(), self.previous_z.copy(), self.item_buffer.copy())
         ip, fp = kernel_params(self.config, self.program, self.timing, self.depth, bus_pass,
                                self.execute_mode != "every", self.width, self.height, t.count,
-                               self.skip_quiet_clocks and not traced)
+                               self.skip_quiet_clocks)
         counters = np.zeros(stats.N_COUNTERS, np.int64)
         cover = np.zeros((self.height, self.width), np.int32) if self.record_coverage else np.zeros((0, 0), np.int32)
         units = int(self.config.get("zunit.raster_units"))
-        trace = window = None
-        if traced:
-            ip[P_TRACE0] = req.first
-            trace, window = self._trace_buffers(req, units)
         frags, zw, iw, mod = run_pass(*self._frame_spans(), t.ids, self.program.code, self.z_buffer,
                                       self.previous_z, self.item_buffer, ip, fp, counters, cover,
-                                      None if units == 1 else units, trace, window)
+                                      None if units == 1 else units)
         if counters[C_PASS_CYCLES] > ip[P_MAXCYC]:
             raise RuntimeError(f"cycle kernel did not drain within {ip[P_MAXCYC]} clocks (pass {index})")
-        if traced:
-            req.trace = self._trace(req, units, trace, window, int(counters[C_PASS_CYCLES]))
+        if req is not None and req.pass_index == index:
+            req.trace = self._trace(req, ip, fp, units, start, int(counters[C_PASS_CYCLES]))
         out = stats.to_dict(counters)
         if self.record_coverage:
             self.coverage.append(cover)
@@ -903,27 +900,31 @@ class CycleUnit(Unit):
         return PassResult(index, int(frags), int(zw), int(iw), bool(mod), t.count,
                           int(counters[C_PASS_CYCLES]), out)
 
-    def _trace_buffers(self, req, units: int):
-        banks = int(self.config.get("memory.banks_x")) * int(self.config.get("memory.banks_y"))
-        why = req.check(units, banks, bool(self.config.get("memory.shared_banks")))
+    def _trace(self, req, ip, fp, units: int, start, pass_cycles: int) -> tr.Trace:
+        """The pass drawn again from its start memories `start`, clock by clock up to the window's end,
+        recording the window (the drawn pass keeps its own counters and images)."""
+        c = self.config
+        banks = int(c.get("memory.banks_x")) * int(c.get("memory.banks_y"))
+        shared = bool(c.get("memory.shared_banks"))
+        why = req.check(units, banks, shared)
         if why is not None:
             raise ValueError(f"trace window: {why}")
-        trace = np.zeros((req.last - req.first, tr.columns(units, banks, bool(self.config.get("memory.shared_banks")))),
-                         np.int32)
+        trace = np.zeros((req.last - req.first, tr.columns(units, banks, shared)), np.int32)
         trace[:, [tr.G_SETUP_TRI, tr.G_SG_TRI]] = -1
         window = np.zeros((2, stats.N_COUNTERS + 3), np.int64)
         window[1] = -1
-        return trace, window
-
-    def _trace(self, req, units: int, trace, window, pass_cycles: int) -> tr.Trace:
-        """The recorded window, cut at the pass's end."""
+        ip = ip.copy()
+        ip[P_SKIP] = 0
+        ip[P_TRACE0] = req.first
+        ip[P_MAXCYC] = min(ip[P_MAXCYC], req.last)
+        t = self.tris
+        run_pass(*self._frame_spans(), t.ids, self.program.code, *start, ip, fp, np.zeros(stats.N_COUNTERS, np.int64),
+                 np.zeros((0, 0), np.int32), None if units == 1 else units, trace, window)
         delta = window[1] - window[0]
         counters = {name: int(delta[stats.INDEX[name]]) for name in tr.WINDOW_COUNTERS}
         counters.update(zip(tr.FRAGMENT_COUNTERS, (int(x) for x in delta[stats.N_COUNTERS:])))
-        c = self.config
         return tr.Trace(req.pass_index, req.first, trace[:max(0, min(req.last, pass_cycles) - req.first)],
-                        units, int(c.get("memory.banks_x")) * int(c.get("memory.banks_y")),
-                        bool(c.get("memory.shared_banks")),
+                        units, banks, shared,
                         {"cmd_fifo": int(c.get("host.command_fifo_depth")), "setup_fifo": int(c.get("setup.fifo_depth")),
                          "span_fifo": int(c.get("span_gen.fifo_depth")),
                          "fragment_fifo": int(c.get("zunit.fragment_fifo_depth"))},

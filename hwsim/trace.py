@@ -1,9 +1,10 @@
 """Pipeline traces: what every block did on each clock of a window of one pass.
 
-A `TraceRequest` on a `CycleUnit` makes it draw that pass evaluating every clock
-(`skip_quiet_clocks` off for that pass only) and hand the cycle kernel a buffer with one row per
-clock of the window, columns below.  The buffer is allocated only for a traced pass; the other
-passes run the kernel compiled without any trace code (numba specializes on `trace=None`).
+A `TraceRequest` on a `CycleUnit` makes it draw that pass as usual (its counters and images), then
+draw it again from the same start memories, evaluating every clock (no quiet-clock skipping) up to
+the window's end, with a buffer of one row per clock of the window (columns below).  So a trace
+costs the clocks up to its window's end, not the pass's, and every pass keeps running the kernel
+compiled without trace code (numba specializes `run_pass` on `trace=None`).
 
 Columns of a row (int32):
   global      bus state, command FIFO occupancy, setup state, the triangle setup works on or
