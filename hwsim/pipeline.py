@@ -46,6 +46,9 @@ runs it on a fragment whose (z, Z_buffer, previous_Z) order relation has not yet
 the pass and replays those flags for later fragments with the same relation.  Both are exact
 (a program of this ISA is a function of those order relations, see microcode.execute); the
 memo only saves host time (execute allocates its register file on every call).
+
+Traces (hwsim.trace): `run_pass(..., trace, window)` with a buffer records every block's state
+clock by clock; the `if trace is not None:` blocks are compiled out of the untraced kernel.
 """
 from __future__ import annotations
 

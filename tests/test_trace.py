@@ -16,8 +16,6 @@ from hwsim import stats, trace as tr
 from hwsim.config import load_config
 from hwsim.unit import make_unit
 
-vcd_reader = pytest.importorskip("vcd.reader", reason="pyvcd (the `trace` extra) is not installed")
-
 CASES = [("ws1991", []), ("ws1991", ["zunit.raster_units=3", "zunit.pixels_per_clock=0.4"]),
          ("ws1991", ["host.display_list=false", "host.bus_bytes_per_s=8e6", "setup.cycles_per_triangle=2"]),
          ("ws1991", ["host.command_fifo_depth=1", "setup.fifo_depth=1", "span_gen.fifo_depth=1",
