@@ -89,15 +89,14 @@ def write_vcd(trace: Trace, path) -> int:
             at = np.concatenate([c for _, c, _ in changes])
             val = np.concatenate([v for _, _, v in changes])
             order = np.argsort(at, kind="stable")
-            sig, at, val = sig[order], at[order], val[order]
+            sig, at, val = sig[order].tolist(), at[order].tolist(), val[order].tolist()
             kinds = [s.kind for s, _, _ in changes]
             k = 0
             for clock in range(trace.first, trace.last):
                 t = round(clock * period_ps)
                 w.change(clk, t, 1)
                 while k < len(at) and at[k] == clock:
-                    s = sig[k]
-                    v = int(val[k])
+                    s, v = sig[k], val[k]
                     w.change(handles[s], t, STATES[v] if kinds[s] == "state" else v if v >= 0 else "z")
                     k += 1
                 w.change(clk, t + round(period_ps / 2), 0)

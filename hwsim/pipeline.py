@@ -335,8 +335,7 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
     memo = np.full(27, -1, np.int64)
     cond_of = np.zeros(U, np.int64)       # traced: condition registers of each unit's head fragment
     before = np.zeros_like(counters)      # traced: the counters at the start of the clock
-    ucol = tr.N_GLOBAL                    # traced: first column of a unit, of the banks
-    bcol = tr.N_GLOBAL + U * tr.N_PER_UNIT
+    bcol = tr.N_GLOBAL + U * tr.N_PER_UNIT   # traced: first bank column
     dreg = np.empty(3)                    # the fragment unit's register file, reused
     creg = np.zeros(8, np.bool_)
 
@@ -378,7 +377,7 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
             if ru[u, R_FN] == 0:
                 counters[C_ZU_EMPTY] += 1
                 if trace is not None:
-                    trace_set(trace, now - t0, ucol + u * tr.N_PER_UNIT + tr.U_FRAG, tr.ST_EMPTY)
+                    trace_set(trace, now - t0, tr.unit_column(u, tr.U_FRAG), tr.ST_EMPTY)
                 if ru[u, R_ACTIVE] != 0 or ru[u, R_SN] > 0 and span_buf[u, ru[u, R_SHEAD], 5] <= now:
                     counters[C_BY_ITER] += 1
                 elif sg_tri >= 0 or sg_pending or sg_hold == now or set_n > 0:
@@ -426,7 +425,7 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
                 else:
                     counters[C_ZU_MEM] += 1
                 if trace is not None:
-                    trace_set(trace, now - t0, ucol + u * tr.N_PER_UNIT + tr.U_FRAG,
+                    trace_set(trace, now - t0, tr.unit_column(u, tr.U_FRAG),
                               tr.ST_RMW if blocked == 1 else tr.ST_MEM)
                 continue
             # issue: reads now, the program's decision after `decide` clocks, writes after that
@@ -475,11 +474,10 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
             if now + decide > last_done:
                 last_done = now + decide
             if trace is not None:
-                c = ucol + u * tr.N_PER_UNIT
-                trace_fill(trace, now - t0, now + issue - t0, c + tr.U_FRAG, tr.ST_BUSY)
-                trace_set(trace, now + decide - 1 - t0, c + tr.U_DECIDE, 1)
-                trace_set(trace, now + decide - 1 - t0, c + tr.U_COND, cond_of[u])
-                trace_set(trace, now + decide - 1 - t0, c + tr.U_FLAGS, flags)
+                trace_fill(trace, now - t0, now + issue - t0, tr.unit_column(u, tr.U_FRAG), tr.ST_BUSY)
+                trace_set(trace, now + decide - 1 - t0, tr.unit_column(u, tr.U_DECIDE), 1)
+                trace_set(trace, now + decide - 1 - t0, tr.unit_column(u, tr.U_COND), cond_of[u])
+                trace_set(trace, now + decide - 1 - t0, tr.unit_column(u, tr.U_FLAGS), flags)
                 trace_fill(trace, now - t0, end - t0, bcol + b, 1)
                 if reads_pz and not shared:
                     trace_fill(trace, now - t0, now + rd_z - t0, bcol + mp * nb + b, 1)
@@ -489,12 +487,12 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
         # ---- Z iterators ----------------------------------------------------------------------------
         for u in range(U):
             if trace is not None:
-                trace_set(trace, now - t0, ucol + u * tr.N_PER_UNIT + tr.U_ITER, tr.ST_BUSY)
+                trace_set(trace, now - t0, tr.unit_column(u, tr.U_ITER), tr.ST_BUSY)
             if ru[u, R_ACTIVE] == 0:
                 if ru[u, R_SN] == 0 or span_buf[u, ru[u, R_SHEAD], 5] > now:
                     counters[C_IT_EMPTY] += 1
                     if trace is not None:
-                        trace_set(trace, now - t0, ucol + u * tr.N_PER_UNIT + tr.U_ITER, tr.ST_EMPTY)
+                        trace_set(trace, now - t0, tr.unit_column(u, tr.U_ITER), tr.ST_EMPTY)
                     continue
                 s = ru[u, R_SHEAD]                    # the head span stays queued until iterated
                 ru[u, R_S] = s
@@ -510,7 +508,7 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
             if ru[u, R_FN] >= frag_depth:
                 counters[C_IT_FULL] += 1
                 if trace is not None:
-                    trace_set(trace, now - t0, ucol + u * tr.N_PER_UNIT + tr.U_ITER, tr.ST_FULL)
+                    trace_set(trace, now - t0, tr.unit_column(u, tr.U_ITER), tr.ST_FULL)
                 continue
             c = it_credit[u] + ppc
             if c >= 1.0:
@@ -723,8 +721,8 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
         if trace is not None:
             trace_clock(trace, now - t0, counters, before, cmd_n, set_n)
             for u in range(U):
-                trace_set(trace, now - t0, ucol + u * tr.N_PER_UNIT + tr.U_SPAN_FIFO, ru[u, R_SN])
-                trace_set(trace, now - t0, ucol + u * tr.N_PER_UNIT + tr.U_FRAG_FIFO, ru[u, R_FN])
+                trace_set(trace, now - t0, tr.unit_column(u, tr.U_SPAN_FIFO), ru[u, R_SN])
+                trace_set(trace, now - t0, tr.unit_column(u, tr.U_FRAG_FIFO), ru[u, R_FN])
         now += 1
         if bus_next == T and cmd_n == 0 and su_tri < 0 and set_n == 0 and sg_tri < 0 and not sg_pending:
             idle = True

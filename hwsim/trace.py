@@ -32,6 +32,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from hwsim import stats
 
@@ -43,6 +44,13 @@ G_BUS, G_CMD_FIFO, G_SETUP, G_SETUP_TRI, G_SETUP_FIFO, G_SG, G_SG_TRI = range(7)
 N_GLOBAL = 7
 U_SPAN_FIFO, U_ITER, U_FRAG_FIFO, U_FRAG, U_DECIDE, U_COND, U_FLAGS = range(7)
 N_PER_UNIT = 7
+
+
+@njit(cache=True, inline="always")
+def unit_column(u, offset):
+    """Column of raster unit u's signal `offset` (one of U_*)."""
+    return N_GLOBAL + u * N_PER_UNIT + offset
+
 
 MAX_CLOCKS = 200_000          # longest window
 MAX_SAMPLES = 1 << 24         # clocks x columns of one trace buffer (int32: 64 MiB)
@@ -130,7 +138,7 @@ class Trace:
                Signal("span_gen", "state", "state", 8, G_SG),
                Signal("span_gen", "triangle", "integer", 32, G_SG_TRI)]
         for u in range(self.units):
-            base = N_GLOBAL + u * N_PER_UNIT
+            base = unit_column(u, 0)
             unit = f"unit{u}"
             out += [Signal(f"{unit}.span_fifo", "occupancy", "integer", d["span_fifo"], base + U_SPAN_FIFO),
                     Signal(f"{unit}.iterator", "state", "state", 8, base + U_ITER),

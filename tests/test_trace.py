@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 from conftest import data_scene, synthetic_scene
-from test_pipeline import PROGRAMS, peel, random_triangles
+from test_pipeline import PROGRAMS, SKIP_CASES, peel, random_triangles
 
 from host.cli import main
 from host.traces import write_trace_events, write_vcd
@@ -16,12 +16,9 @@ from hwsim import stats, trace as tr
 from hwsim.config import load_config
 from hwsim.unit import make_unit
 
-CASES = [("ws1991", []), ("ws1991", ["zunit.raster_units=3", "zunit.pixels_per_clock=0.4"]),
-         ("ws1991", ["host.display_list=false", "host.bus_bytes_per_s=8e6", "setup.cycles_per_triangle=2"]),
-         ("ws1991", ["host.command_fifo_depth=1", "setup.fifo_depth=1", "span_gen.fifo_depth=1",
-                     "zunit.fragment_fifo_depth=1", "span_gen.cycles_per_span=9"]),
-         ("ws1991", ["memory.shared_banks=true", "memory.banks_x=1", "memory.banks_y=1"]),
-         ("ws1991_microcoded", []), ("modern", ["zunit.raster_units=4", "span_gen.fifo_depth=2"])]
+# tests/test_pipeline.py's configs that stress the kernel, the bus-bound one at a rate whose pass fits a window
+CASES = [(preset, [x.replace("bus_bytes_per_s=3e6", "bus_bytes_per_s=8e6") for x in sets])
+         for preset, sets in SKIP_CASES]
 W, H = 64, 48
 
 
@@ -141,6 +138,16 @@ def read_vcd(path):
     return names, changes
 
 
+def high_clocks(path, name, period_ps, end):
+    """Clocks on which the VCD's variables called `name` are 1, up to clock `end`, from their value changes."""
+    names, changes = read_vcd(path)
+    high = 0
+    for code in (k for k, (_, n) in names.items() if n == name):
+        ch = changes[code] + [(end * period_ps, "0")]
+        high += sum(round((t1 - t0) / period_ps) for (t0, v), (t1, _) in zip(ch, ch[1:]) if str(v) == "1")
+    return high
+
+
 def test_vcd_parses_back_with_pyvcd_to_the_recorded_values(tmp_path):
     _, trace = traced_run("ws1991", ["zunit.raster_units=3", "zunit.pixels_per_clock=0.4"], "front_to_back", 1,
                           first=100, last=3000)
@@ -204,13 +211,7 @@ def test_simulate_writes_both_traces_and_their_window_counters(tmp_path, capsys)
                  "--trace-pass", "2", "--trace-cycles", "10:5000", "--quiet"]) == 0
     st = json.loads((tmp_path / "s.json").read_text())
     assert st["trace"]["pass"] == 2 and st["trace"]["clocks"] == [10, 5000] and st["trace"]["files"] == out
-    names, changes = read_vcd(out[0])
-    period_ps = st["clock_period_ns"] * 1000
-    we = [k for k, (scope, name) in names.items() if name == "we_z"]
-    high = 0
-    for k in we:                                   # clocks with we_z = 1, from the value changes
-        ch = changes[k] + [(5000 * period_ps, "0")]
-        high += sum(round((t1 - t0) / period_ps) for (t0, v), (t1, _) in zip(ch, ch[1:]) if str(v) == "1")
+    high = high_clocks(out[0], "we_z", st["clock_period_ns"] * 1000, 5000)
     assert high == st["trace"]["counters"]["zunit.z_writes"] > 0
     assert json.loads((tmp_path / "t.json").read_text())["traceEvents"]
 
@@ -243,10 +244,6 @@ def test_bluntfin_pass3_vcd_opens_and_its_write_enables_match_the_stats(tmp_path
     assert main(["simulate", str(scene), "--stats", str(tmp_path / "b.json"), "--trace", str(vcd),
                  "--trace-pass", "3", "--trace-cycles", "0:20000", "--quiet"]) == 0
     st = json.loads((tmp_path / "b.json").read_text())
-    names, changes = read_vcd(vcd)
-    period_ps = st["clock_period_ns"] * 1000
-    high = 0
-    for k in (k for k, (_, name) in names.items() if name == "we_z"):
-        ch = changes[k] + [(20000 * period_ps, "0")]
-        high += sum(round((t1 - t0) / period_ps) for (t0, v), (t1, _) in zip(ch, ch[1:]) if str(v) == "1")
+    high = high_clocks(vcd, "we_z", st["clock_period_ns"] * 1000, 20000)
     assert high == st["trace"]["counters"]["zunit.z_writes"] > 0
+    assert high == st["trace"]["counters"]["zunit.id_writes"]
