@@ -91,7 +91,7 @@ class TraceRequest:
             return f"the window is {n:,} clocks; a trace holds at most {MAX_CLOCKS:,}"
         cols = columns(units, banks, shared)
         if n * cols > MAX_SAMPLES:
-            return (f"{n:,} clocks x {cols} signals exceed the trace limit of {MAX_SAMPLES:,} samples "
+            return (f"{n:,} clocks x {cols} signal columns exceed the trace limit of {MAX_SAMPLES:,} samples "
                     f"(at most {MAX_SAMPLES // cols:,} clocks on this machine)")
         return None
 
