@@ -19,13 +19,17 @@ Columns of a row (int32):
               memory.shared_banks), 1 while the bank is reserved
 
 States are those the counters count (hwsim.stats), so over a window that covers a whole pass each
-state's clocks equal its counter: bus busy / fifo_full (`list`: a triangle from the display list),
-setup busy / fifo_full / fifo_empty (`send`: the clock a held triangle leaves), for both
-`busy_fifo_full`: the clock that ends a triangle's work and finds the FIFO full, which the counters
-count in busy_cycles and in stall_cycles.fifo_full; span generator
-busy / fifo_full / fifo_empty, iterator busy / fifo_full / fifo_empty, fragment unit busy (the issue
-clock and the rest of its issue interval) / fifo_empty / memory_bandwidth / rmw_turnaround.
-`idle` is a clock no counter counts (a finished bus, the drain after the last fragment).
+state's clocks equal its counter:
+  bus          busy, fifo_full, `list` (a triangle fed from the display list)
+  setup        busy, fifo_full, fifo_empty, `send` (the clock a held triangle leaves)
+  bus, setup   `busy_fifo_full`: the clock that ends a triangle's work and finds the FIFO full,
+               which the counters count both in busy_cycles and in stall_cycles.fifo_full
+  span_gen     busy, fifo_full, fifo_empty
+  iterator     busy, fifo_full, fifo_empty
+  fragment     busy (the issue clock and the rest of its issue interval), fifo_empty,
+               memory_bandwidth, rmw_turnaround
+`idle` is a clock no counter counts (a finished bus, a display list waiting for a command FIFO slot,
+the drain after the last fragment).
 """
 from __future__ import annotations
 
