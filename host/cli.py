@@ -8,8 +8,15 @@ from pathlib import Path
 from microcode.errors import UserError
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with dzsim's error format: one line on stderr, exit status 2 (no usage block)."""
+
+    def error(self, message):
+        self.exit(2, f"dzsim: error: {' '.join(message.split())} (see {self.prog} --help)\n")
+
+
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="dzsim", description="Double Z Item Buffer simulator (Uselton 1991): "
+    p = _Parser(prog="dzsim", description="Double Z Item Buffer simulator (Uselton 1991): "
                                 "volume rendering of curvilinear and unstructured grids by depth peeling.")
     sub = p.add_subparsers(dest="command", required=True)
 
@@ -86,13 +93,16 @@ def _bench(args) -> int:
         sizes = tuple(int(s) for s in args.sizes.split(","))
     except ValueError:
         raise DzsimError(f"--sizes {args.sizes!r}: expected comma-separated integers") from None
+    for s in sizes:
+        if not 8 <= s <= 2048:
+            raise DzsimError(f"--sizes {args.sizes!r}: size {s} should be between 8 and 2048 pixels")
     fids = tuple(args.fidelity.split(","))
     for f in fids:
         if f not in ("functional", "functional-raster", "analytic", "cycle"):
             raise DzsimError(f"--fidelity {f!r}: expected functional, analytic or cycle")
     fids = tuple(dict.fromkeys(("functional", "functional-raster") + fids))
-    if args.repeat < 1:
-        raise DzsimError(f"--repeat {args.repeat}: expected at least 1")
+    if not 1 <= args.repeat <= 100:
+        raise DzsimError(f"--repeat {args.repeat}: expected 1 to 100")
     result = run_bench(sizes, fids, args.out, args.repeat)
     for r in result["rows"]:
         print(f"{r['size']}x{r['size']} {r['fidelity']:>10}: {r['passes']} passes, {r['fragments']:,} fragments, "
@@ -101,75 +111,104 @@ def _bench(args) -> int:
     return 0
 
 
+def _hw_inputs(hw) -> list:
+    """--hw when it names a file: an input no output may replace."""
+    return [hw] if hw and Path(hw).is_file() else []
+
+
 def _ordering(args) -> int:
-    from host.ordering import describe, load_cpu, ordering_comparison
-    from host.output import write_json
-    from host.render import _check_out
-    from host.scene import load_scene
-    _check_out(args.json, ".json", "--json")
-    r = ordering_comparison(load_scene(args.scene), args.hw, args.set, args.fidelity, load_cpu(args.cpu))
-    if args.json:
-        write_json(args.json, r)
+    from host.ordering import check_ordering_scene, describe, load_cpu, ordering_comparison
+    from host.output import OutputSet, write_json
+    from host.scene import load_scene, scene_inputs
+    with OutputSet(inputs=[args.scene, args.cpu if args.cpu and Path(args.cpu).is_file() else None,
+                           *_hw_inputs(args.hw)]) as outs:
+        js = outs.file(args.json, ".json", "--json")
+        scene = load_scene(args.scene)
+        outs.protect(*scene_inputs(scene))
+        check_ordering_scene(scene)
+        r = ordering_comparison(scene, args.hw, args.set, args.fidelity, load_cpu(args.cpu))
+        if js is not None:
+            write_json(js, r)
     print(describe(r))
     return 0
 
 
 def _report(args) -> int:
     from host.errors import DzsimError
-    from host.report import run_report
+    from host.report import SECTIONS, run_report
     try:
         only = tuple(int(x) for x in args.sections.split(",") if x.strip())
     except ValueError:
         raise DzsimError(f"--sections {args.sections!r}: expected comma-separated section numbers") from None
-    path = run_report(args.name, args.out, args.size, args.quick, only)
+    for n in only:
+        if not 1 <= n <= len(SECTIONS):
+            raise DzsimError(f"--sections {args.sections!r}: section {n} does not exist; sections are 1 to "
+                             f"{len(SECTIONS)}")
+    name = args.name
+    if not name or "/" in name or "\\" in name or name.startswith(".") or name != name.strip():
+        raise DzsimError(f"--name {name!r}: expected a plain folder name (no '/', not starting with '.')")
+    if not 16 <= args.size <= 2048:
+        raise DzsimError(f"--size {args.size}: expected 16 to 2048 pixels")
+    path = run_report(name, args.out, args.size, args.quick, only)
     print(f"dzsim: {path / 'report.md'}", file=sys.stderr)
     return 0
 
 
 def _render(args) -> int:
-    from host.render import _check_out, run_scene, write_outputs
-    from host.scene import load_scene
+    from host.output import OutputSet
+    from host.render import run_scene, write_outputs
+    from host.scene import load_scene, scene_inputs
     png = None
     if args.png is not None:
         png = args.png or str(Path(args.output).with_suffix(".png"))
-    _check_out(args.output, ".exr", "-o")
-    _check_out(args.stats, ".json", "--stats")
-    _check_out(png, ".png", "--png")
-    scene = load_scene(args.scene)
-    image, stats = run_scene(scene, method=args.method, fidelity=args.fidelity, hw=args.hw, overrides=args.set,
-                             layers_dir=args.layers, progress=False if args.quiet else None)
-    write_outputs(image, stats, args.output, args.stats, png)
+    with OutputSet(inputs=[args.scene, *_hw_inputs(args.hw)]) as outs:
+        exr = outs.file(args.output, ".exr", "-o")
+        stats_path = outs.file(args.stats, ".json", "--stats")
+        png_path = outs.file(png, ".png", "--png")
+        layers = outs.folder(args.layers, "--layers")
+        scene = load_scene(args.scene)
+        outs.protect(*scene_inputs(scene))
+        image, stats = run_scene(scene, method=args.method, fidelity=args.fidelity, hw=args.hw, overrides=args.set,
+                                 layers_dir=layers, progress=False if args.quiet else None)
+        write_outputs(image, stats, exr, stats_path, png_path)
     print(f"dzsim: {args.output}: {stats.get('passes', 1)} pass(es), {stats.get('faces', 0):,} faces, "
           f"{stats['wall_seconds']:.2f} s", file=sys.stderr)
     return 0
 
 
 def _simulate(args) -> int:
-    from host.render import _check_out, run_scene, write_outputs
+    from host.errors import DzsimError
+    from host.output import OutputSet
+    from host.render import run_scene, write_outputs
     from host.report_text import summary
-    from host.scene import load_scene
-    _check_out(args.output, ".exr", "-o")
-    _check_out(args.stats, ".json", "--stats")
-    scene = load_scene(args.scene)
-    if not args.tolerance >= 0:
-        from host.errors import DzsimError
+    from host.scene import load_scene, scene_inputs
+    if not 0 <= args.tolerance <= 1e6:
         raise DzsimError(f"--tolerance {args.tolerance}: expected a relative error >= 0")
-    image, stats = run_scene(scene, fidelity=args.fidelity, hw=args.hw, overrides=args.set,
-                             progress=False if args.quiet else None, timed=True, tolerance=args.tolerance)
-    write_outputs(image, stats, args.output, args.stats)
+    with OutputSet(inputs=[args.scene, *_hw_inputs(args.hw)]) as outs:
+        exr = outs.file(args.output, ".exr", "-o")
+        stats_path = outs.file(args.stats, ".json", "--stats")
+        scene = load_scene(args.scene)
+        outs.protect(*scene_inputs(scene))
+        image, stats = run_scene(scene, fidelity=args.fidelity, hw=args.hw, overrides=args.set,
+                                 progress=False if args.quiet else None, timed=True, tolerance=args.tolerance)
+        write_outputs(image, stats, exr, stats_path)
     print(summary(stats))
     return 0
 
 
 def main(argv=None) -> int:
-    args = _parser().parse_args(argv)
+    """The `dzsim` command: returns the exit status (0 done, 1 sweep points not run, 2 user error, 130 Ctrl-C)."""
+    try:
+        args = _parser().parse_args(argv)
+    except SystemExit as e:             # argparse: --help (0) or a usage error (2, one line printed)
+        return e.code if isinstance(e.code, int) else 2
     try:
         return {"render": _render, "simulate": _simulate, "bench": _bench, "sweep": _sweep, "ordering": _ordering,
                 "report": _report}[args.command](args)
     except UserError as e:
         print(f"dzsim: error: {e}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:           # outputs were discarded by their OutputSet
         print("dzsim: interrupted", file=sys.stderr)
         return 130
 

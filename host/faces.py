@@ -24,6 +24,16 @@ VTK_FACES = {
 }
 
 
+MAX_FACE_IDS = 1 << 21        # the host's tables are indexed by face id: ~750 bytes per id at peak (1.1 GB for 80^3 nodes)
+
+
+def check_table_size(n_ids: int, where: str) -> None:
+    """Error, before anything is allocated, when a face table would need more than MAX_FACE_IDS ids."""
+    if n_ids > MAX_FACE_IDS:
+        raise DzsimError(f"{where}: the scene needs face ids up to {n_ids:,}; at most {MAX_FACE_IDS:,} "
+                         f"(the host's face tables are indexed by id; use a smaller grid or lower first_id)")
+
+
 def check_id_capacity(max_id: int, id_bits: int, where: str) -> None:
     """Error when the largest face id does not fit the id buffer (id 0 is the background)."""
     if max_id > (1 << id_bits) - 1:
@@ -251,6 +261,10 @@ def unstructured_faces(grid: UnstructuredGrid) -> FaceTable:
 
 def face_table(grids) -> FaceTable:
     """One table for a list of grids: ids and nodes numbered consecutively across grids (SPEC §1)."""
+    n_ids = sum(3 * b.n_nodes for g in grids if isinstance(g, StructuredGrid) for b in g.blocks) + sum(
+        len(conn) * len(VTK_FACES.get(ctype, ())) for g in grids if not isinstance(g, StructuredGrid)
+        for ctype, conn in g.cells)
+    check_table_size(n_ids, grids[0].source if len(grids) == 1 else "the scene's grids")
     return merge_tables([structured_faces(g) if isinstance(g, StructuredGrid) else unstructured_faces(g)
                          for g in grids])
 

@@ -37,7 +37,7 @@ from numba import njit
 
 from host.composite import blend, face_hit, far_cell_of_triangle, transfer
 from host.errors import DzsimError
-from host.faces import FaceTable, check_id_capacity, face_table, merge_tables
+from host.faces import FaceTable, check_id_capacity, check_table_size, face_table, merge_tables
 from host.grid import StructuredGrid, UnstructuredGrid
 from host.surfaces import existing_file, integer, number, vector
 
@@ -63,13 +63,13 @@ def parse_grid_uses_keys(t: dict, where: str, base: Path) -> dict:
 def check_mixed_scene(scene) -> None:
     """Combinations that are errors before anything is loaded."""
     name = Path(scene.path).name
-    if any(g.synthetic == "triangle_soup" for g in scene.grids):
-        raise DzsimError(f"{name}: synthetic = \"triangle_soup\" cannot be combined with other grids, surfaces "
-                         f"or primitives")
     if scene.render.get("transparency") == "optimized":
         if scene.grids or any(p.mode == "region" for p in scene.primitives):
             raise DzsimError(f"{name} [render]: transparency = \"optimized\" is for polygon scenes (surfaces and "
                              f"boundary primitives only); a scene with grids or regions uses \"full\"")
+    if scene.is_mixed and any(g.synthetic == "triangle_soup" for g in scene.grids):
+        raise DzsimError(f"{name}: synthetic = \"triangle_soup\" cannot be combined with other grids, surfaces "
+                         f"or primitives")
 
 
 # ---------------------------------------------------------------- loading
@@ -184,6 +184,7 @@ def build_table(scene, grids, iblanks) -> MixedTable:
         placed.append((first, mesh, kd, own))
         next_id = max(next_id, last + 1)
     n_ids = max([base.n_ids] + [f + len(m.tris) for f, m, _, _ in placed])
+    check_table_size(n_ids, Path(scene.path).name)
     valid = np.zeros(n_ids, bool)
     valid[:base.n_ids] = base.valid
     tri = np.full((n_ids, 2, 3), -1, np.int64)

@@ -17,30 +17,55 @@ ray caster and the Double Z host run on the same era's CPU, the ordering on the 
 """
 from __future__ import annotations
 
-import tomllib
+import math
 from pathlib import Path
 
 from host.errors import DzsimError
+from microcode.textfile import load_toml
 from host.render import run_scene
 from host.scene import Scene
 
 CPU_DIR = Path(__file__).resolve().parent / "presets"
 
 
+# Every CPU cost model key and its range, inclusive; a user file may give any subset (the rest
+# are cpu1991's).
+CPU_RANGES = {"flops_per_second": (1e3, 1e18), "flops_per_exit_test": (0.0, 1e9),
+              "flops_per_reentry_test": (0.0, 1e9), "flops_per_interpolation": (0.0, 1e9),
+              "flops_per_segment": (0.0, 1e9), "flops_per_layer_decode": (0.0, 1e9)}
+
+
 def load_cpu(spec: str | None = None) -> dict:
+    """The CPU cost model: a preset in host/presets or a TOML path; every value checked finite and in range."""
+    base = load_toml(CPU_DIR / "cpu1991.toml", "CPU cost model", DzsimError)
     path = CPU_DIR / f"{spec or 'cpu1991'}.toml"
     if spec and not path.exists():
         path = Path(spec)
-    try:
-        with open(path, "rb") as f:
-            return tomllib.load(f)
-    except (OSError, tomllib.TOMLDecodeError) as e:
-        raise DzsimError(f"{path}: cannot read the CPU cost model ({e})") from None
+    user = load_toml(path, "CPU cost model", DzsimError)
+    for key, v in user.items():
+        if key == "name":
+            if not isinstance(v, str):
+                raise DzsimError(f"{path}: name = {v!r} should be a string")
+            continue
+        if key not in CPU_RANGES:
+            raise DzsimError(f"{path}: unknown key {key!r}; expected name, {', '.join(CPU_RANGES)}")
+        lo, hi = CPU_RANGES[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
+            raise DzsimError(f"{path}: {key} = {v!r} should be a finite number in [{lo:g}, {hi:g}]")
+    return {**base, **{k: (float(v) if k != "name" else v) for k, v in user.items()}}
+
+
+def check_ordering_scene(scene: Scene) -> None:
+    """The comparison needs the reference ray caster, which steps through the cells of one grid."""
+    if scene.is_mixed or scene.is_soup or not scene.grids:
+        raise DzsimError(f"{scene.path}: ordering compares the peel with the ray caster, which needs a scene of one "
+                         f"grid ([grid] or one [[grids]] table, no surfaces, primitives or overset keys)")
 
 
 def ordering_comparison(scene: Scene, hw: str | None = None, overrides=(), fidelity: str = "analytic",
                         cpu: dict | None = None) -> dict:
     """Both methods on one scene under the cost model; all times in seconds."""
+    check_ordering_scene(scene)
     cpu = cpu or load_cpu()
     rate = float(cpu["flops_per_second"])
     _, ray = run_scene(scene, method="raycast", hw=hw, overrides=overrides, progress=False)
@@ -70,9 +95,9 @@ def ordering_comparison(scene: Scene, hw: str | None = None, overrides=(), fidel
                      "interpolation_shading_seconds": dz_shading, "total_seconds": dz_total,
                      "cycles": peel.get("cycles"), "polys_per_second": peel.get("polys_per_second"),
                      "composite": comp},
-        "ordering_over_stepping": ordering / stepping if stepping else float("inf"),
-        "total_over_raycast": dz_total / ray_total if ray_total else float("inf"),
-        "total_over_raycast_without_decode": (ordering + dz_shading) / ray_total if ray_total else float("inf"),
+        "ordering_over_stepping": ordering / stepping if stepping else None,     # None: nothing to compare
+        "total_over_raycast": dz_total / ray_total if ray_total else None,
+        "total_over_raycast_without_decode": (ordering + dz_shading) / ray_total if ray_total else None,
     }
 
 
@@ -80,5 +105,10 @@ def describe(r: dict) -> str:
     rc, dz = r["raycast"], r["double_z"]
     return (f"{Path(r['scene']).name}: ray casting {rc['total_seconds']:.3g} s (stepping {rc['stepping_share']:.0%} of it); "
             f"Double Z ordering {dz['ordering_seconds']:.3g} s over {r['passes']} passes = "
-            f"{r['ordering_over_stepping']:.3f} of stepping (paper: < 0.1); total {dz['total_seconds']:.3g} s = "
-            f"{r['total_over_raycast']:.2f} of ray casting (paper: slightly more than 0.5)")
+            f"{_ratio(r['ordering_over_stepping'], '.3f')} of stepping (paper: < 0.1); total "
+            f"{dz['total_seconds']:.3g} s = {_ratio(r['total_over_raycast'], '.2f')} of ray casting "
+            f"(paper: slightly more than 0.5)")
+
+
+def _ratio(x, fmt: str) -> str:
+    return "n/a (no ray casting work)" if x is None else format(x, fmt)

@@ -1,12 +1,16 @@
-"""Outputs (SPEC §6): EXR images and layer dumps, PNG previews, stats JSON; all written atomically.
+"""Outputs (SPEC §6): EXR images and layer dumps, PNG previews, stats JSON, CSV, report folders.
 
-Every file is written to a temporary name in its destination folder and renamed into place,
-so an error never leaves a partial file.
+Every command writes every output through one `OutputSet`, so the outputs of a command appear
+together or not at all: each is written to a temporary name in its destination folder, checked
+before the work starts, and renamed into place only when the whole command succeeds.  The
+`write_*` functions below write exactly the path they are given (an `OutputSet` temporary).
 """
 from __future__ import annotations
 
 import json
+import math
 import os
+import shutil
 import tempfile
 from contextlib import contextmanager
 from pathlib import Path
@@ -16,36 +20,185 @@ import OpenEXR
 
 from host.errors import DzsimError
 
+_TEMP_STEM = 40          # characters of the final name kept in a temporary name (names stay legal)
+
+
+def _umask() -> int:
+    umask = os.umask(0)
+    os.umask(umask)
+    return umask
+
+
+class OutputSet:
+    """All the outputs of one command, committed together.
+
+    Usage::
+
+        with OutputSet(inputs=[scene_path]) as outs:       # inputs: files no output may replace
+            exr = outs.file(args.output, ".exr", "-o")     # -> temporary Path (None for a None path)
+            stats = outs.file(args.stats, ".json", "--stats")
+            layers = outs.folder(args.layers, "--layers")  # an empty temporary folder to fill
+            outs.protect(*grid_files)                      # more inputs, once they are known
+            ... the work ...
+            write_image(exr, image)                        # always write the temporary path
+            write_json(stats, data)
+        # the block ends normally: every temporary is renamed onto its final name, in order.
+        # an exception (DzsimError, KeyboardInterrupt, anything): every temporary is removed.
+
+    `file` and `folder` create their temporary at once, in the destination folder, so every
+    problem with an output path is a one-line `DzsimError` before any work: a missing or
+    read-only folder, a folder where a file is wanted (or a non-empty folder where a new
+    folder is wanted), a name longer than the file system allows, two outputs with one name,
+    an output that would replace one of the inputs, a wrong suffix.  An existing file is
+    replaced (an existing folder only with `folder(..., replace=True)`).  The renames at the
+    end are the commit; a rename can fail only if the folder changes under the command (then
+    the temporaries not yet renamed are removed and the error names the output).
+    """
+
+    def __init__(self, inputs=()):
+        self._outputs: list[tuple[Path, Path, str, bool]] = []    # (final, temporary, what, is_folder)
+        self._inputs: list[tuple[str, str]] = []                  # (real path, as given)
+        self.protect(*inputs)
+
+    # -- registering outputs
+
+    def file(self, path, suffix: str | None = None, what: str = "output") -> Path | None:
+        """A file output: returns the temporary path to write; `suffix` (".exr", ...) is required."""
+        if path is None:
+            return None
+        final = self._check(path, what)
+        if suffix is not None and final.suffix.lower() != suffix:
+            raise DzsimError(f"{final}: {what} should be a {suffix} file")
+        if final.is_dir():
+            raise DzsimError(f"{final}: {what} is an existing folder; expected a file name")
+        try:
+            fd, tmp = tempfile.mkstemp(prefix=f".{final.stem[:_TEMP_STEM]}.", suffix=f".tmp{final.suffix}",
+                                       dir=final.parent)
+        except OSError as e:
+            raise DzsimError(f"{final}: cannot write {what} in folder {final.parent} ({e.strerror or e})") from None
+        os.close(fd)
+        self._outputs.append((final, Path(tmp), what, False))
+        return Path(tmp)
+
+    def folder(self, path, what: str = "output folder", replace: bool = False) -> Path | None:
+        """A folder output: returns an empty temporary folder to fill.  The final folder must not
+        exist or be empty, unless `replace` (then an existing folder is replaced at commit)."""
+        if path is None:
+            return None
+        final = self._check(path, what)
+        if final.exists() and not final.is_dir():
+            raise DzsimError(f"{final}: {what} is an existing file; expected a folder name")
+        if final.is_dir() and not replace and any(final.iterdir()):
+            raise DzsimError(f"{final}: {what} exists and is not empty")
+        try:
+            tmp = tempfile.mkdtemp(prefix=f".{final.name[:_TEMP_STEM]}.", suffix=".tmp", dir=final.parent)
+        except OSError as e:
+            raise DzsimError(f"{final}: cannot write {what} in folder {final.parent} ({e.strerror or e})") from None
+        self._outputs.append((final, Path(tmp), what, True))
+        return Path(tmp)
+
+    def protect(self, *paths) -> None:
+        """Inputs of the command: an output naming one of them is an error (now or when added later)."""
+        for p in paths:
+            if p is None:
+                continue
+            real = os.path.realpath(p)
+            self._inputs.append((real, str(p)))
+            for final, _, what, _ in self._outputs:
+                if os.path.realpath(final) == real:
+                    raise DzsimError(f"{final}: {what} would overwrite the input {p}; choose another name")
+
+    def _check(self, path, what: str) -> Path:
+        final = Path(path)
+        if not final.name or final.name in (".", ".."):
+            raise DzsimError(f"{path}: {what} should name a file or folder")
+        limit = 255
+        parent = final.parent
+        if not parent.exists():
+            raise DzsimError(f"{final}: output folder {parent} does not exist")
+        if not parent.is_dir():
+            raise DzsimError(f"{final}: {parent} is not a folder")
+        try:
+            limit = os.pathconf(parent, "PC_NAME_MAX")
+        except (OSError, ValueError, AttributeError):
+            pass
+        if len(os.fsencode(final.name)) > limit:
+            raise DzsimError(f"{final.name[:40]}...: {what} name is {len(os.fsencode(final.name))} bytes long; "
+                             f"the file system allows at most {limit}")
+        real = os.path.realpath(final)
+        for other, _, other_what, _ in self._outputs:
+            if os.path.realpath(other) == real:
+                raise DzsimError(f"{final}: {what} names the same path as {other_what}; choose another name")
+        for inp, given in self._inputs:
+            if inp == real:
+                raise DzsimError(f"{final}: {what} would overwrite the input {given}; choose another name")
+        return final
+
+    # -- commit / discard
+
+    def __enter__(self) -> "OutputSet":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> bool:
+        if exc_type is None:
+            self.commit()
+        else:
+            self.discard()
+        return False
+
+    def commit(self) -> None:
+        umask = _umask()
+        pending = list(self._outputs)
+        try:
+            while pending:
+                final, tmp, what, is_folder = pending[0]
+                if is_folder:
+                    os.chmod(tmp, 0o777 & ~umask)          # mkdtemp makes 0700
+                    old = None
+                    if final.is_dir():
+                        old = Path(tempfile.mkdtemp(prefix=f".{final.name[:_TEMP_STEM]}.", suffix=".old",
+                                                    dir=final.parent))
+                        os.replace(final, old / "x")
+                    os.replace(tmp, final)
+                    if old is not None:
+                        shutil.rmtree(old, ignore_errors=True)
+                else:
+                    os.chmod(tmp, 0o666 & ~umask)          # mkstemp makes 0600
+                    os.replace(tmp, final)
+                pending.pop(0)
+        except OSError as e:
+            self._outputs = pending
+            self.discard()
+            raise DzsimError(f"{pending[0][0]}: cannot write {pending[0][2]} ({e.strerror or e})") from None
+        self._outputs = []
+
+    def discard(self) -> None:
+        for _, tmp, _, is_folder in self._outputs:
+            if is_folder:
+                shutil.rmtree(tmp, ignore_errors=True)
+            elif os.path.lexists(tmp):
+                os.unlink(tmp)
+        self._outputs = []
+
 
 @contextmanager
-def atomic_path(path: str | Path, suffix: str = ""):
-    """Yield a temporary path beside `path`; rename it onto `path` only if the block succeeds."""
-    path = Path(path)
-    if not path.parent.exists():
-        raise DzsimError(f"{path}: output folder {path.parent} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix or path.suffix, dir=path.parent)
-    os.close(fd)
-    try:
-        yield tmp
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)          # mkstemp makes 0600; outputs get the usual permissions
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+def atomic_path(path: str | Path, suffix: str | None = None):
+    """One output on its own: yield its temporary path; renamed onto `path` if the block succeeds."""
+    with OutputSet() as outs:
+        yield outs.file(path, suffix)
 
 
 def _write_exr(path, channels: dict) -> None:
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
-    with atomic_path(path) as tmp:
-        with OpenEXR.File(header, channels) as f:
-            f.write(tmp)
+    with OpenEXR.File(header, channels) as f:
+        f.write(str(path))
 
 
 def write_image(path, rgba: np.ndarray) -> None:
     """(H, W, 4) premultiplied RGBA -> float32 R, G, B, A channels, scanline, ZIP."""
     rgba = np.asarray(rgba, np.float32)
+    if not np.all(np.isfinite(rgba)):
+        raise DzsimError(f"{path}: the image holds non-finite pixels (a bug: please report it)")
     _write_exr(path, {c: np.ascontiguousarray(rgba[..., n]) for n, c in enumerate("RGBA")})
 
 
@@ -79,8 +232,7 @@ def write_png(path, rgba: np.ndarray) -> None:
     from matplotlib.image import imsave
     rgba = np.clip(np.asarray(rgba, np.float64), 0.0, 1.0)
     img = np.concatenate([rgba[..., :3] ** (1 / 2.2), rgba[..., 3:]], axis=-1)
-    with atomic_path(path, ".png") as tmp:
-        imsave(tmp, img, format="png")
+    imsave(str(path), img, format="png")
 
 
 def psnr(a, b) -> float:
@@ -90,10 +242,37 @@ def psnr(a, b) -> float:
 
 
 def write_json(path, data: dict) -> None:
-    with atomic_path(path, ".json") as tmp:
-        with open(tmp, "w") as f:
-            json.dump(data, f, indent=2, sort_keys=False, default=_jsonable)
-            f.write("\n")
+    """Strict JSON (no NaN or Infinity); a non-finite number is a DzsimError naming its key."""
+    bad = _non_finite(data)
+    if bad is not None:
+        key, value = bad
+        raise DzsimError(f"{path}: {key} = {value} is not a finite number; nothing written "
+                         f"(a hardware or scene value beyond its range?)")
+    with open(path, "w", encoding="utf-8") as f:
+        json.dump(data, f, indent=2, sort_keys=False, default=_jsonable, allow_nan=False)
+        f.write("\n")
+
+
+def _non_finite(x, key: str = "") -> tuple[str, float] | None:
+    """(dotted key, value) of the first NaN or infinity in plain data, else None."""
+    if isinstance(x, dict):
+        items = x.items()
+    elif isinstance(x, (list, tuple)):
+        items = ((f"[{n}]", v) for n, v in enumerate(x))
+    elif isinstance(x, np.ndarray):
+        if x.dtype.kind in "fc" and not np.all(np.isfinite(x)):
+            return key, float(x.ravel()[np.flatnonzero(~np.isfinite(x.ravel()))[0]])
+        return None
+    elif isinstance(x, (float, np.floating)) and not math.isfinite(x):
+        return key, float(x)
+    else:
+        return None
+    for k, v in items:
+        sub = f"{key}{k}" if str(k).startswith("[") else (f"{key}.{k}" if key else str(k))
+        found = _non_finite(v, sub)
+        if found is not None:
+            return found
+    return None
 
 
 def _jsonable(x):

@@ -25,12 +25,15 @@ from pathlib import Path
 import numpy as np
 
 from host.errors import DzsimError
+from host.faces import MAX_FACE_IDS
 from host.grid import StructuredBlock, StructuredGrid
 
 Dims = tuple[int, int, int]
 QHeader = tuple[float, float, float, float]
 
 _MAX_BLOCKS = 1_000_000
+MAX_NODES = MAX_FACE_IDS // 3   # nodes in all blocks of one file (3 face ids per node; Blunt Fin has 41 k)
+_HEADER_BYTES = 4 + 8 + 12 * _MAX_BLOCKS + 8     # the longest header: count, markers, 3 ints per block
 
 
 @dataclass(frozen=True)
@@ -161,13 +164,57 @@ def _describe_dims(dims: list[Dims], multi: bool) -> str:
     return f"a multi-block grid of {len(dims)} blocks ({shown})"
 
 
-def _detect(path: Path, kind: str) -> list[tuple]:
+def _read(path: Path, kind: str, nbytes: int | None = None) -> bytes:
     try:
-        buf = path.read_bytes()
+        with open(path, "rb") as f:
+            return f.read() if nbytes is None else f.read(nbytes)
     except FileNotFoundError:
         raise DzsimError(f"{path}: no such file (expected a PLOT3D {kind} file)") from None
     except OSError as e:
         raise DzsimError(f"{path}: cannot read the file ({e.strerror or e})") from None
+
+
+def _check_size(path: Path, kind: str) -> None:
+    """Before reading a whole file: some layout's header must give the file's size, within MAX_NODES."""
+    import os
+    import stat
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        raise DzsimError(f"{path}: no such file (expected a PLOT3D {kind} file)") from None
+    except OSError as e:
+        raise DzsimError(f"{path}: cannot read the file ({e.strerror or e})") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise DzsimError(f"{path}: not a regular file (expected a PLOT3D {kind} file)")
+    size = st.st_size
+    head = _read(path, kind, min(size, _HEADER_BYTES))
+    too_big = closest = None
+    for layout in _layouts(kind):
+        cur = _Cursor(head, layout)
+        try:
+            dims = _header(cur)
+        except _Mismatch:
+            continue
+        expected = cur.pos + _data_bytes(dims, layout, kind)
+        if expected == size or (kind == "q" and expected < size):
+            nodes = sum(a * b * c for a, b, c in dims)
+            if nodes <= MAX_NODES:
+                return
+            too_big = nodes
+        elif closest is None or abs(expected - size) < abs(closest[0] - size):
+            closest = (expected, f"{_describe_dims(dims, layout.multi)}, {layout.describe(kind)}")
+    if too_big is not None:
+        raise DzsimError(f"{path}: the header gives {too_big:,} nodes; at most {MAX_NODES:,} nodes per grid file")
+    if size > 64 << 20:             # not read whole to say so (small files: _detect's full check says the same)
+        if closest is None:
+            raise DzsimError(f"{path}: file is {size} bytes and its header fits no PLOT3D {kind} layout")
+        raise DzsimError(f"{path}: file is {size} bytes, expected {closest[0]} for {closest[1]} "
+                         f"(no PLOT3D {kind} layout matches the size)")
+
+
+def _detect(path: Path, kind: str) -> list[tuple]:
+    _check_size(path, kind)
+    buf = _read(path, kind)
     closest: tuple[int, str] | None = None
     for padded in ((False, True) if kind == "q" else (False,)):
         for layout in _layouts(kind):

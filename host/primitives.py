@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from host.errors import DzsimError
+from host.faces import MAX_FACE_IDS
 from host.surfaces import Mesh, integer, number, vector
 
 PRIMITIVE_KEYS = {"shape", "start", "end", "radius", "radii", "segments", "caps", "mode", "color", "opacity",
@@ -92,7 +93,7 @@ def _primitive(t: dict, where: str) -> PrimitiveSpec:
     mode = t.get("mode", "boundary")
     if mode not in ("boundary", "region"):
         raise DzsimError(f"{where}: mode = {mode!r}; expected 'boundary' or 'region'")
-    first_id = integer(t, "first_id", None, where, 1, (1 << 32) - 1)
+    first_id = integer(t, "first_id", None, where, 1, MAX_FACE_IDS - 1)
     if mode == "boundary":
         for k in ("transfer", "value"):
             if k in t:

@@ -1,9 +1,6 @@
 """`dzsim render` and `dzsim simulate`: a scene in, an image, layer dumps and stats out."""
 from __future__ import annotations
 
-import os
-import shutil
-import tempfile
 import time
 from pathlib import Path
 
@@ -17,47 +14,21 @@ from host.scene import Scene
 from hwsim.unit import choose_fidelity
 
 
-def _check_out(path: str | Path | None, suffix: str, what: str) -> None:
-    if path is None:
-        return
-    p = Path(path)
-    if p.suffix.lower() != suffix:
-        raise DzsimError(f"{p}: {what} should be a {suffix} file")
-    if not p.parent.exists():
-        raise DzsimError(f"{p}: output folder {p.parent} does not exist")
-
-
 class LayerWriter:
-    """Writes pass_000.exr, ... into a temporary folder renamed onto DIR when the render succeeds."""
+    """Writes pass_000.exr, pass_001.exr, ... into a folder (an `OutputSet` temporary)."""
 
-    def __init__(self, target: str | Path):
-        self.target = Path(target)
-        parent = self.target.resolve().parent
-        if not parent.exists():
-            raise DzsimError(f"{self.target}: parent folder {parent} does not exist")
-        if self.target.exists() and (not self.target.is_dir() or any(self.target.iterdir())):
-            raise DzsimError(f"{self.target}: --layers folder exists and is not empty")
-        self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.target.name}.", dir=parent))
+    def __init__(self, folder: str | Path):
+        self.folder = Path(folder)
 
     def __call__(self, k: int, ids: np.ndarray, z: np.ndarray) -> None:
-        output.write_layer(self.tmp / f"pass_{k:03d}.exr", ids, z)
-
-    def commit(self) -> None:
-        if self.target.exists():
-            self.target.rmdir()
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(self.tmp, 0o777 & ~umask)         # mkdtemp makes 0700
-        self.tmp.rename(self.target)
-
-    def discard(self) -> None:
-        shutil.rmtree(self.tmp, ignore_errors=True)
+        output.write_layer(self.folder / f"pass_{k:03d}.exr", ids, z)
 
 
 def run_scene(scene: Scene, *, method: str = "peel", fidelity: str = "functional", hw: str | None = None,
               overrides=(), layers_dir=None, progress: bool | None = None, timed: bool = False,
               tolerance: float = 0.05) -> tuple[np.ndarray, dict]:
-    """Render a scene; returns (premultiplied RGBA (H, W, 4), stats dict).  Writes only the layer folder.
+    """Render a scene; returns (premultiplied RGBA (H, W, 4), stats dict).  Writes only the layer files,
+    into `layers_dir` (an existing folder: the command's `OutputSet` temporary).
 
     fidelity "auto" picks the cheapest level (hwsim/fidelity.toml) that gives images and, when `timed`,
     whole-frame cycles within `tolerance` (relative) of the cycle level.
@@ -75,12 +46,6 @@ def run_scene(scene: Scene, *, method: str = "peel", fidelity: str = "functional
     writer = LayerWriter(layers_dir) if layers_dir is not None else None
     try:
         image, stats = body(scene, config, program, method, fidelity, writer, bar)
-        if writer is not None:
-            writer.commit()
-    except BaseException:
-        if writer is not None:
-            writer.discard()
-        raise
     finally:
         bar.close()
     stats["wall_seconds"] = time.perf_counter() - t0
@@ -165,6 +130,7 @@ def _scene_record(scene: Scene, prepared) -> dict:
 
 
 def write_outputs(image, stats, out=None, stats_path=None, png=None) -> None:
+    """Write the image, stats and preview to the given (temporary) paths; None skips one."""
     if out is not None:
         output.write_image(out, image)
     if png is not None:

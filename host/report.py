@@ -16,9 +16,7 @@ running the model now, from the presets and the shared data sets (DZSIM_DATA):
 from __future__ import annotations
 
 import csv
-import shutil
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -26,7 +24,7 @@ import numpy as np
 
 from host.errors import DzsimError
 from host.loaders import data_dir
-from host.output import psnr
+from host.output import OutputSet, psnr
 from host.render import run_scene
 from host.scene import parse_scene
 
@@ -55,11 +53,10 @@ def data_scene(name: str, size: int, render: str = "", projection: str = "perspe
 class Report:
     """Collects sections, charts and tables; writes them atomically into one folder."""
 
-    def __init__(self, name: str, out_root: Path, size: int, quick: bool):
+    def __init__(self, name: str, folder: Path, size: int, quick: bool):
+        """`folder`: the empty folder to fill (the command's `OutputSet` temporary for OUT/NAME)."""
         self.name, self.size, self.quick = name, size, quick
-        self.final = out_root / name
-        out_root.mkdir(parents=True, exist_ok=True)
-        self.dir = Path(tempfile.mkdtemp(prefix=f".{name}.", dir=out_root))
+        self.dir = Path(folder)
         self.md: list[str] = []
         self.t0 = time.perf_counter()
 
@@ -93,14 +90,7 @@ class Report:
                 f"programs in `microcode/programs/` and the shared NASA data sets. Every number below was "
                 f"computed by this run; every chart's data is the CSV beside it. Images are {self.size} x "
                 f"{self.size} unless stated.", ""]
-        (self.dir / "report.md").write_text("\n".join(head + self.md) + "\n")
-        if self.final.exists():
-            shutil.rmtree(self.final)
-        self.dir.rename(self.final)
-        return self.final
-
-    def discard(self) -> None:
-        shutil.rmtree(self.dir, ignore_errors=True)
+        (self.dir / "report.md").write_text("\n".join(head + self.md) + "\n", encoding="utf-8")
 
 
 # --- 1 and 2: polygon rates -----------------------------------------------------------------------
@@ -517,14 +507,12 @@ def run_report(name: str = "report", out_root: str | Path = "perf_reports", size
         raise DzsimError(f"{data_dir()}: the shared data sets are not there; set DZSIM_DATA")
     import matplotlib
     matplotlib.use("Agg")
-    rep = Report(name, Path(out_root), size, quick)
-    try:
+    path = Path(out_root) / name
+    with OutputSet() as outs:             # an existing report of that name is replaced when this one is done
+        rep = Report(name, outs.folder(path, "report folder", replace=True), size, quick)
         for n, section in enumerate(SECTIONS, 1):
             if not only or n in only:
                 section(rep)
-        path = rep.commit()
-    except BaseException:
-        rep.discard()
-        raise
+        rep.commit()
     rep.log(f"report written to {path}/report.md")
     return path

@@ -7,12 +7,13 @@ scene the README's first command renders.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from host.errors import DzsimError
 from host.surfaces import existing_file
+from hwsim.setup import MAX_IMAGE_SIDE
+from microcode.textfile import parse_toml, read_text
 
 DEFAULT_SCENE = """\
 # dzsim's built-in default scene: a warped curvilinear box with an analytic field.
@@ -48,6 +49,14 @@ GRID_KEYS = {"file", "q", "scalar", "synthetic", "dims"}
 SOUP_KEYS = {"synthetic", "count", "pixels", "seed"}
 USES_GRID_KEYS = ("priority", "iblank", "translate", "scale")     # README "Additional uses"
 USES_RENDER_KEYS = {"transparency": "full", "discard_irrelevant": True}
+# Limits, checked before anything is allocated.
+BYTES_PER_PIXEL = 250               # measured peak memory per image pixel (unit buffers, fragment stream, compositor)
+MAX_PIXELS = 1 << 22                # width x height: 2048 x 2048, about 1 GB
+MAX_SCALAR = 1e150                  # |transfer range| (hi - lo stays finite)
+MAX_COLOUR = 1e4                    # transfer r, g, b (HDR allowed, an EXR half holds 65504)
+MAX_SIGMA = 1e6                     # transfer sigma (extinction per bounding-box diagonal)
+MAX_TRANSFER_POINTS = 1 << 16
+MAX_GRIDS = 4096                    # [[grids]] tables
 
 
 @dataclass(frozen=True)
@@ -157,10 +166,10 @@ def parse_scene(text: str, path: str = "<built-in default scene>", base_dir: Pat
     """Parse scene TOML text; `path` names it in messages, `base_dir` anchors relative paths."""
     name = Path(path).name
     base = base_dir if base_dir is not None else Path(path).resolve().parent
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise DzsimError(f"{path}: not valid TOML ({e})") from None
+    doc = parse_toml(text, str(path), DzsimError)
+    for t in ("grid", "camera", "transfer", "render", "hardware"):
+        if t in doc and not isinstance(doc[t], dict):
+            raise DzsimError(f"{name}: {t} = {_short(doc[t])} should be a table [{t}]")
     _unknown(doc, {"grid", "grids", "camera", "transfer", "render", "hardware", "surfaces", "primitives"}, name)
     if "grid" in doc and "grids" in doc:
         raise DzsimError(f"{name}: give [grid] or [[grids]], not both")
@@ -169,6 +178,8 @@ def parse_scene(text: str, path: str = "<built-in default scene>", base_dir: Pat
     elif "grids" in doc:
         if not isinstance(doc["grids"], list) or not doc["grids"]:
             raise DzsimError(f"{name} [[grids]]: should be one or more tables")
+        if len(doc["grids"]) > MAX_GRIDS:
+            raise DzsimError(f"{name} [[grids]]: {len(doc['grids']):,} grids; at most {MAX_GRIDS:,}")
         grids = tuple(_grid(t, f"{name} [[grids]] #{n + 1}", base) for n, t in enumerate(doc["grids"]))
     elif "surfaces" in doc or "primitives" in doc:
         grids = ()                  # a polygon scene (README "Additional uses")
@@ -183,8 +194,14 @@ def parse_scene(text: str, path: str = "<built-in default scene>", base_dir: Pat
     camera = {k: _get(cam_t, k, type(v), v, w) for k, v in CAMERA_DEFAULTS.items()}
     _choice(camera["projection"], ("orthographic", "perspective"), "projection", w)
     for k in ("width", "height"):
-        if not 1 <= camera[k] <= 8192:
-            raise DzsimError(f"{w}: {k} = {camera[k]} should be between 1 and 8192 pixels")
+        if not 1 <= camera[k] <= MAX_IMAGE_SIDE:
+            raise DzsimError(f"{w}: {k} = {camera[k]} should be between 1 and {MAX_IMAGE_SIDE} pixels")
+    if camera["width"] * camera["height"] > MAX_PIXELS:
+        raise DzsimError(f"{w}: width x height = {camera['width'] * camera['height']:,} pixels; at most "
+                         f"{MAX_PIXELS:,} (2048 x 2048: the unit's buffers and the compositor take about "
+                         f"{BYTES_PER_PIXEL} bytes per pixel)")
+    if not abs(camera["azimuth"]) <= 36000.0:
+        raise DzsimError(f"{w}: azimuth = {camera['azimuth']} should be between -36000 and 36000 degrees")
     if not 0.0 < camera["fov"] < 180.0:
         raise DzsimError(f"{w}: fov = {camera['fov']} should be between 0 and 180 degrees (exclusive)")
     if not -90.0 <= camera["elevation"] <= 90.0:
@@ -197,8 +214,9 @@ def parse_scene(text: str, path: str = "<built-in default scene>", base_dir: Pat
     if "range" in tr:
         r = tr["range"]
         if (not isinstance(r, list) or len(r) != 2 or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
-                                                               and math.isfinite(x) for x in r) or r[1] < r[0]):
-            raise DzsimError(f"{w}: range = {r!r} should be [lo, hi] with finite lo <= hi")
+                                                               and abs(x) <= MAX_SCALAR for x in r) or r[1] < r[0]):
+            raise DzsimError(f"{w}: range = {_short(r)} should be [lo, hi] with lo <= hi, both finite and at most "
+                             f"{MAX_SCALAR:g} in magnitude")
         rng = (float(r[0]), float(r[1]))
     points = DEFAULT_POINTS
     if "points" in tr:
@@ -208,12 +226,18 @@ def parse_scene(text: str, path: str = "<built-in default scene>", base_dir: Pat
                 isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in row) for row in p)
         if not ok:
             raise DzsimError(f"{w}: points should be a list of [t, r, g, b, sigma] rows of 5 finite numbers")
+        if len(p) > MAX_TRANSFER_POINTS:
+            raise DzsimError(f"{w}: points has {len(p):,} rows; at most {MAX_TRANSFER_POINTS:,}")
         points = tuple(tuple(float(x) for x in row) for row in p)
         ts = [row[0] for row in points]
         if any(b < a for a, b in zip(ts, ts[1:])) or ts[0] < 0 or ts[-1] > 1:
             raise DzsimError(f"{w}: points' t values should rise from 0 to 1, got {ts}")
-        if any(row[4] < 0 for row in points):
-            raise DzsimError(f"{w}: points' sigma (5th column) should be >= 0")
+        for row in points:
+            if not all(0.0 <= c <= MAX_COLOUR for c in row[1:4]):
+                raise DzsimError(f"{w}: points row {list(row)}: r, g, b should be between 0 and {MAX_COLOUR:g}")
+            if not 0.0 <= row[4] <= MAX_SIGMA:
+                raise DzsimError(f"{w}: points row {list(row)}: sigma (5th column) should be between 0 and "
+                                 f"{MAX_SIGMA:g}")
 
     ren = doc.get("render", {})
     w = f"{name} [render]"
@@ -222,12 +246,13 @@ def parse_scene(text: str, path: str = "<built-in default scene>", base_dir: Pat
     for k, v in RENDER_DEFAULTS.items():
         render[k] = ren.get(k, v)
     _choice(render["order"], ("front_to_back", "back_to_front"), "order", w)
-    if render["z_bits"] not in (16, 24, 32, "float") or isinstance(render["z_bits"], bool):
+    if render["z_bits"] not in (16, 24, 32, "float") or type(render["z_bits"]) not in (int, str):
         raise DzsimError(f"{w}: z_bits = {render['z_bits']!r}; expected 16, 24, 32 or \"float\"")
     _choice(render["thickness"], ("zbuffer", "exact"), "thickness", w)
     render["depth_margin"] = _get(ren, "depth_margin", float, 0.0, w)
-    if render["depth_margin"] < 0:
-        raise DzsimError(f"{w}: depth_margin = {render['depth_margin']} should be >= 0")
+    if not 0 <= render["depth_margin"] <= 1000.0:
+        raise DzsimError(f"{w}: depth_margin = {render['depth_margin']} should be between 0 and 1000 "
+                         f"(a fraction of the grid's depth extent)")
     render["program"] = _get(ren, "program", str, "double_z", w)
     if render["program"] not in ("double_z", "classic"):
         prog = base / render["program"]
@@ -255,7 +280,7 @@ def parse_scene(text: str, path: str = "<built-in default scene>", base_dir: Pat
         surfaces = parse_surfaces(doc.get("surfaces"), name, base)
         primitives = parse_primitives(doc.get("primitives"), name, base)
     scene = Scene(str(path), base, grids, camera, rng, points, render, hardware, surfaces, primitives)
-    if scene.is_mixed:
+    if scene.is_mixed or render.get("transparency") == "optimized":
         from host.multigrid import check_mixed_scene
         check_mixed_scene(scene)
     return scene
@@ -266,10 +291,23 @@ def load_scene(path: str | Path | None) -> Scene:
     if path is None:
         return parse_scene(DEFAULT_SCENE, base_dir=Path.cwd())
     p = Path(path)
-    try:
-        text = p.read_text()
-    except FileNotFoundError:
-        raise DzsimError(f"{p}: scene file not found") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise DzsimError(f"{p}: cannot read the scene file ({e})") from None
-    return parse_scene(text, str(p), p.resolve().parent)
+    return parse_scene(read_text(p, "scene file", DzsimError), str(p), p.resolve().parent)
+
+
+def scene_inputs(scene: Scene) -> list[Path]:
+    """The files a scene reads (grids, q, IBLANK, surface meshes, a program): no output may replace them."""
+    files = [Path(scene.path)] if Path(scene.path).is_file() else []
+    for g in scene.grids:
+        files += [f for f in (g.file, g.q, g.iblank) if f is not None]
+    files += [s.file for s in scene.surfaces if s.file is not None]
+    if scene.render["program"] not in ("double_z", "classic"):
+        files.append(Path(scene.render["program"]))
+    if scene.hardware and (scene.base_dir / scene.hardware).is_file():
+        files.append(scene.base_dir / scene.hardware)
+    return files
+
+
+def _short(v) -> str:
+    """A value for a message: its repr, cut to 60 characters."""
+    r = repr(v)
+    return r if len(r) <= 60 else r[:57] + "..."

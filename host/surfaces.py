@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from host.errors import DzsimError
+from host.faces import MAX_FACE_IDS
 
 SURFACE_KEYS = {"file", "synthetic", "centre", "radius", "segments", "size", "normal", "color", "opacity",
                 "first_id"}
@@ -109,7 +110,7 @@ def _surface(t: dict, where: str, base: Path) -> SurfaceSpec:
             raise DzsimError(f"{where}: unknown key {k!r}; expected one of {', '.join(sorted(SURFACE_KEYS))}")
     color = vector(t, "color", (1.0, 1.0, 1.0), where, unit_range=True)
     opacity = number(t, "opacity", 1.0, where, unit_range=True)
-    first_id = integer(t, "first_id", None, where, 1, (1 << 32) - 1)
+    first_id = integer(t, "first_id", None, where, 1, MAX_FACE_IDS - 1)
     if ("file" in t) == ("synthetic" in t):
         raise DzsimError(f"{where}: give either file = \"mesh.vtk\" or synthetic = \"sphere\" | \"box\" | \"plane\"")
     if "file" in t:

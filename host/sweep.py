@@ -69,17 +69,17 @@ import json
 import math
 import os
 import sys
-import tempfile
 import time
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from host.errors import DzsimError
+from host.output import OutputSet
 from host.scene import CAMERA_DEFAULTS, DEFAULT_SCENE, RENDER_DEFAULTS, parse_scene
 from hwsim.config import flatten
+from microcode.textfile import parse_toml, read_text
 
 try:                                   # the unit's own list, so new levels (layers, ...) are knobs too
     from hwsim.unit import FIDELITIES
@@ -92,6 +92,11 @@ TIMING_COLUMNS = ("wall_seconds", "prepare_seconds")
 FIRST_STATS = ("passes", "faces", "triangles", "fragments_total", "writes_total", "wall_seconds",
                "cycles", "clock_hz", "polys_per_second", "simulated_seconds")
 METRIC_COLUMNS = ("error", "reference_error", "rmse", "psnr")
+# CSV cells stay under Python's csv field limit (131,072 characters): per-pass lists longer than
+# this, and the per-pass counters (a table per pass), live in the side file NAME.per_pass.jsonl.
+CSV_CELL_LIMIT = 100_000
+SIDE_ONLY_COLUMNS = ("counters_per_pass",)
+MAX_JOBS = 1024
 
 
 # ---------------------------------------------------------------- a tiny TOML writer
@@ -252,17 +257,12 @@ class _SceneSource:
         else:
             p = (sweep_dir / label)
             try:
-                text = p.read_text()
-            except FileNotFoundError:
-                raise DzsimError(f"{where}: scene {label!r}: {p} not found") from None
-            except (OSError, UnicodeDecodeError) as e:
-                raise DzsimError(f"{where}: scene {label!r}: cannot read {p} ({e})") from None
+                text = read_text(p, "scene file", DzsimError)
+            except DzsimError as e:
+                raise DzsimError(f"{where}: scene {label!r}: {e}") from None
             self.path, self.base_dir = str(p.resolve()), p.resolve().parent
         try:
-            self.doc = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as e:
-            raise DzsimError(f"{where}: scene {label!r}: not valid TOML ({e})") from None
-        try:
+            self.doc = parse_toml(text, self.path, DzsimError)
             parse_scene(text, self.path, self.base_dir)
         except DzsimError as e:
             raise DzsimError(f"{where}: scene {label!r}: {e}") from None
@@ -285,14 +285,7 @@ def load_sweep(path: str | Path) -> Sweep:
     """Parse and check a sweep file; every point's scene is re-parsed and its grids loaded."""
     path = Path(path)
     where = str(path)
-    try:
-        doc = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise DzsimError(f"{path}: sweep file not found") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise DzsimError(f"{path}: cannot read the sweep file ({e})") from None
-    except tomllib.TOMLDecodeError as e:
-        raise DzsimError(f"{path}: not valid TOML ({e})") from None
+    doc = parse_toml(read_text(path, "sweep file", DzsimError), where, DzsimError)
     for k in doc:
         if k not in TOP_KEYS:
             raise DzsimError(f"{where}: unknown key {k!r}; expected one of {', '.join(TOP_KEYS)}")
@@ -388,7 +381,7 @@ def load_sweep(path: str | Path) -> Sweep:
                 effective[c] = scene.render.get(rest_key)
             elif prefix == "camera":
                 effective[c] = scene.camera.get(rest_key)
-            elif prefix == "grid":
+            elif prefix == "grid" and scene.grids:
                 g = scene.grids[0]
                 effective[c] = g.scalar if rest_key == "scalar" else g.keys.get(rest_key)
         points[key] = Point(key, knobs, src.path, str(src.base_dir), text,
@@ -413,7 +406,7 @@ def _resolve_hardware(label: str, sweep_dir: Path, where: str) -> str:
 
 def _check_grids(scene, checked: set, where: str, label: str, desc: str) -> None:
     """Load each distinct grid (list) once, so a grid that cannot load stops the sweep before it runs."""
-    if scene.is_soup:
+    if scene.is_soup or not scene.grids:          # the soup is generated per point; a polygon scene has no grid
         return
     sig = json.dumps([[str(g.file), str(g.q), g.scalar, g.synthetic, g.keys] for g in scene.grids], sort_keys=True)
     if sig in checked:
@@ -532,13 +525,16 @@ class _Inline:
     def result(self, fut):
         return execute_task(fut.task)
 
-    def close(self):
+    def close(self, now: bool = False):
         pass
 
 
 def _watch_parent(parent: int) -> None:
-    """Pool initializer: a worker ends itself when the sweep process is gone (killed with SIGKILL)."""
+    """Pool initializer: a worker ends itself when the sweep process is gone (killed with SIGKILL), and
+    leaves Ctrl-C (SIGINT to the whole process group) to the sweep process, which stops the workers."""
+    import signal
     import threading
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     def watch():
         while os.getppid() == parent:
@@ -564,8 +560,11 @@ class _Local:
     def result(self, fut):
         return fut.result()
 
-    def close(self):
-        self.pool.shutdown(wait=True, cancel_futures=True)
+    def close(self, now: bool = False):
+        if now:                              # Ctrl-C: stop the points in flight too
+            for proc in list((self.pool._processes or {}).values()):
+                proc.terminate()
+        self.pool.shutdown(wait=not now, cancel_futures=True)
 
 
 class _Dask:
@@ -589,7 +588,7 @@ class _Dask:
     def result(self, fut):
         return fut.result()
 
-    def close(self):
+    def close(self, now: bool = False):
         self.client.close()
 
 
@@ -600,14 +599,21 @@ def read_journal(path: Path) -> dict[str, dict]:
     rows = {}
     if not path.exists():
         return rows
-    with open(path, encoding="utf-8") as f:
-        for line in f:
-            if not line.endswith("\n"):
+    if not path.is_file():
+        raise DzsimError(f"{path}: the sweep journal is not a regular file")
+    with open(path, "rb") as f:
+        for n, raw in enumerate(f, 1):
+            if not raw.endswith(b"\n"):
                 break
+            try:
+                line = raw.decode("utf-8")
+            except UnicodeDecodeError:
+                raise DzsimError(f"{path}: line {n} of the sweep journal is not UTF-8 text; repair or delete the "
+                                 f"journal (it is dzsim's own record of finished points)") from None
             try:
                 rec = json.loads(line)
                 rows[rec["key"]] = rec["row"]
-            except (json.JSONDecodeError, KeyError, TypeError):
+            except (json.JSONDecodeError, KeyError, TypeError, RecursionError):
                 continue
     return rows
 
@@ -645,19 +651,32 @@ def csv_columns(knob_columns, rows) -> list[str]:
     return cols + first + sorted(k for k in stats if k not in first)
 
 
-def write_csv(out: Path, knob_columns, rows: list[dict]) -> None:
+def per_pass_path(out: Path) -> Path:
+    """The side file of a sweep's per-pass lists: NAME.per_pass.jsonl beside NAME.csv."""
+    return out.with_suffix(".per_pass.jsonl")
+
+
+def _side_column(col: str, text) -> bool:
+    """Per-pass lists that stay out of the CSV: counters_per_pass always, any cell over CSV_CELL_LIMIT."""
+    return col in SIDE_ONLY_COLUMNS or (isinstance(text, str) and len(text) > CSV_CELL_LIMIT)
+
+
+def write_csv(out: Path, knob_columns, rows: list[dict], side: Path | None = None) -> None:
+    """The CSV (to the path `out`) and, when `side` is given, every point's per-pass lists there as
+    one JSON line {"key", column: list, ...}; a list kept out of the CSV leaves its cell empty."""
     cols = csv_columns(knob_columns, rows)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".csv", dir=out.parent)
-    try:
-        with os.fdopen(fd, "w", newline="", encoding="utf-8") as f:
-            w = csv.DictWriter(f, cols, extrasaction="ignore")
-            w.writeheader()
-            for row in rows:
-                w.writerow({c: _cell(row.get(c)) for c in cols})
-        os.replace(tmp, out)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    with open(out, "w", newline="", encoding="utf-8") as f:
+        w = csv.DictWriter(f, [c for c in cols if c not in SIDE_ONLY_COLUMNS], extrasaction="ignore")
+        w.writeheader()
+        for row in rows:
+            w.writerow({c: "" if _side_column(c, row.get(c)) else _cell(row.get(c)) for c in cols
+                        if c not in SIDE_ONLY_COLUMNS})
+    if side is None:
+        return
+    with open(side, "w", encoding="utf-8") as f:
+        for row in rows:
+            lists = {c: json.loads(v) for c, v in row.items() if c.endswith("_per_pass") and isinstance(v, str)}
+            f.write(json.dumps({"key": row["key"], **lists}, separators=(",", ":")) + "\n")
 
 
 # ---------------------------------------------------------------- running a sweep
@@ -699,24 +718,30 @@ def run_sweep(sweep_path, *, jobs: int | None = None, scheduler: str | None = No
               quiet: bool = False, retry_errors: bool = False, limit: int | None = None) -> SweepResult:
     """Run the points not yet in the journal; rewrite the CSV.  `limit` stops after that many points."""
     t0 = time.perf_counter()
-    sweep = load_sweep(sweep_path)
-    out = Path(out) if out is not None else sweep.default_out()
-    if out.suffix.lower() != ".csv":
-        raise DzsimError(f"{out}: --out should be a .csv file")
-    if not out.parent.is_dir():
-        raise DzsimError(f"{out}: output folder {out.parent} does not exist")
-    if jobs is not None and jobs < 1:
-        raise DzsimError(f"--jobs {jobs}: should be at least 1")
-    journal = out.with_suffix(".jsonl")
+    if jobs is not None and not 1 <= jobs <= MAX_JOBS:
+        raise DzsimError(f"--jobs {jobs}: should be between 1 and {MAX_JOBS} (more than the cores run one per core)")
+    with OutputSet(inputs=[sweep_path]) as outs:
+        sweep = load_sweep(sweep_path)
+        out = Path(out) if out is not None else sweep.default_out()
+        csv_tmp = outs.file(out, ".csv", "--out")
+        side_tmp = outs.file(per_pass_path(out), ".jsonl", "the per-pass side file")
+        journal = out.with_suffix(".jsonl")
+        outs.protect(journal, *(p.scene_path for p in sweep.points))
+        return _run(sweep, out, journal, csv_tmp, side_tmp, jobs, scheduler, quiet, retry_errors, limit, t0)
+
+
+def _run(sweep, out, journal, csv_tmp, side_tmp, jobs, scheduler, quiet, retry_errors, limit, t0) -> SweepResult:
     done, pending = _pending(sweep, journal, retry_errors)
     skipped, ran = len(sweep.points) - len(pending), 0
     if pending:
         if scheduler:                                  # connect first: a bad address writes nothing
             backend = _Dask(scheduler)
         else:
-            n = jobs or os.cpu_count() or 1
+            cores = os.cpu_count() or 1
+            n = min(jobs, cores) if jobs else cores
             n = min(n, len(pending) + len({p.reference_key for p in pending}))
             backend = _Inline() if n == 1 else _Local(n)
+        interrupted = False
         try:
             with _JournalLock(journal):
                 _repair_journal(journal)
@@ -725,13 +750,13 @@ def run_sweep(sweep_path, *, jobs: int | None = None, scheduler: str | None = No
                 pending = pending[:limit] if limit is not None else pending
                 if pending:
                     ran = _execute(sweep, pending, backend, journal, done, quiet)
-        except KeyboardInterrupt:                      # the CSV of what is done, then stop
-            write_csv(out, sweep.knob_columns, [done[p.key] for p in sweep.points if p.key in done])
+        except KeyboardInterrupt:       # the journal keeps the finished points; a rerun resumes and writes the CSV
+            interrupted = True
             raise
         finally:
-            backend.close()
+            backend.close(now=interrupted)
     rows = [done[p.key] for p in sweep.points if p.key in done]
-    write_csv(out, sweep.knob_columns, rows)
+    write_csv(csv_tmp, sweep.knob_columns, rows, side_tmp)
     errors = sum(1 for r in rows if r.get("error"))
     return SweepResult(out, journal, len(sweep.points), ran, skipped, errors, len(sweep.points) - len(rows),
                        time.perf_counter() - t0)

@@ -21,8 +21,9 @@ import numpy as np
 from host.errors import DzsimError
 from host.grid import Q_NAMES, StructuredBlock, StructuredGrid, UnstructuredGrid
 
-MAX_NODES = 1 << 24
-MAX_TRIANGLES = 100_000_000
+MAX_NODES = 1 << 19         # 524,288 nodes (80 x 80 x 80 peaks at 1.1 GB)
+MAX_TRIANGLES = 1 << 22     # soup triangles (76-byte records, and the fragments they make)
+MAX_RADIUS = 1e6            # spherical_shell inner / outer, world units
 BLOB_SIGMA = 0.25
 
 # Kuhn decomposition of a VTK-ordered hexahedron: the 6 monotone edge paths from local
@@ -111,8 +112,8 @@ def _shell_cross(v: dict):
 
 _CHECKS = {
     "warped_box": ({"dims": _dims, "warp": _number(-0.25, 0.25)}, None),
-    "spherical_shell": ({"dims": _dims, "inner": _number(0, math.inf, lo_open=True, hi_open=True),
-                         "outer": _number(0, math.inf, lo_open=True, hi_open=True),
+    "spherical_shell": ({"dims": _dims, "inner": _number(0, MAX_RADIUS, lo_open=True),
+                         "outer": _number(0, MAX_RADIUS, lo_open=True),
                          "sweep": _number(0, 360, lo_open=True), "polar": _angle_pair}, _shell_cross),
     "triangle_soup": ({"count": _integer(1, MAX_TRIANGLES), "pixels": _number(0, math.inf, True, True),
                        "width": _integer(1, 1 << 16), "height": _integer(1, 1 << 16),

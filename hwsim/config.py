@@ -8,31 +8,42 @@ A user file may start from another preset with `base = "NAME"`.
 from __future__ import annotations
 
 import copy
+import math
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 from microcode.errors import UserError
+from microcode.textfile import load_toml
 
 PRESET_DIR = Path(__file__).resolve().parent / "presets"
 SCHEMA_PRESET = "ws1991"
 
-# Declared ranges, (lowest, highest) inclusive; None = unbounded.  Keys not listed must be > 0
-# when numeric unless they appear in ZERO_OK.
-RANGES: dict[str, tuple[float | None, float | None]] = {
-    "memory.id_bits": (8, 32),
-    # timing model (hwsim/README.md): counts and FIFO depths are whole blocks, at least one
-    "host.command_fifo_depth": (1, 1 << 20),
-    "setup.fifo_depth": (1, 1 << 20),
-    "span_gen.fifo_depth": (1, 1 << 20),
-    "zunit.fragment_fifo_depth": (1, 1 << 20),
-    "setup.cycles_per_triangle": (1, 1 << 20),
-    "span_gen.cycles_per_span": (1, 1 << 20),
+# Every numeric key's range, (lowest, highest) inclusive.  A value must be a finite number in its
+# range; the ranges keep every derived quantity (clock period, cycles per access, bus clocks per
+# triangle) finite and a simulation's cycle counts well inside 64 bits.  A delay that may be 0
+# (an idealised gate or wire) has lowest 0; other delays at least 1 ps.
+_NS = (1e-3, 1e6)                   # a delay of 1 ps .. 1 ms
+_NS0 = (0.0, 1e6)                   # the same, or 0
+_COUNT = (1, 1 << 20)               # FIFO depths, clocks per triangle / row
+RANGES: dict[str, tuple[float, float]] = {
+    "host.bus_bytes_per_s": (1e3, 1e15),            # 1 kB/s .. 1 PB/s
+    "host.triangle_bytes": (0, 4096),               # 0 = the TRIANGLE_DTYPE record (76 bytes), else >= 4
+    "host.command_fifo_depth": _COUNT,
+    "setup.cycles_per_triangle": _COUNT,
+    "setup.fifo_depth": _COUNT,
+    "span_gen.cycles_per_span": _COUNT,
+    "span_gen.fifo_depth": _COUNT,
     "zunit.raster_units": (1, 256),
-    "zunit.pixels_per_clock": (None, 1.0),          # > 0; the fragment unit takes at most 1 per clock
-    "memory.banks_x": (1, 4096),
-    "memory.banks_y": (1, 4096),
-    "memory.bank_width_bits": (8, 4096),
+    "zunit.pixels_per_clock": (1e-3, 1.0),          # the fragment unit takes at most 1 per clock
+    "zunit.fragment_fifo_depth": _COUNT,
+    "zunit.register_overhead_ns": _NS0,
+    "zunit.compare_ns": _NS,
+    "zunit.and_delay_ns": _NS0,
+    "zunit.write_enable_ns": _NS0,
+    "zunit.memory_read_ns": _NS0,
+    "zunit.z_iterate_ns": _NS0,
+    "microcode.clock_hz": (1e3, 1e12),
     "microcode.comparators": (1, 64),
     "microcode.logic_units": (1, 64),
     "microcode.z_ports": (1, 64),
@@ -40,11 +51,17 @@ RANGES: dict[str, tuple[float | None, float | None]] = {
     "microcode.id_ports": (1, 64),
     "microcode.flag_units": (1, 64),
     "microcode.iterators": (1, 64),
+    "memory.id_bits": (8, 32),
+    "memory.banks_x": (1, 4096),
+    "memory.banks_y": (1, 4096),
+    "memory.bank_width_bits": (8, 4096),
+    "memory.read_ns": _NS,
+    "memory.write_ns": _NS,
+    "memory.rmw_turnaround_ns": _NS0,
+    "memory.read_latency_ns": _NS,
+    "memory.clear_pixels_per_clock": (1e-3, float(1 << 26)),
 }
-# Delays that may be 0 (an idealised gate or wire), and the "0 = default" triangle size.
-ZERO_OK: set[str] = {"host.triangle_bytes", "zunit.and_delay_ns", "zunit.write_enable_ns",
-                     "zunit.memory_read_ns", "zunit.z_iterate_ns", "zunit.register_overhead_ns",
-                     "memory.rmw_turnaround_ns"}
+MAX_BASE_DEPTH = 8                  # base = "..." chains
 
 
 class ConfigError(UserError):
@@ -78,15 +95,9 @@ def presets() -> list[str]:
 
 
 def _read_toml(path: Path, what: str) -> dict:
-    try:
-        with open(path, "rb") as f:
-            return tomllib.load(f)
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: {what} not found; built-in presets are {', '.join(presets())}") from None
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{path}: not valid TOML ({e})") from None
-    except OSError as e:
-        raise ConfigError(f"{path}: cannot read {what} ({e.strerror})") from None
+    if not path.exists():
+        raise ConfigError(f"{path}: {what} not found; built-in presets are {', '.join(presets())}")
+    return load_toml(path, what, ConfigError)
 
 
 def flatten(node: dict, prefix: str = "") -> dict:
@@ -118,11 +129,11 @@ def check_value(key: str, value, schema: dict, where: str):
     if not ok:
         raise ConfigError(f"{where}: {key} = {value!r} should be a {type(want).__name__}")
     if isinstance(value, (int, float)) and not isinstance(value, bool):
-        lo, hi = RANGES.get(key, (None, None))
-        if lo is None and key not in ZERO_OK and value <= 0:
-            raise ConfigError(f"{where}: {key} = {value!r} must be greater than 0")
-        if lo is not None and value < lo or hi is not None and value > hi:
-            raise ConfigError(f"{where}: {key} = {value!r} is out of range [{lo}, {hi}]")
+        if not math.isfinite(value):
+            raise ConfigError(f"{where}: {key} = {value!r} should be a finite number")
+        lo, hi = RANGES.get(key, (1e-300, 1e300))
+        if not lo <= value <= hi:
+            raise ConfigError(f"{where}: {key} = {value!r} is out of range [{lo:g}, {hi:g}]")
     return value
 
 
@@ -142,7 +153,7 @@ def parse_override(text: str):
         raise ConfigError(f"--set {text!r}: expected key=value, e.g. zunit.and_delay_ns=5")
     try:
         value = tomllib.loads(f"v = {raw}")["v"]
-    except tomllib.TOMLDecodeError:
+    except (tomllib.TOMLDecodeError, RecursionError):
         value = raw
     return key, value
 
@@ -162,22 +173,31 @@ def load_config(spec: str | None = None, overrides: list[str] | tuple = (), base
         if path.suffix != ".toml" and not path.exists():
             raise ConfigError(f"{where}: unknown hardware preset {spec!r}; built-in presets are "
                               f"{', '.join(presets())}, or give a path to a .toml file")
-    user = _read_toml(path, "hardware config")
-    base_name = user.pop("base", None)
-    if base_name is not None:
-        if base_name not in presets():
-            raise ConfigError(f"{path}: base = {base_name!r} is not a built-in preset ({', '.join(presets())})")
-        values = _read_toml(PRESET_DIR / f"{base_name}.toml", "preset")
-    else:
-        values = copy.deepcopy(schema_values)
-    for key, value in flatten(user).items():
-        _set(values, key, check_value(key, value, schema, str(path)))
+    values = _resolve(path, schema_values, schema, 0)
     for text in overrides:
         key, value = parse_override(text)
         _set(values, key, check_value(key, value, schema, f"--set {text}"))
     cfg = HardwareConfig(str(values.get("name", path.stem)), values, str(path))
     check_consistency(cfg)
     return cfg
+
+
+def _resolve(path: Path, schema_values: dict, schema: dict, depth: int) -> dict:
+    """A config file's values: its `base` preset's (resolved the same way; default ws1991), then its own keys."""
+    user = _read_toml(path, "hardware config")
+    base_name = user.pop("base", None)
+    if base_name is None:
+        values = copy.deepcopy(schema_values)
+    elif not isinstance(base_name, str) or base_name not in presets():
+        raise ConfigError(f"{path}: base = {base_name!r} is not a built-in preset ({', '.join(presets())})")
+    elif depth >= MAX_BASE_DEPTH:
+        raise ConfigError(f"{path}: base = {base_name!r}: presets based on each other more than "
+                          f"{MAX_BASE_DEPTH} deep (a cycle?)")
+    else:
+        values = _resolve(PRESET_DIR / f"{base_name}.toml", schema_values, schema, depth + 1)
+    for key, value in flatten(user).items():
+        _set(values, key, check_value(key, value, schema, str(path)))
+    return values
 
 
 def check_consistency(cfg: HardwareConfig) -> None:

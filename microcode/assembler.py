@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from microcode.errors import UserError
+from microcode.textfile import read_text
 
 HERE = Path(__file__).resolve().parent
 PROGRAM_DIR = HERE / "programs"
@@ -171,11 +172,7 @@ def assemble(text: str, source: str = "<program>") -> Program:
 
 def load_program(path: str | Path) -> Program:
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as e:
-        raise ProgramError(f"{path}: cannot read the program ({e.strerror})") from None
-    return assemble(text, str(path))
+    return assemble(read_text(path, "program", ProgramError), str(path))
 
 
 def builtin_program(name: str) -> Program:
