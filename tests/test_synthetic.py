@@ -107,7 +107,7 @@ def test_generators_and_make():
     ("warped_box", {"warp": 0.3}, r"key 'warp' = 0.3, expected a number in \[-0.25, 0.25\]"),
     ("warped_box_tets", {"warp": "big"}, r"key 'warp' = 'big'"),
     ("spherical_shell", {"inner": 1.5}, r"key 'outer' = 1.0, expected a radius greater than inner = 1.5"),
-    ("spherical_shell", {"inner": 0}, r"key 'inner' = 0, expected a number in \(0, inf\)"),
+    ("spherical_shell", {"inner": 0}, r"key 'inner' = 0, expected a number in \(0, 1e\+06\]"),
     ("spherical_shell", {"sweep": 400}, r"key 'sweep'"),
     ("spherical_shell", {"polar": [0, 90]}, r"key 'polar' .*0 < from < to < 180"),
     ("spherical_shell_tets", {"polar": [100, 90]}, r"key 'polar'"),
