@@ -222,8 +222,8 @@ def build_table(scene, grids, iblanks) -> MixedTable:
 # ---------------------------------------------------------------- overset priority
 
 @njit(cache=True)
-def _points_in_tets(points, tets, lo, cell_size, dims, start, members):
-    """For each point: inside (or on) any tet (T, 4, 3)?  Tets are binned on a uniform grid."""
+def _points_in_tets(points, tets, lo, cell_size, dims, start, members, tet_rank, rank):
+    """For each point: inside (or on) any tet (T, 4, 3) of rank < `rank`?  Tets are binned on a uniform grid."""
     out = np.zeros(points.shape[0], np.bool_)
     for n in range(points.shape[0]):
         p = points[n]
@@ -237,6 +237,8 @@ def _points_in_tets(points, tets, lo, cell_size, dims, start, members):
             continue
         bin_ = b[0] + dims[0] * (b[1] + dims[1] * b[2])
         for m in range(start[bin_], start[bin_ + 1]):
+            if tet_rank[members[m]] >= rank:
+                continue
             t = tets[members[m]]
             inside = True
             for f in range(4):
@@ -256,8 +258,8 @@ def _points_in_tets(points, tets, lo, cell_size, dims, start, members):
     return out
 
 
-def _cell_tets(table: FaceTable, cells_mask: np.ndarray) -> np.ndarray:
-    """Tets (centroid of the cell, face triangle) of the cells in `cells_mask`: (T, 4, 3)."""
+def _cell_tets(table: FaceTable, cells_mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Tets (centroid of the cell, face triangle) of the cells in `cells_mask`: (T, 4, 3), and each tet's cell."""
     f_ids = np.flatnonzero(table.valid)
     tri = table.tri_nodes[f_ids]                          # (F, 2, 3)
     n_cells = len(table.cell_active)
@@ -272,12 +274,37 @@ def _cell_tets(table: FaceTable, cells_mask: np.ndarray) -> np.ndarray:
                 np.add.at(sums, c[ok], table.nodes[tri[ok, k, v]])
             np.add.at(counts, c[ok], 3)
     centroid = sums / np.maximum(counts, 1)[:, None]
-    out = []
+    out, cell = [], []
     for c, t in parts:
         keep = cells_mask[c]
         c, t = c[keep], t[keep]
         out.append(np.concatenate([centroid[c][:, None], table.nodes[t]], axis=1))
-    return np.concatenate(out) if out else np.zeros((0, 4, 3))
+        cell.append(c)
+    if not out:
+        return np.zeros((0, 4, 3)), np.zeros(0, np.int64)
+    return np.concatenate(out), np.concatenate(cell)
+
+
+@njit(cache=True)
+def _bin_members(tlo, thi, n):
+    """Counting sort of tets into the n^3 bins their boxes touch: (start (n^3 + 1,), members)."""
+    count = np.zeros(n ** 3 + 1, np.int64)
+    for t in range(tlo.shape[0]):
+        for z in range(tlo[t, 2], thi[t, 2] + 1):
+            for y in range(tlo[t, 1], thi[t, 1] + 1):
+                for x in range(tlo[t, 0], thi[t, 0] + 1):
+                    count[1 + x + n * (y + n * z)] += 1
+    start = np.cumsum(count)
+    fill = start[:-1].copy()
+    members = np.empty(start[-1], np.int64)
+    for t in range(tlo.shape[0]):
+        for z in range(tlo[t, 2], thi[t, 2] + 1):
+            for y in range(tlo[t, 1], thi[t, 1] + 1):
+                for x in range(tlo[t, 0], thi[t, 0] + 1):
+                    b = x + n * (y + n * z)
+                    members[fill[b]] = t
+                    fill[b] += 1
+    return start, members
 
 
 def _bin(tets):
@@ -287,16 +314,8 @@ def _bin(tets):
     size = np.maximum((hi - lo) / n, 1e-300) * (1 + 1e-9)
     tlo = np.floor((tets.min(axis=1) - lo) / size).astype(np.int64).clip(0, n - 1)
     thi = np.floor((tets.max(axis=1) - lo) / size).astype(np.int64).clip(0, n - 1)
-    members = [[] for _ in range(n ** 3)]
-    for t in range(len(tets)):
-        for z in range(tlo[t, 2], thi[t, 2] + 1):
-            for y in range(tlo[t, 1], thi[t, 1] + 1):
-                for x in range(tlo[t, 0], thi[t, 0] + 1):
-                    members[x + n * (y + n * z)].append(t)
-    start = np.zeros(n ** 3 + 1, np.int64)
-    start[1:] = np.cumsum([len(m) for m in members])
-    flat = np.array([t for m in members for t in m], np.int64)
-    return lo, size, dims, start, flat
+    start, members = _bin_members(tlo, thi, n)
+    return lo, size, dims, start, members
 
 
 def apply_priority(mt: MixedTable) -> None:
@@ -306,30 +325,34 @@ def apply_priority(mt: MixedTable) -> None:
         return
     f_ids = np.flatnonzero(t.valid & (mt.kind == KIND_GRID))
     overridden = np.zeros(len(t.cell_active), bool)
+    rank_of = np.empty(max(mt.win_order) + 1, np.int64)
+    rank_of[list(mt.win_order)] = np.arange(len(mt.win_order))
+    # all active cells' tets, binned once; grid g is tested against those of rank < rank(g) only
+    tets, tet_cell = _cell_tets(t, t.cell_active.copy())
+    if not len(tets):
+        return
+    tet_rank = rank_of[mt.cell_grid[tet_cell]]
+    lo, size, dims, start, members = _bin(tets)
+    # (cell, node) pairs of the grid cells, by face triangles, grouped by the cell's grid
+    pairs_c, pairs_n = [], []
+    for side in (0, 1):
+        c = t.cells[f_ids, side]
+        for k in (0, 1):
+            for v in range(3):
+                nd = t.tri_nodes[f_ids, k, v]
+                ok = (c >= 0) & (nd >= 0)
+                pairs_c.append(c[ok])
+                pairs_n.append(nd[ok])
+    pc_all, pn_all = np.concatenate(pairs_c), np.concatenate(pairs_n)
+    order = np.argsort(mt.cell_grid[pc_all], kind="stable")
+    pc_all, pn_all = pc_all[order], pn_all[order]
+    bounds = np.searchsorted(mt.cell_grid[pc_all], np.arange(len(rank_of) + 1))
     for rank in range(1, len(mt.win_order)):
         g = mt.win_order[rank]
-        higher = mt.win_order[:rank]
-        mask = np.isin(mt.cell_grid, higher) & t.cell_active
-        if not mask.any():
-            continue
-        tets = _cell_tets(t, mask)
-        lo, size, dims, start, members = _bin(tets)
-        # nodes of grid g's cells, by face triangles
-        pairs_c, pairs_n = [], []
-        for side in (0, 1):
-            c = t.cells[f_ids, side]
-            for k in (0, 1):
-                for v in range(3):
-                    nd = t.tri_nodes[f_ids, k, v]
-                    ok = (c >= 0) & (nd >= 0)
-                    pairs_c.append(c[ok])
-                    pairs_n.append(nd[ok])
-        pc, pn = np.concatenate(pairs_c), np.concatenate(pairs_n)
-        mine = mt.cell_grid[pc] == g
-        pc, pn = pc[mine], pn[mine]
+        pc, pn = pc_all[bounds[g]:bounds[g + 1]], pn_all[bounds[g]:bounds[g + 1]]
         nodes_g = np.unique(pn)
         inside = np.zeros(len(t.nodes), bool)
-        inside[nodes_g] = _points_in_tets(t.nodes[nodes_g], tets, lo, size, dims, start, members)
+        inside[nodes_g] = _points_in_tets(t.nodes[nodes_g], tets, lo, size, dims, start, members, tet_rank, rank)
         all_in = np.ones(len(t.cell_active), bool)
         np.logical_and.at(all_in, pc, inside[pn])
         cells_g = mt.cell_grid == g
