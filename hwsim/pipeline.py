@@ -54,6 +54,7 @@ import math
 import numpy as np
 from numba import njit
 
+from hwsim.config import ConfigError
 from hwsim import fifo, stats
 from hwsim.span_generator import fragment_depth, row_range, row_span, span_counts
 from hwsim.timing import derive_timing, readback_bytes, summarize, triangle_bytes
@@ -683,9 +684,35 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
     return fragments, z_writes, id_writes, modified
 
 
+MAX_CLOCKS_PER_EVENT = 1 << 16      # clocks one memory access, read latency or pipeline step may take
+MAX_BUS_CLOCKS = 1 << 31            # clocks of bus transfer in one pass (the bus is simulated clock by clock)
+
+
+def check_clock_budget(config, timing, bus_pass: bool, n_triangles: int) -> None:
+    """A ConfigError, before the cycle level runs, for a config it would take hours to simulate clock by
+    clock: a memory access or latency over MAX_CLOCKS_PER_EVENT clocks, or a pass's bus transfer over
+    MAX_BUS_CLOCKS.  The analytic level has no such limit."""
+    period = timing.period_ns
+    events = {"memory.read_ns": timing.read_cycles_z, "memory.write_ns": timing.write_cycles_z,
+              "memory.read_latency_ns": timing.read_latency, "memory.rmw_turnaround_ns": timing.turnaround,
+              "pipeline (decision latency)": timing.decision_latency, "issue interval": timing.issue_interval}
+    for what, clocks in events.items():
+        if clocks > MAX_CLOCKS_PER_EVENT:
+            raise ConfigError(f"{config.source}: {what} takes {clocks:,} clocks of {period:g} ns; the cycle level "
+                              f"simulates at most {MAX_CLOCKS_PER_EVENT:,} clocks per access (use --fidelity "
+                              f"analytic)")
+    if bus_pass:
+        bus = n_triangles * triangle_bytes(config) / (float(config.get("host.bus_bytes_per_s")) * period * 1e-9)
+        if bus > MAX_BUS_CLOCKS:
+            raise ConfigError(f"{config.source}: host.bus_bytes_per_s = {config.get('host.bus_bytes_per_s'):g}: "
+                              f"the pass's {n_triangles:,} triangles take {bus:,.0f} clocks of bus transfer; the cycle "
+                              f"level simulates at most {MAX_BUS_CLOCKS:,} (use --fidelity analytic)")
+
+
 def kernel_params(config, program, timing, depth, bus_pass: bool, memo: bool, width: int, height: int,
                   n_triangles: int, skip: bool = True):
     """(ip, fp) parameter arrays of `run_pass` for a config / program / pass."""
+    check_clock_budget(config, timing, bus_pass, n_triangles)
     ip = np.zeros(N_IP, np.int64)
     ip[P_ISSUE] = timing.issue_interval
     ip[P_DECIDE] = timing.decision_latency
