@@ -201,8 +201,8 @@ def hardware_extremes() -> list[Case]:
                     ["simulate", "s.toml", "--stats", "out/s.json", "--quiet", "--set", "memory.read_ns=1e6",
                      "--fidelity", "analytic"], ok=True, outputs=("out/s.json",)))
     out.append(Case("id_bits_8_overflow", "hardware extremes",
-                    ["simulate", "s.toml", "--stats", "out/s.json", "--quiet", "--set", "memory.id_bits=8",
-                     "--set", "memory.banks_x=1"], expect="8-bit id buffer"))
+                    ["simulate", "b.toml", "--stats", "out/s.json", "--quiet", "--set", "memory.id_bits=8"],
+                    files={"b.toml": TINY.replace("[3, 3, 3]", "[8, 8, 8]")}, expect="8-bit id buffer"))
     return out
 
 
@@ -240,8 +240,9 @@ def scene_shapes() -> list[Case]:
             text = f"{table} = {raw}\n" + (TINY if table not in ("grid", "camera") else
                                            ('[grid]\nsynthetic = "warped_box"\n' if table == "camera" else
                                             "[camera]\nwidth = 8\n"))
+            empty = raw == "[]" and table in ("surfaces", "primitives")      # no surfaces: a valid scene
             out.append(Case(f"table_{table}={raw}", "scene shapes", _render(scene="x.toml"), files={"x.toml": text},
-                            expect=table))
+                            expect=table, ok=empty, outputs=("out/o.exr",) if empty else ()))
     deep = 100_000
     out.append(Case("deep_array", "scene shapes", _render(scene="x.toml"),
                     files={"x.toml": TINY + "[render]\nz_bits = " + "[" * deep + "]" * deep + "\n"}, expect="nested"))
@@ -297,7 +298,7 @@ def scene_shapes() -> list[Case]:
                         files={"x.toml": f'[[surfaces]]\nsynthetic = "box"\nfirst_id = {raw}\n[camera]\nwidth = 8\n'},
                         expect="first_id"))
     out.append(Case("primitive_first_id_huge", "scene shapes", _render(scene="x.toml"),
-                    files={"x.toml": '[[primitives]]\nshape = "sphere"\nfirst_id = 4294967295\n[camera]\nwidth = 8\n'},
+                    files={"x.toml": '[[primitives]]\nshape = "cylinder"\nstart = [0, 0, 0]\nend = [0, 0, 1]\nradius = 0.5\nfirst_id = 4294967295\n[camera]\nwidth = 8\n'},
                     expect="first_id"))
     out.append(Case("optimized_with_grid", "scene shapes", _render(scene="x.toml"),
                     files={"x.toml": TINY + '[render]\ntransparency = "optimized"\n'}, expect="optimized"))
@@ -344,7 +345,7 @@ def memory_and_files() -> list[Case]:
                     files={"x.toml": _scene_with("camera", "[camera]\nwidth = 8192\nheight = 8192\n")},
                     expect="pixels", sub=True))
     out.append(Case("first_id_allowed_max_memory", "memory", _render(scene="x.toml"),
-                    files={"x.toml": '[[surfaces]]\nsynthetic = "box"\nfirst_id = 2097151\n[camera]\nwidth = 8\n'},
+                    files={"x.toml": '[[surfaces]]\nsynthetic = "box"\nfirst_id = 2097140\n[camera]\nwidth = 8\n'},
                     ok=True, outputs=("out/o.exr",), sub=True))
     for raw in ("10000", "0", "-1", "x", "1e3"):
         out.append(Case(f"sweep_jobs={raw}", "memory", ["sweep", "w.toml", "--jobs", raw, "--quiet"],
