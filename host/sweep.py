@@ -535,6 +535,7 @@ def _watch_parent(parent: int) -> None:
     import signal
     import threading
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
     def watch():
         while os.getppid() == parent:
@@ -551,7 +552,14 @@ class _Local:
                                         initializer=_watch_parent, initargs=(os.getpid(),))
 
     def submit(self, task):
-        return self.pool.submit(execute_task, task)
+        import signal
+        # workers start during submit; with SIGINT blocked they inherit it blocked, so a Ctrl-C while
+        # one is still importing cannot interrupt it (its initializer then ignores SIGINT for good)
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            return self.pool.submit(execute_task, task)
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
     def as_completed(self, futures):
         from concurrent.futures import as_completed

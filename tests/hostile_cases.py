@@ -188,7 +188,7 @@ def hardware_extremes() -> list[Case]:
                 continue                                # 8-bit ids cannot number the tiny grid's faces
             out.append(Case(f"extreme_{key}_{tag}", "hardware extremes",
                             ["simulate", "s.toml", "--stats", "out/s.json", "--quiet", "--set", f"{key}={raw}", *extra],
-                            ok=True, outputs=("out/s.json",), sub=True, slow=tag == "hi" or key.startswith("zunit")))
+                            ok=True, outputs=("out/s.json",), sub=tag == "hi", slow=tag == "hi" or key.startswith("zunit")))
     out.append(Case("extreme_bus_slowest_cycle", "hardware extremes",
                     ["simulate", "s.toml", "--stats", "out/s.json", "--quiet", "--set", "host.bus_bytes_per_s=1000",
                      "--set", "host.triangle_bytes=4096", "--set", "host.display_list=false"],
