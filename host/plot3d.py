@@ -27,6 +27,7 @@ import numpy as np
 from host.errors import DzsimError
 from host.faces import MAX_FACE_IDS
 from host.grid import StructuredBlock, StructuredGrid
+from microcode.textfile import regular_file_size
 
 Dims = tuple[int, int, int]
 QHeader = tuple[float, float, float, float]
@@ -176,17 +177,8 @@ def _read(path: Path, kind: str, nbytes: int | None = None) -> bytes:
 
 def _check_size(path: Path, kind: str) -> None:
     """Before reading a whole file: some layout's header must give the file's size, within MAX_NODES."""
-    import os
-    import stat
-    try:
-        st = os.stat(path)
-    except FileNotFoundError:
-        raise DzsimError(f"{path}: no such file (expected a PLOT3D {kind} file)") from None
-    except OSError as e:
-        raise DzsimError(f"{path}: cannot read the file ({e.strerror or e})") from None
-    if not stat.S_ISREG(st.st_mode):
-        raise DzsimError(f"{path}: not a regular file (expected a PLOT3D {kind} file)")
-    size = st.st_size
+    size = regular_file_size(path, f"PLOT3D {kind} file", DzsimError,
+                             missing=f"no such file (expected a PLOT3D {kind} file)")
     head = _read(path, kind, min(size, _HEADER_BYTES))
     too_big = closest = None
     for layout in _layouts(kind):

@@ -17,22 +17,31 @@ from microcode.errors import UserError
 MAX_TEXT_BYTES = 64 << 20           # 64 MiB: far above any scene, program or config
 
 
-def read_text(path: str | Path, what: str, error: type[UserError] = UserError,
-              max_bytes: int = MAX_TEXT_BYTES) -> str:
-    """The UTF-8 text of the regular file `path`; `what` ("scene file", ...) names it in messages."""
+def regular_file_size(path: str | Path, what: str, error: type[UserError] = UserError,
+                      missing: str | None = None) -> int:
+    """The size in bytes of `path`, which must be a regular file (stat only: a FIFO is never opened).
+    `missing` replaces the message "WHAT not found"."""
     path = Path(path)
     try:
         st = os.stat(path)
     except FileNotFoundError:
-        raise error(f"{path}: {what} not found") from None
+        raise error(f"{path}: {missing or what + ' not found'}") from None
     except OSError as e:
         raise error(f"{path}: cannot read the {what} ({e.strerror or e})") from None
     if stat.S_ISDIR(st.st_mode):
         raise error(f"{path}: the {what} is a folder; expected a file")
     if not stat.S_ISREG(st.st_mode):
         raise error(f"{path}: the {what} is not a regular file (a device, FIFO or socket); expected a file")
-    if st.st_size > max_bytes:
-        raise error(f"{path}: the {what} is {st.st_size:,} bytes; at most {max_bytes:,} bytes expected")
+    return st.st_size
+
+
+def read_text(path: str | Path, what: str, error: type[UserError] = UserError,
+              max_bytes: int = MAX_TEXT_BYTES) -> str:
+    """The UTF-8 text of the regular file `path`; `what` ("scene file", ...) names it in messages."""
+    path = Path(path)
+    size = regular_file_size(path, what, error)
+    if size > max_bytes:
+        raise error(f"{path}: the {what} is {size:,} bytes; at most {max_bytes:,} bytes expected")
     try:
         with open(path, "rb") as f:
             data = f.read(max_bytes + 1)
