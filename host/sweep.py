@@ -37,7 +37,9 @@ Columns: `key`; the knobs (`scene` as written in the sweep file, `fidelity`, `ha
 used, then every varied key; a point that does not set a knob shows the value it ran with);
 `error`, `reference_error`, `rmse`, `psnr`; then every stat of `run_scene` flattened with dots
 (`composite.layers`, ...).  Lists (`fragments_per_pass`, `cycles_per_pass`, ...) are stored
-JSON-encoded; list-valued knobs (`grid.dims`) too.  Of `stats["scene"]` and `stats["hardware"]`
+JSON-encoded; list-valued knobs (`grid.dims`) too.  Every point's per-pass lists also go to the
+side file NAME.per_pass.jsonl; `counters_per_pass`, and any list over CSV_CELL_LIMIT characters,
+only there, so the standard csv reader reads the CSV.  The CSV and side file are one `OutputSet`.  Of `stats["scene"]` and `stats["hardware"]`
 only their scalars are kept (`scene.hither`, `scene.yon`, `hardware.name`, ...): their tables
 are the inputs, already in the knob columns.  `rmse` and `psnr` (dB, peak 1, `inf` when equal)
 compare the point's RGBA image with its reference: the same scene, grid knobs and camera with
@@ -51,6 +53,7 @@ appended as one JSON line `{"key": ..., "row": {...}}` to the journal (the CSV's
 `.jsonl`), flushed before the next one; a rerun skips the keys found there (error rows too,
 unless `retry_errors`), and the CSV is rewritten from the journal at the end (temporary file +
 os.replace).  A kill loses only the points in flight; a torn last journal line is dropped.
+Ctrl-C stops the workers (they ignore SIGINT; the sweep process terminates them) and writes no CSV.
 The key does not cover the scene files' contents: delete the journal after editing a scene.
 An advisory lock (flock) on the journal keeps a second sweep from writing it at the same time.
 
