@@ -78,11 +78,7 @@ def run_bench(sizes=(256, 512), fidelities=("functional", "functional-raster"), 
         raise DzsimError(f"{data}: Blunt Fin not found; set DZSIM_DATA to the shared data folder")
     out = Path(out_dir)
     with OutputSet() as outs:
-        if out.is_dir():
-            json_path, md_path = outs.file(out / "bench.json", ".json", "bench JSON"), outs.file(out / "bench.md", ".md")
-        else:
-            folder = outs.folder(out, "--out")
-            json_path, md_path = folder / "bench.json", folder / "bench.md"
+        json_path, md_path = outs.files_in(out, ("bench.json", "bench.md"), "--out")
         result = _measure(data, sizes, fidelities, repeat)
         write_json(json_path, result)
         md_path.write_text(_markdown(result, repeat), encoding="utf-8")

@@ -97,6 +97,15 @@ class OutputSet:
         self._outputs.append((final, Path(tmp), what, True))
         return Path(tmp)
 
+    def files_in(self, folder, names, what: str = "output folder") -> list[Path]:
+        """Files `names` in `folder`, as temporary paths: each a `file` output when the folder exists,
+        else all inside one new `folder` output (the folder appears with them)."""
+        folder = Path(folder)
+        if folder.is_dir():
+            return [self.file(folder / n, Path(n).suffix, f"{what} {n}") for n in names]
+        tmp = self.folder(folder, what)
+        return [tmp / n for n in names]
+
     def protect(self, *paths) -> None:
         """Inputs of the command: an output naming one of them is an error (now or when added later)."""
         for p in paths:

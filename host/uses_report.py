@@ -16,7 +16,7 @@ from dataclasses import replace
 from pathlib import Path
 
 
-from host.output import psnr
+from host.output import OutputSet, psnr
 from host.render import run_scene
 from host.scene import load_scene
 
@@ -30,6 +30,16 @@ def _row(stats) -> dict:
 
 
 def run(size: int, out: Path, fidelities=("analytic", "cycle")) -> dict:
+    """Measure every scenes/uses_*.toml; writes OUT/uses.json and OUT/uses.md together."""
+    with OutputSet() as outs:
+        json_path, md_path = outs.files_in(out, ("uses.json", "uses.md"), "uses report folder")
+        result = _measure(size, fidelities)
+        json_path.write_text(json.dumps(result, indent=1, default=str), encoding="utf-8")
+        md_path.write_text(markdown(result), encoding="utf-8")
+    return result
+
+
+def _measure(size: int, fidelities) -> dict:
     result = {"size": size, "scenes": {}}
     for path in sorted((ROOT / "scenes").glob("uses_*.toml")):
         s = load_scene(path)
@@ -61,9 +71,6 @@ def run(size: int, out: Path, fidelities=("analytic", "cycle")) -> dict:
     from host.driver import resolve_config
     cfg = resolve_config(load_scene(ROOT / "scenes" / "uses_transparency.toml"))
     result["hardware"] = {"name": cfg.name, "values": cfg.values}
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "uses.json").write_text(json.dumps(result, indent=1, default=str))
-    (out / "uses.md").write_text(markdown(result))
     return result
 
 
