@@ -31,6 +31,8 @@ BUILTIN_PROGRAMS = {
 # Register file: z, zb, pz are depth registers; c0..c7 condition bits.
 DEPTH_REGS = {"z": 0, "zb": 1, "pz": 2}
 COND_REGS = {f"c{i}": i for i in range(8)}
+MAX_WORDS = 256                     # micro-instruction words of one fragment program (the built-ins have 3-4)
+MAX_OPS_PER_WORD = 32               # ops in one word (the built-ins have at most 3)
 OPCODES = {name: n for n, name in enumerate(
     ["rdz", "rdp", "clt", "cgt", "cle", "cge", "ceq", "and", "or", "not", "wrz", "wri", "mod", "step"])}
 # Operand signatures: d = depth register, c = condition register.
@@ -160,10 +162,16 @@ def assemble(text: str, source: str = "<program>") -> Program:
             word.append(op)
             regs += [-1] * (3 - len(regs))
             code.append([OPCODES[mnemonic]] + regs)
+        if len(word) > MAX_OPS_PER_WORD:
+            raise ProgramError(f"{where}: {len(word):,} ops in one word; a micro-instruction word has at most "
+                               f"{MAX_OPS_PER_WORD}")
         if word:
             words.append(tuple(word))
     if not words:
         raise ProgramError(f"{source}: the program has no micro-instructions")
+    if len(words) > MAX_WORDS:
+        raise ProgramError(f"{source}: the program has {len(words):,} micro-instruction words; a fragment program "
+                           f"has at most {MAX_WORDS:,}")
     prog = Program(name, order, tuple(words), np.array(code, np.int32).reshape(-1, 4), source)
     if not any(op.name == "rdz" for w in prog.words for op in w):
         raise ProgramError(f"{source}: the program never reads Z_buffer (rdz)")

@@ -353,6 +353,36 @@ def memory_and_files() -> list[Case]:
     return out
 
 
+GOOD_PROGRAM = ".name mine\n.order front_to_back\nrdz zb ; rdp pz ; step\nclt c0, z, zb ; cgt c1, z, pz\n" \
+               "and c2, c0, c1\nwrz c2 ; wri c2 ; mod c2\n"
+BAD_PROGRAMS = {
+    "empty": ("", "no micro-instructions"), "comments_only": ("# nothing\n", "no micro-instructions"),
+    "unknown_op": ("rdz zb ; jmp c0\n", "unknown op"), "operands": ("rdz zb, pz\n", "operand"),
+    "no_rdz": ("rdp pz ; step\ncgt c0, z, pz\nwrz c0\n", "never reads Z_buffer"),
+    "bad_register": ("rdz c9\n", "operand"), "directive": (".speed 9\nrdz zb\n", "unknown directive"),
+    "same_word_clash": ("rdz zb ; clt c0, z, zb\n", "same word"),
+    "order_mismatch": (GOOD_PROGRAM.replace("front_to_back", "back_to_front"), "order"),
+    "too_many_words": ("rdz zb ; step\n" * 100_000, "at most 256"),
+    "one_huge_line": ("rdz zb" + " ; step" * 100_000 + "\n", "at most 32"),
+    "never_stops_peeling": ("rdz zb ; rdp pz ; step\nclt c0, z, zb\nwrz c0 ; wri c0 ; mod c0\n", "still writing"),
+}
+
+
+def programs() -> list[Case]:
+    out = []
+    scene = TINY + '[render]\nprogram = "p.mc"\n'
+    for tag, (text, expect) in BAD_PROGRAMS.items():
+        out.append(Case(f"program_{tag}", "programs", _render(scene="p.toml"), files={"p.toml": scene, "p.mc": text},
+                        expect=expect))
+    out.append(Case("program_ok_cycle", "programs", ["simulate", "p.toml", "--stats", "out/s.json", "--quiet"],
+                    files={"p.toml": scene, "p.mc": GOOD_PROGRAM}, ok=True, outputs=("out/s.json",)))
+    out.append(Case("program_missing", "programs", _render(scene="p.toml"), files={"p.toml": scene},
+                    expect="p.mc"))
+    out.append(Case("program_is_folder", "programs", _render(scene="p.toml"), files={"p.toml": scene, "p.mc": FOLDER},
+                    expect="p.mc"))
+    return out
+
+
 def commands() -> list[Case]:
     out = []
     poly = {"p.toml": '[[surfaces]]\nsynthetic = "box"\nopacity = 0.5\n[camera]\nwidth = 12\nheight = 8\n'}
@@ -396,7 +426,7 @@ def commands() -> list[Case]:
 
 def all_cases() -> list[Case]:
     cases = (output_paths() + non_utf8() + base_only() + hardware_values() + hardware_extremes() + cpu_values()
-             + scene_shapes() + memory_and_files() + commands())
+             + scene_shapes() + memory_and_files() + programs() + commands())
     ids = [c.id for c in cases]
     assert len(ids) == len(set(ids)), [i for i in ids if ids.count(i) > 1]
     return cases
