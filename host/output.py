@@ -114,7 +114,7 @@ class OutputSet:
             real = os.path.realpath(p)
             self._inputs.append((real, str(p)))
             for final, _, what, _ in self._outputs:
-                if os.path.realpath(final) == real:
+                if os.path.realpath(final) == real or _same_file(real, final):
                     raise DzsimError(f"{final}: {what} would overwrite the input {p}; choose another name")
 
     def _check(self, path, what: str) -> Path:
@@ -139,7 +139,7 @@ class OutputSet:
             if os.path.realpath(other) == real:
                 raise DzsimError(f"{final}: {what} names the same path as {other_what}; choose another name")
         for inp, given in self._inputs:
-            if inp == real:
+            if inp == real or _same_file(inp, final):
                 raise DzsimError(f"{final}: {what} would overwrite the input {given}; choose another name")
         return final
 
@@ -188,6 +188,14 @@ class OutputSet:
             elif os.path.lexists(tmp):
                 os.unlink(tmp)
         self._outputs = []
+
+
+def _same_file(a, b) -> bool:
+    """Two existing paths of one file (a hard link too)."""
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
 
 
 @contextmanager

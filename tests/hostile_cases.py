@@ -63,6 +63,10 @@ def output_paths() -> list[Case]:
                     ["render", "p.toml", "-o", "out/o.exr", "--stats", "prog.json"],
                     files={"p.toml": TINY + '[render]\nprogram = "prog.json"\n', "prog.json": "x"},
                     expect="overwrite the input"))
+    out.append(Case("overwrite_scene_hard_link", "output paths", ["render", "s.toml", "-o", "out/o.exr"],
+                    files={**SCENE, "out/o.exr": ("link", "s.toml")}, expect="overwrite the input"))
+    out.append(Case("overwrite_scene_symlink", "output paths", ["render", "s.toml", "-o", "out/o.exr"],
+                    files={**SCENE, "out/o.exr": ("symlink", "../s.toml")}, expect="overwrite the input"))
     out.append(Case("missing_folder", "output paths", ["render", "s.toml", "-o", "nope/o.exr"],
                     expect="does not exist"))
     out.append(Case("parent_is_file", "output paths", ["render", "s.toml", "-o", "s.toml/o.exr"],

@@ -50,6 +50,9 @@ def _make(case, d: Path) -> None:
             os.mkfifo(p)
         elif content is FOLDER:
             p.mkdir(exist_ok=True)
+        elif isinstance(content, tuple):        # ("link" | "symlink", target relative to the case folder / p)
+            kind, target = content
+            os.link(d / target, p) if kind == "link" else os.symlink(target, p)
         else:
             p.write_bytes(content if isinstance(content, bytes) else content.encode())
     for name, (head, size) in case.sparse.items():
