@@ -127,14 +127,20 @@ def check_value(key: str, value, schema: dict, where: str):
     else:
         ok = type(value) is type(want)
     if not ok:
-        raise ConfigError(f"{where}: {key} = {value!r} should be a {type(want).__name__}")
+        kind = {bool: "true or false", int: "an integer", float: "a number", str: "a string"}.get(type(want), "a value")
+        raise ConfigError(f"{where}: {key} = {value!r} should be {kind}")
     if isinstance(value, (int, float)) and not isinstance(value, bool):
         if not math.isfinite(value):
             raise ConfigError(f"{where}: {key} = {value!r} should be a finite number")
         lo, hi = RANGES.get(key, (1e-300, 1e300))
         if not lo <= value <= hi:
-            raise ConfigError(f"{where}: {key} = {value!r} is out of range [{lo:g}, {hi:g}]")
+            raise ConfigError(f"{where}: {key} = {value!r} is out of range [{_num(lo)}, {_num(hi)}]")
     return value
+
+
+def _num(x) -> str:
+    """A range limit for a message: whole numbers below 1e9 in full, others in %g."""
+    return str(int(x)) if float(x).is_integer() and abs(x) < 1e9 else f"{x:g}"
 
 
 def _set(values: dict, dotted: str, value) -> None:

@@ -111,7 +111,7 @@ def test_triangle_and_readback_bytes():
     ("setup.fifo_depth=0", "out of range"),
     ("zunit.fragment_fifo_depth=0", "out of range"),
     ("host.bus_bytes_per_s=0", "out of range [1000, 1e+15]"),
-    ("memory.read_ns=0", "out of range [0.001, 1e+06]"),
+    ("memory.read_ns=0", "out of range [0.001, 1000000]"),
     ("memory.id_bits=7", "out of range"),
     ("zunit.pixels_per_clock=1.5", "out of range"),
     ("unit=\"vector\"", "expected"),
