@@ -183,7 +183,7 @@ def _simulate(args) -> int:
     from host.report_text import summary
     from host.scene import load_scene, scene_inputs
     if not 0 <= args.tolerance <= 1e6:
-        raise DzsimError(f"--tolerance {args.tolerance}: expected a relative error >= 0")
+        raise DzsimError(f"--tolerance {args.tolerance}: expected a relative error from 0 to 1e6")
     with OutputSet(inputs=[args.scene, *_hw_inputs(args.hw)]) as outs:
         exr = outs.file(args.output, ".exr", "-o")
         stats_path = outs.file(args.stats, ".json", "--stats")
