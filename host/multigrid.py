@@ -140,7 +140,7 @@ class MixedTable:
     streamed: np.ndarray = field(default=None)    # (n_ids,) bool: the ids streamed to the unit
 
 
-def build_table(scene, grids, iblanks) -> MixedTable:
+def build_table(scene, grids, iblanks, id_bits: int | None = None) -> MixedTable:
     """Grids, surfaces and primitives into one id space (README "Additional uses" §ids)."""
     from host.primitives import primitive_mesh
     from host.surfaces import surface_mesh
@@ -184,6 +184,8 @@ def build_table(scene, grids, iblanks) -> MixedTable:
         placed.append((first, mesh, kd, own))
         next_id = max(next_id, last + 1)
     n_ids = max([base.n_ids] + [f + len(m.tris) for f, m, _, _ in placed])
+    if id_bits is not None:                  # before the id-indexed tables are allocated
+        check_id_capacity(n_ids - 1, id_bits, scene.path)
     check_table_size(n_ids, Path(scene.path).name)
     valid = np.zeros(n_ids, bool)
     valid[:base.n_ids] = base.valid
@@ -546,7 +548,7 @@ def prepare_mixed(scene, config) -> MixedPrepared:
     from host.fields import node_scalar
     loaded = [load_grid_uses(spec) for spec in scene.grids]
     grids = [g for g, _ in loaded]
-    mt = build_table(scene, grids, [ib for _, ib in loaded])
+    mt = build_table(scene, grids, [ib for _, ib in loaded], int(config.get("memory.id_bits")))
     t = mt.table
     if t.n_faces == 0:
         raise DzsimError(f"{scene.path}: the scene has no faces or polygons to draw")

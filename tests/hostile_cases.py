@@ -301,6 +301,10 @@ def scene_shapes() -> list[Case]:
         out.append(Case(f"surface_first_id={raw}", "scene shapes", _render(scene="x.toml"),
                         files={"x.toml": f'[[surfaces]]\nsynthetic = "box"\nfirst_id = {raw}\n[camera]\nwidth = 8\n'},
                         expect="first_id"))
+    out.append(Case("surface_first_id_over_id_buffer", "scene shapes", _render("--set", "memory.id_bits=16",
+                                                                               scene="x.toml"),
+                    files={"x.toml": '[[surfaces]]\nsynthetic = "box"\nfirst_id = 2000000\n[camera]\nwidth = 8\n'},
+                    expect="16-bit id buffer"))
     out.append(Case("primitive_first_id_huge", "scene shapes", _render(scene="x.toml"),
                     files={"x.toml": '[[primitives]]\nshape = "cylinder"\nstart = [0, 0, 0]\nend = [0, 0, 1]\nradius = 0.5\nfirst_id = 4294967295\n[camera]\nwidth = 8\n'},
                     expect="first_id"))
