@@ -12,7 +12,6 @@ import math
 import os
 import shutil
 import tempfile
-from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -196,13 +195,6 @@ def _same_file(a, b) -> bool:
         return os.path.samefile(a, b)
     except OSError:
         return False
-
-
-@contextmanager
-def atomic_path(path: str | Path, suffix: str | None = None):
-    """One output on its own: yield its temporary path; renamed onto `path` if the block succeeds."""
-    with OutputSet() as outs:
-        yield outs.file(path, suffix)
 
 
 def _write_exr(path, channels: dict) -> None:

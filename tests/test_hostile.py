@@ -356,3 +356,48 @@ def test_fuzz_scene_values(tmp_path_factory):
                     files={"x.toml": text})
         _fuzz_one(case, tmp_path_factory.mktemp("fz"))
     run()
+
+
+# ---------------------------------------------------------------- OutputSet itself
+
+def test_output_set_commits_all_or_nothing(tmp_path):
+    from host.output import OutputSet
+    (tmp_path / "a.json").write_text("old")
+    with pytest.raises(KeyboardInterrupt):
+        with OutputSet() as outs:
+            outs.file(tmp_path / "a.json", ".json").write_text("new")
+            outs.folder(tmp_path / "L", "--layers").joinpath("x").write_text("x")
+            raise KeyboardInterrupt
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.json"] and (tmp_path / "a.json").read_text() == "old"
+    with OutputSet() as outs:
+        outs.file(tmp_path / "a.json", ".json").write_text("new")
+        outs.folder(tmp_path / "L", "--layers").joinpath("x").write_text("x")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["L", "a.json"] and (tmp_path / "a.json").read_text() == "new"
+
+
+def test_output_set_replaces_a_folder_only_at_commit(tmp_path):
+    from host.errors import DzsimError
+    from host.output import OutputSet
+    (tmp_path / "R").mkdir()
+    (tmp_path / "R" / "old.md").write_text("old")
+    with pytest.raises(DzsimError, match="not empty"):
+        OutputSet().folder(tmp_path / "R")
+    with pytest.raises(RuntimeError):
+        with OutputSet() as outs:
+            outs.folder(tmp_path / "R", replace=True).joinpath("new.md").write_text("new")
+            raise RuntimeError
+    assert [p.name for p in (tmp_path / "R").iterdir()] == ["old.md"]
+    with OutputSet() as outs:
+        outs.folder(tmp_path / "R", replace=True).joinpath("new.md").write_text("new")
+    assert [p.name for p in (tmp_path / "R").iterdir()] == ["new.md"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["R"]
+
+
+def test_output_set_files_in_a_new_or_existing_folder(tmp_path):
+    from host.output import OutputSet
+    for folder in (tmp_path / "new", tmp_path):
+        with OutputSet() as outs:
+            for p in outs.files_in(folder, ("b.json", "b.md")):
+                p.write_text(p.suffix)
+        assert (folder / "b.json").read_text() == ".json" and (folder / "b.md").read_text() == ".md"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["b.json", "b.md", "new"]
