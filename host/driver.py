@@ -16,7 +16,7 @@ import numpy as np
 from host.camera import Camera, make_camera
 from host.composite import Compositor
 from host.errors import DzsimError
-from host.faces import FaceTable, check_id_capacity, decode_rgb, grid_faces, merge_tables
+from host.faces import FaceTable, check_face_ids, check_id_capacity, decode_rgb, grid_faces, merge_tables
 from host.loaders import load_grid, scene_scalars
 from host.meshcheck import check_grids
 from host.scene import Scene
@@ -70,6 +70,7 @@ def prepare(scene: Scene, config: HardwareConfig) -> Prepared:
         check_id_capacity(int(tris["id"].max(initial=0)), int(config.get("memory.id_bits")), scene.path)
         return Prepared(scene, None, None, None, tris, 0.0, 1.0, np.array(scene.transfer_points), "default")
     grids = [load_grid(spec) for spec in scene.grids]
+    check_face_ids(grids)
     tables = [grid_faces(g) for g in grids]
     faces = merge_tables(tables)
     if faces.n_faces == 0:

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from host.errors import DzsimError
 from host.figures import depth_complexity, image_figure, layers_figure, read_layers
-from host.output import DEFAULT_BACKGROUND, save_figure, write_png
+from host.output import DEFAULT_BACKGROUND, OutputSet, save_figure, write_png
 from host.render import run_scene
 from host.scene import load_scene
 
@@ -32,25 +32,28 @@ def run_gallery(folder, size: int = 256, background=DEFAULT_BACKGROUND):
         raise DzsimError(f"{out}: exists and is not a folder")
     scenes = [(name, load_scene(None if name == "default" else SCENES_DIR / f"{name}.toml")) for name in GALLERY]
     try:
-        out.mkdir(parents=True, exist_ok=True)
+        out.parent.mkdir(parents=True, exist_ok=True)
     except OSError as e:
-        raise DzsimError(f"{out}: cannot create the folder ({e.strerror})") from None
-    for name, scene in scenes:
-        w, h = scene.camera["width"], scene.camera["height"]
-        scale = size / max(w, h)
-        scene = replace(scene, camera={**scene.camera, "width": max(1, round(w * scale)),
-                                       "height": max(1, round(h * scale))})
-        with tempfile.TemporaryDirectory(dir=out) as tmp:
-            layers = Path(tmp) / "layers" if name in FIGURES else None
-            image, stats = run_scene(scene, progress=False, layers_dir=layers)
-            path = out / f"{name}.png"
-            write_png(path, image, background)
-            tr = stats["scene"]["transfer"]
-            yield path, (f"{stats['passes']} passes, {stats['faces']:,} faces, range [{tr['range'][0]:.4g}, "
-                         f"{tr['range'][1]:.4g}] ({tr['range_from']}), {stats['wall_seconds']:.1f} s")
-            if layers is not None:
-                save_figure(out / f"{name}_figure.png", image_figure(image, stats, background, wall_time=False))
-                yield out / f"{name}_figure.png", "the image with its transfer function's colour bar"
-                ids, z = read_layers(layers)
-                save_figure(out / f"{name}_layers.png", layers_figure(ids, z, title=f"{name}.toml"))
-                yield out / f"{name}_layers.png", f"depth complexity max {int(depth_complexity(ids).max())}"
+        raise DzsimError(f"{out}: cannot create the folder's parents ({e.strerror})") from None
+    names = [f"{n}.png" for n in GALLERY] + [f"{n}_{kind}.png" for n in FIGURES for kind in ("figure", "layers")]
+    with OutputSet() as outs:       # the gallery's files appear together, when every scene has rendered
+        tmp = dict(zip(names, outs.files_in(out, names, "gallery")))
+        for name, scene in scenes:
+            w, h = scene.camera["width"], scene.camera["height"]
+            scale = size / max(w, h)
+            scene = replace(scene, camera={**scene.camera, "width": max(1, round(w * scale)),
+                                           "height": max(1, round(h * scale))})
+            with tempfile.TemporaryDirectory() as layers_tmp:
+                layers = Path(layers_tmp) if name in FIGURES else None
+                image, stats = run_scene(scene, progress=False, layers_dir=layers)
+                write_png(tmp[f"{name}.png"], image, background)
+                tr = stats["scene"]["transfer"]
+                yield out / f"{name}.png", (f"{stats['passes']} passes, {stats['faces']:,} faces, range "
+                                            f"[{tr['range'][0]:.4g}, {tr['range'][1]:.4g}] ({tr['range_from']}), "
+                                            f"{stats['wall_seconds']:.1f} s")
+                if layers is not None:
+                    save_figure(tmp[f"{name}_figure.png"], image_figure(image, stats, background, wall_time=False))
+                    yield out / f"{name}_figure.png", "the image with its transfer function's colour bar"
+                    ids, z = read_layers(layers)
+                    save_figure(tmp[f"{name}_layers.png"], layers_figure(ids, z, title=f"{name}.toml"))
+                    yield out / f"{name}_layers.png", f"depth complexity max {int(depth_complexity(ids).max())}"

@@ -16,7 +16,6 @@ from pathlib import Path
 import numpy as np
 
 from host.errors import DzsimError
-from host.output import atomic_path
 from hwsim.trace import STATES, ST_IDLE, Trace, TraceRequest
 
 SUFFIXES = (".vcd", ".json")
@@ -61,9 +60,11 @@ def recorded(request: TraceRequest, passes: int) -> Trace:
     return t
 
 
-def write_trace(trace: Trace, path) -> int:
-    """Write a .vcd or .json trace atomically; returns the number of value changes or events written."""
-    return (write_vcd if Path(path).suffix.lower() == ".vcd" else write_trace_events)(trace, path)
+def write_trace(trace: Trace, path, kind: str) -> int:
+    """Write a .vcd or .json trace to `path` (an `OutputSet` temporary); returns the value changes or events written.
+
+    The format follows the final name's suffix, given as `kind` ("vcd" or "json")."""
+    return (write_vcd if kind == "vcd" else write_trace_events)(trace, path)
 
 
 def _changes(trace: Trace):
@@ -75,7 +76,7 @@ def write_vcd(trace: Trace, path) -> int:
     from vcd import VCDWriter
     period_ps = trace.period_ns * 1000.0
     changes = _changes(trace)
-    with atomic_path(path, ".vcd") as tmp, open(tmp, "w") as f:
+    with open(path, "w") as f:
         with VCDWriter(f, timescale="1 ps", version="dzsim",
                        comment=f"pass {trace.pass_index}, clocks {trace.first}..{trace.last - 1} of "
                                f"{trace.pass_cycles}, clock period {trace.period_ns:g} ns") as w:
@@ -148,6 +149,6 @@ def write_trace_events(trace: Trace, path) -> int:
                     "args": {"banks": int(busy[c])}} for c in at.tolist()]
     doc = {"traceEvents": events, "displayTimeUnit": "ns",
            "otherData": {"dzsim": {k: v for k, v in trace.summary().items() if k != "counters"}}}
-    with atomic_path(path, ".json") as tmp, open(tmp, "w") as f:
+    with open(path, "w") as f:
         json.dump(doc, f, separators=(",", ":"))
     return len(events)

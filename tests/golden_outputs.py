@@ -54,6 +54,8 @@ def _run(name: str, path: str | None, level: str, tmp: Path) -> dict:
     scene = load_scene(path)
     scene = dataclasses.replace(scene, camera={**scene.camera, "width": SIZE, "height": SIZE})
     layers = tmp / f"{name}_{level}_layers" if level == "functional" else None
+    if layers is not None:
+        layers.mkdir()
     image, stats = run_scene(scene, fidelity=level, layers_dir=layers, progress=False, timed=level != "functional")
     exr = tmp / f"{name}_{level}.exr"
     output.write_image(exr, image)
