@@ -84,6 +84,7 @@ def _parser() -> argparse.ArgumentParser:
     w.add_argument("--out", help="CSV path (default: NAME.csv beside the sweep file); journal: OUT with .jsonl")
     w.add_argument("--retry-errors", action="store_true", help="run again the journal's points that failed")
     w.add_argument("--quiet", action="store_true", help="no progress bar")
+
     lay = sub.add_parser("layers", help="pictures of a render --layers DIR: depth images, depth complexity")
     lay.add_argument("dir", help="a folder written by dzsim render --layers DIR")
     lay.add_argument("--figure", required=True, help="write the figure here, .png")
@@ -94,13 +95,6 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument("--size", type=int, default=256, help="longer image side in pixels, aspect kept (default 256)")
     g.add_argument("--background", default="0.32,0.34,0.43", metavar="COLOUR", help="as for render")
 
-    w = sub.add_parser("sweep", help="run a sweep file's points in parallel into one CSV (resumable)")
-    w.add_argument("sweep", help="sweep TOML (see README, Sweeps)")
-    w.add_argument("--jobs", type=int, help="local worker processes (default: all cores; 1 = in this process)")
-    w.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster (distributed scheduler address)")
-    w.add_argument("--out", help="CSV path (default: NAME.csv beside the sweep file); journal: OUT with .jsonl")
-    w.add_argument("--retry-errors", action="store_true", help="run again the journal's points that failed")
-    w.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
 

@@ -23,21 +23,23 @@ GALLERY = ("default", "bluntfin", "combustor", "oxygen_post", "post_tets")
 FIGURES = ("bluntfin",)
 
 
-def run_gallery(folder, size: int = 256, background=DEFAULT_BACKGROUND):
-    """Render each GALLERY scene to FOLDER/NAME.png; yields (path, one-line summary) as each is written."""
+def run_gallery(folder, size: int = 256, background=DEFAULT_BACKGROUND, names=GALLERY):
+    """Render each of `names` (GALLERY scenes) to FOLDER/NAME.png; yields (path, one-line summary) as each
+    is rendered.  The files appear together when the generator finishes."""
     if not 16 <= size <= 2048:
         raise DzsimError(f"--size {size}: expected 16 to 2048 pixels")
     out = Path(folder)
     if out.exists() and not out.is_dir():
         raise DzsimError(f"{out}: exists and is not a folder")
-    scenes = [(name, load_scene(None if name == "default" else SCENES_DIR / f"{name}.toml")) for name in GALLERY]
+    scenes = [(name, load_scene(None if name == "default" else SCENES_DIR / f"{name}.toml")) for name in names]
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise DzsimError(f"{out}: cannot create the folder's parents ({e.strerror})") from None
-    names = [f"{n}.png" for n in GALLERY] + [f"{n}_{kind}.png" for n in FIGURES for kind in ("figure", "layers")]
+    files = [f"{n}.png" for n in names] + [f"{n}_{kind}.png" for n in names if n in FIGURES
+                                           for kind in ("figure", "layers")]
     with OutputSet() as outs:       # the gallery's files appear together, when every scene has rendered
-        tmp = dict(zip(names, outs.files_in(out, names, "gallery")))
+        tmp = dict(zip(files, outs.files_in(out, files, "gallery")))
         for name, scene in scenes:
             w, h = scene.camera["width"], scene.camera["height"]
             scale = size / max(w, h)

@@ -150,7 +150,7 @@ def test_bad_layer_folders_are_one_line_errors(tmp_path, capsys, case):
 
 def test_gallery_default_image_is_what_the_readme_first_command_writes(tmp_path, capsys):
     from host.gallery import run_gallery
-    path, line = next(run_gallery(tmp_path / "g"))
+    [(path, line)] = list(run_gallery(tmp_path / "g", names=("default",)))
     assert path.name == "default.png" and "passes" in line
     code, err = _run(["render", "-o", tmp_path / "default.exr", "--png", "--quiet"], capsys)
     assert code == 0, err
