@@ -5,6 +5,7 @@ Every fidelity level implements `Unit`:
   layers      (hwsim.layers) the same layers from one per-pixel sort, no timing
   analytic    (hwsim.analytic) the functional images plus cycles from a closed-form model
   cycle       (hwsim.pipeline) the program executed per fragment in a cycle-by-cycle pipeline
+  rtl         (hwsim.rtl) the raster units as Amaranth RTL in Amaranth's simulator (small scenes)
 so the host drives any of them the same way.  `make_unit` picks one by name.
 """
 from __future__ import annotations
@@ -113,12 +114,12 @@ class Unit:
         return {}
 
 
-FIDELITIES = ("functional", "layers", "analytic", "cycle")
+FIDELITIES = ("functional", "layers", "analytic", "cycle", "rtl")
 
 
 def make_unit(fidelity: str, config: HardwareConfig, program: Program, width: int, height: int,
               z_bits, subpixel_bits: int = 16) -> Unit:
-    """The unit at a fidelity level (functional | analytic | cycle)."""
+    """The unit at a fidelity level (functional | layers | analytic | cycle | rtl)."""
     if fidelity == "functional":
         cls = Unit
     elif fidelity == "layers":
@@ -127,6 +128,8 @@ def make_unit(fidelity: str, config: HardwareConfig, program: Program, width: in
         from hwsim.analytic import AnalyticUnit as cls
     elif fidelity == "cycle":
         from hwsim.pipeline import CycleUnit as cls
+    elif fidelity == "rtl":
+        from hwsim.rtl.unit import RtlUnit as cls
     else:
         raise ValueError(f"unknown fidelity {fidelity!r}; expected one of {', '.join(FIDELITIES)}")
     return cls(config, program, width, height, z_bits, subpixel_bits)
