@@ -84,6 +84,7 @@ class RasterUnits(Elaboratable):
         self.push = Signal(U)
         self.span_in = Signal(self.layout.width)
         self.up_cause = Signal(2)
+        self.clear = Signal()               # reset the registers (a ResetInserter around the design)
         self.drain = Signal()               # after the pass: clocks run on for the writes, stalls not counted
         self.room = Signal(U)
         self.idle = Signal()

@@ -157,11 +157,37 @@ class RtlUnit(CycleUnit):
         self.spec = RtlSpec.from_config(config, program, self.timing, self.depth, width, height)
         self.sim_cycles = 0             # clocks simulated (all passes)
         self.sim_seconds = 0.0          # host seconds in the simulator
+        self._sim = None
+
+    def load_faces(self, triangles) -> None:
+        super().load_faces(triangles)
+        self._sim = None
+
+    def _simulator(self, zs):
+        """(design, simulator) of the frame, built once: the depth table is part of the design."""
+        if self._sim is None:
+            from amaranth.hdl import ResetInserter
+            from amaranth.sim import Simulator
+            from hwsim.rtl.raster import RasterUnits
+            core = RasterUnits(self.spec, zs.astype(np.int64))
+            sim = Simulator(ResetInserter(core.clear)(core))
+            sim.add_clock(1e-8)
+            jobs: list = []
+
+            async def frame(ctx):
+                # one test bench for the frame's passes: each _draw hands it a pass, then advances
+                # the simulator until the pass is done
+                while True:
+                    if jobs:
+                        await jobs.pop()(ctx)
+                    else:
+                        await ctx.tick()
+
+            sim.add_testbench(frame)
+            self._sim = (core, sim, jobs)
+        return self._sim
 
     def _draw(self, index: int) -> PassResult:
-        from amaranth.sim import Simulator
-        from hwsim.rtl.raster import CAUSE_FILL, UNIT_COUNTERS, BANK_COUNTERS, RasterUnits
-
         t = self.tris
         span0, rows, tail, spans, zs = self._frame_spans()
         if len(zs) > MAX_FRAGMENTS:
@@ -171,7 +197,7 @@ class RtlUnit(CycleUnit):
                                self.width, self.height, t.count, False)
         counters = np.zeros(stats.N_COUNTERS, np.int64)
         source = SpanSource(span0, rows, tail, spans, ip, fp, counters)
-        core = RasterUnits(self.spec, zs.astype(np.int64))
+        core, sim, jobs = self._simulator(zs)
         lay, U = core.layout, self.spec.units
         masks = _unit_masks(spans, U)
         words = [lay.pack(id=int(t.ids[tri]), row=spans[k, S_ROW], lo=spans[k, S_LO], hi=spans[k, S_HI],
@@ -181,6 +207,11 @@ class RtlUnit(CycleUnit):
         out: dict = {}
 
         async def bench(ctx):
+            ctx.set(core.clear, 1)                  # registers to their reset values (not a pass clock)
+            ctx.set(core.drain, 0)
+            ctx.set(core.push, 0)
+            await ctx.tick()
+            ctx.set(core.clear, 0)
             for i in range(zb.shape[0]):
                 ctx.set(core.z_buffer.data[i], int(zb[i]))
                 ctx.set(core.previous_z.data[i], int(pz[i]))
@@ -220,11 +251,10 @@ class RtlUnit(CycleUnit):
                 zb[i] = ctx.get(core.z_buffer.data[i])
                 ib[i] = ctx.get(core.item_buffer.data[i])
 
-        sim = Simulator(core)
-        sim.add_clock(1e-8)
-        sim.add_testbench(bench)
+        jobs.append(bench)
         t0 = time.perf_counter()
-        sim.run()
+        while "cycles" not in out:
+            sim.advance()
         self.sim_seconds += time.perf_counter() - t0
         self.sim_cycles += out["cycles"]
         if out["mismatch"]:
