@@ -27,7 +27,7 @@ Counters are registers of the design (32 bits), one set per raster unit; `now` c
 """
 from __future__ import annotations
 
-from amaranth.hdl import Array, Cat, Const, Elaboratable, Module, Mux, Signal, unsigned
+from amaranth.hdl import Cat, Const, Elaboratable, Module, Mux, Signal, unsigned
 from amaranth.lib.memory import Memory
 
 from hwsim.rtl.conditions import MicroSequencer, conditions
@@ -99,6 +99,7 @@ class RasterUnits(Elaboratable):
         self.z_buffer = Memory(shape=unsigned(spec.z_bits), depth=n, init=[])
         self.previous_z = Memory(shape=unsigned(spec.z_bits), depth=n, init=[])
         self.item_buffer = Memory(shape=unsigned(spec.id_bits), depth=n, init=[])
+        self.bank_tables: list = []         # filled at elaboration; cleared by the test bench per pass
         self.zs = Memory(shape=unsigned(spec.z_bits), depth=max(1, len(zs)), init=[int(v) for v in zs])
 
     def elaborate(self, platform):
@@ -116,8 +117,11 @@ class RasterUnits(Elaboratable):
         # bank state: sets 0 z_buffer, 1 previous_z, 2 item buffer (all 0 when shared)
         nb = s.banks_x * s.banks_y
         sets = (0,) if s.shared else (0, 1, 2)
-        free = {k: [Signal(CW, name=f"free{k}_{b}") for b in range(nb)] for k in sets}
-        held = {k: [Signal(name=f"held{k}_{b}") for b in range(nb)] for k in sets}
+        # per set a table of banks: bit 0 held by a write, bits 1.. the clock the bank is free from
+        table = {k: Memory(shape=CW + 1, depth=nb, init=[]) for k in sets}
+        for k in sets:
+            m.submodules[f"banks{k}"] = table[k]
+            self.bank_tables.append(table[k])
         claims = []         # (set, bank, new free clock, new held, claim condition), in unit order
         last_done = self.last_done
         idle_terms = []
@@ -129,7 +133,9 @@ class RasterUnits(Elaboratable):
         busy = {name: [] for name in BANK_COUNTERS}     # bank-clocks claimed this clock, per unit
 
         def view(k, b):
-            f, h = Array(free[k])[b], Array(held[k])[b]
+            rp = table[k].read_port(domain="comb")
+            m.d.comb += rp.addr.eq(b)
+            f, h = rp.data[1:], rp.data[0]
             for k2, b2, f2, h2, c2 in claims:
                 if k2 == k:
                     hit = c2 & (b2 == b)
@@ -283,8 +289,8 @@ class RasterUnits(Elaboratable):
                 m.d.sync += self.modified.eq(1)
 
         for k2, b2, f2, h2, c2 in claims:
-            with m.If(c2):
-                m.d.sync += [Array(free[k2])[b2].eq(f2), Array(held[k2])[b2].eq(h2)]
+            wp = table[k2].write_port()
+            m.d.comb += [wp.addr.eq(b2), wp.data.eq(Cat(h2, f2)), wp.en.eq(c2)]
         m.d.sync += self.last_done.eq(last_done)
         for name, terms in busy.items():
             if terms:

@@ -212,6 +212,9 @@ class RtlUnit(CycleUnit):
             ctx.set(core.push, 0)
             await ctx.tick()
             ctx.set(core.clear, 0)
+            for table in core.bank_tables:          # memories keep their contents through the reset
+                for b in range(table.depth):
+                    ctx.set(table.data[b], 0)
             for i in range(zb.shape[0]):
                 ctx.set(core.z_buffer.data[i], int(zb[i]))
                 ctx.set(core.previous_z.data[i], int(pz[i]))
