@@ -21,8 +21,9 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--png", nargs="?", const="", help="also write a PNG preview (default: OUTPUT with .png)")
     r.add_argument("--method", choices=("peel", "raycast"), default="peel",
                    help="peel: the Double Z Item Buffer; raycast: the reference ray caster")
-    r.add_argument("--fidelity", choices=("functional", "layers", "analytic", "cycle", "auto"), default="functional",
-                   help="functional (default), layers, analytic, cycle, or auto: the cheapest exact one")
+    r.add_argument("--fidelity", choices=("functional", "layers", "analytic", "cycle", "rtl", "auto"),
+                   default="functional", help="functional (default), layers, analytic, cycle, rtl (small scenes), "
+                   "or auto: the cheapest exact one")
     r.add_argument("--hw", help="hardware preset or TOML (default: the scene's [hardware] or ws1991)")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="hardware override")
     r.add_argument("--quiet", action="store_true", help="no progress line")
@@ -33,8 +34,8 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="hardware override")
     s.add_argument("--stats", required=True, help="write stats JSON here")
     s.add_argument("-o", "--output", help="also write the image, .exr")
-    s.add_argument("--fidelity", choices=("analytic", "cycle", "auto"), default="cycle",
-                   help="cycle (default), analytic, or auto: the cheapest level within --tolerance")
+    s.add_argument("--fidelity", choices=("analytic", "cycle", "rtl", "auto"), default="cycle",
+                   help="cycle (default), analytic, rtl (small scenes), or auto: the cheapest level within --tolerance")
     s.add_argument("--tolerance", type=float, default=0.05,
                    help="auto: largest relative error of cycles against the cycle level (default 0.05)")
     s.add_argument("--quiet", action="store_true", help="no progress line")
