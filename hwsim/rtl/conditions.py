@@ -79,16 +79,17 @@ class CompareStage(Elaboratable):
         self.z = Signal(unsigned(z_bits))
         self.zb = Signal(unsigned(z_bits))
         self.pz = Signal(unsigned(z_bits))
-        self.we_z = Signal()
-        self.we_id = Signal()
-        self.set_mod = Signal()
+        self.we_z = Signal(reset_less=True)
+        self.we_id = Signal(reset_less=True)
+        self.set_mod = Signal(reset_less=True)
 
     def ports(self):
         return [self.z, self.zb, self.pz, self.we_z, self.we_id, self.set_mod]
 
     def elaborate(self, platform):
         m = Module()
-        z, zb, pz = Signal.like(self.z), Signal.like(self.zb), Signal.like(self.pz)
+        # datapath registers: no reset (as a real pipeline; a reset would add a mux per bit)
+        z, zb, pz = (Signal.like(x, reset_less=True, name=f"{x.name}_reg") for x in (self.z, self.zb, self.pz))
         m.d.sync += [z.eq(self.z), zb.eq(self.zb), pz.eq(self.pz)]
         d = {0: z, 1: INF, 2: INF, "zb_read": zb, "pz_read": pz}
         c = {i: Const(0, 1) for i in range(8)}
@@ -100,7 +101,7 @@ class CompareStage(Elaboratable):
                 # the logic stage reads compare results through a pipeline register
                 for k in (int(row[2]), int(row[3])):
                     if k >= 0 and k not in staged:
-                        r = Signal(name=f"c{k}_reg")
+                        r = Signal(name=f"c{k}_reg", reset_less=True)
                         m.d.sync += r.eq(c[k])
                         staged.add(k)
                         c[k] = r
