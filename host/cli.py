@@ -68,6 +68,8 @@ def _parser() -> argparse.ArgumentParser:
     w.add_argument("--out", help="CSV path (default: NAME.csv beside the sweep file); journal: OUT with .jsonl")
     w.add_argument("--retry-errors", action="store_true", help="run again the journal's points that failed")
     w.add_argument("--quiet", action="store_true", help="no progress bar")
+    from host.rtl_cmd import add_parser as add_rtl
+    add_rtl(sub)
     return p
 
 
@@ -162,11 +164,16 @@ def _simulate(args) -> int:
     return 0
 
 
+def _rtl(args) -> int:
+    from host.rtl_cmd import main as rtl_main
+    return rtl_main(args)
+
+
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     try:
         return {"render": _render, "simulate": _simulate, "bench": _bench, "sweep": _sweep, "ordering": _ordering,
-                "report": _report}[args.command](args)
+                "report": _report, "rtl": _rtl}[args.command](args)
     except UserError as e:
         print(f"dzsim: error: {e}", file=sys.stderr)
         return 2

@@ -3,7 +3,10 @@
 A config is nested tables of plain values.  The built-in `ws1991` preset is the schema: every
 key a user file or `--set block.key=value` names must exist there, with the same type (an
 int is accepted where a float is expected), and within `RANGES` where a range is declared.
-A user file may start from another preset with `base = "NAME"`.
+A user file may start from another preset with `base = "NAME"`, and take keys from a results file
+with `results = "PATH"` (relative to the file; its [hardware] table holds schema keys, e.g. the
+stage delays `dzsim rtl synth` writes to hwsim/presets/synth/): base, then results, then the file's
+own keys, then overrides.
 """
 from __future__ import annotations
 
@@ -164,12 +167,22 @@ def load_config(spec: str | None = None, overrides: list[str] | tuple = (), base
                               f"{', '.join(presets())}, or give a path to a .toml file")
     user = _read_toml(path, "hardware config")
     base_name = user.pop("base", None)
+    results = user.pop("results", None)
     if base_name is not None:
         if base_name not in presets():
             raise ConfigError(f"{path}: base = {base_name!r} is not a built-in preset ({', '.join(presets())})")
         values = _read_toml(PRESET_DIR / f"{base_name}.toml", "preset")
     else:
         values = copy.deepcopy(schema_values)
+    if results is not None:
+        if not isinstance(results, str):
+            raise ConfigError(f"{path}: results = {results!r} should be the path of a results TOML file")
+        rpath = path.parent / results
+        table = _read_toml(rpath, "results file").get("hardware")
+        if not isinstance(table, dict):
+            raise ConfigError(f"{rpath}: results file has no [hardware] table")
+        for key, value in flatten(table).items():
+            _set(values, key, check_value(key, value, schema, str(rpath)))
     for key, value in flatten(user).items():
         _set(values, key, check_value(key, value, schema, str(path)))
     for text in overrides:
