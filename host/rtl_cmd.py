@@ -115,6 +115,21 @@ def and_cost(rows, family: str, z_bits: int, variant: str = "double_z") -> dict 
             "rate_ratio": ratio, "levels": (get["classic"]["levels"], get[variant]["levels"])}
 
 
+def micro_cost(rows, family: str, z_bits: int) -> dict | None:
+    """Microcoded: the double-Z program's rate against the classic one's, Fmax / words per fragment."""
+    from hwsim.config import load_config
+    from hwsim.timing import derive_timing
+    from microcode.assembler import builtin_program
+    get = {r["variant"]: r for r in rows if r["family"] == family and r["z_bits"] == z_bits}
+    if "microcoded" not in get or "microcoded_classic" not in get:
+        return None
+    cfg = load_config("ws1991_microcoded")
+    words = tuple(derive_timing(cfg, builtin_program(p), z_bits).issue_interval
+                  for p in ("classic", "double_z_front_to_back"))
+    fc, fd = get["microcoded_classic"]["fmax_median_mhz"], get["microcoded"]["fmax_median_mhz"]
+    return {"f_classic": fc, "f_double_z": fd, "words": words, "rate_ratio": (fd / words[1]) / (fc / words[0])}
+
+
 def preset_delays() -> dict:
     """ws1991's hand-chosen compare-stage periods (ns) of classic and double Z."""
     from hwsim.config import load_config
@@ -207,26 +222,39 @@ def _synth(args) -> int:
               f"{r['fmax_min_mhz']:.1f}..{r['fmax_max_mhz']:.1f}",
               f"{(r['fmax_max_mhz'] - r['fmax_min_mhz']) / r['fmax_median_mhz'] * 100:.1f} %"] for r in rows])
         cost_rows = []
+        micro_rows = []
         for fam in families:
             for zb in sorted({r["z_bits"] for r in rows}):
-                for v in ("double_z", "pipelined_and", "microcoded"):
+                for v in ("double_z", "pipelined_and"):
                     c = and_cost(rows, fam, zb, v)
                     if c:
                         cost_rows.append([fam, zb, v, f"{c['levels'][0]} -> {c['levels'][1]}",
                                           f"{(1 - c['levels'][0] / c['levels'][1]) * 100:.1f} %",
                                           f"{c['median'] * 100:.1f} % [{c['min'] * 100:.1f}, {c['max'] * 100:.1f}]",
                                           f"{c['rate_ratio']:.3f}"])
+                mc = micro_cost(rows, fam, zb)
+                if mc:
+                    micro_rows.append([fam, zb, f"{mc['f_classic']:.1f}", f"{mc['f_double_z']:.1f}",
+                                       f"{mc['words'][0]} -> {mc['words'][1]}", f"{mc['rate_ratio']:.3f}"])
         pre_ratio = pd["classic"] / pd["double_z"]
         rep.section("2. The AND's cost",
-                    "The fill-bound hardwired unit draws one fragment per clock, so its polygon rate is proportional "
+                    "Hardwired: the fill-bound unit draws one fragment per clock, so its polygon rate is proportional "
                     "to the clock: the double-Z rate against classic is Fmax(double Z) / Fmax(classic), and the AND "
                     "costs 1 - that ratio (per seed, the same seed for both; median [min, max] over seeds). *Levels "
                     "model*: the same at one gate delay per level with the register overhead neglected, "
-                    "1 - levels(classic) / levels(variant).")
+                    "1 - levels(classic) / levels(variant). For `pipelined_and` the longest path is no longer the "
+                    "AND but the second comparator.")
         rep.markdown_table(["family", "z_bits", "variant vs classic", "levels", "cost at one delay per level",
                             "measured cost (rate lost)", "rate ratio"], cost_rows)
+        if micro_rows:
+            rep.md.append("Microcoded: a fragment takes one micro-cycle per word (ws1991_microcoded's word costs), "
+                          "so the rate is Fmax / words; the sequencers of the two programs are synthesized separately "
+                          "(median Fmax), and the AND costs a word.\n")
+            rep.markdown_table(["family", "z_bits", "Fmax classic program MHz", "Fmax double-Z program MHz", "words",
+                                "double-Z rate / classic"], micro_rows)
         c24 = and_cost(rows, fam0, 24)
         p24 = and_cost(rows, fam0, 24, "pipelined_and")
+        m24 = micro_cost(rows, fam0, 24)
         lv = {r["variant"]: r["levels"] for r in rows if r["family"] == fam0 and r["z_bits"] == 24}
         and_levels = lv["double_z"] - lv["pipelined_and"] if "pipelined_and" in lv else None
         gate = (pd["compare_ns"]) / 5
@@ -240,6 +268,11 @@ def _synth(args) -> int:
             f"Measured ({fam0}, 24 bits): the AND costs {c24['median'] * 100:.1f} % of the rate "
             f"(seeds {c24['min'] * 100:.1f} to {c24['max'] * 100:.1f} %), a double-Z rate of {c24['rate_ratio']:.3f} "
             f"of classic; with the AND pipelined, {p24['rate_ratio']:.3f} of classic." if c24 and p24 else "",
+            (f"Microcoded ({fam0}, 24 bits): the AND is a fourth word, so the double-Z program runs at "
+             f"{m24['rate_ratio']:.3f} of the classic one ({(1 - m24['rate_ratio']) * 100:.1f} % lost), the "
+             f"paper's 25 % for an inner loop of {m24['words'][0]} micro-instructions growing by one; the two "
+             f"sequencers' clocks differ by {abs(m24['f_double_z'] / m24['f_classic'] - 1) * 100:.1f} %."
+             if m24 else ""),
             f"Logic levels (24 bits): classic {lv.get('classic')}, double Z {lv.get('double_z')}"
             + (f", pipelined AND {lv['pipelined_and']} (its longest path is the second comparator, `z > previous_Z`, "
                f"which Yosys builds {lv['pipelined_and'] - lv['classic']} levels deeper than `z < Z_buffer`): the AND "
@@ -260,7 +293,7 @@ def _synth(args) -> int:
         ]
         rep.section("3. Against the paper and the ws1991 preset", *[t for t in text if t])
         fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-        for v, marker in zip(("classic", "double_z", "pipelined_and", "microcoded"), "osD^"):
+        for v, marker in zip(("classic", "double_z", "pipelined_and", "microcoded", "microcoded_classic"), "osD^v"):
             sel = [r for r in rows if r["variant"] == v and r["family"] == fam0]
             if not sel:
                 continue
@@ -290,15 +323,10 @@ def _synth(args) -> int:
 
 
 def _commit(rep, title: str, command: str) -> Path:
-    import shutil
     head = [f"# dzsim {title}", "", f"Generated by `{command}` on {time.strftime('%Y-%m-%d %H:%M')} in "
             f"{time.perf_counter() - rep.t0:.0f} s. Every number below was computed by this run; the chart's data "
             f"is the CSV beside it.", ""]
-    (rep.dir / "rtl.md").write_text("\n".join(head + rep.md) + "\n")
-    if rep.final.exists():
-        shutil.rmtree(rep.final)
-    rep.dir.rename(rep.final)
-    return rep.final
+    return rep.commit(head, "rtl.md")
 
 
 BENCH_SCENES = {

@@ -58,7 +58,7 @@ def test_emit_writes_verilog_of_every_variant(tmp_path, capsys):
     code, _, err = _run(["rtl", "emit", tmp_path], capsys)
     assert code == 0, err
     files = sorted(p.name for p in tmp_path.iterdir())
-    assert files == [f"dzsim_{v}_z24.v" for v in ("classic", "double_z", "microcoded", "pipelined_and")]
+    assert files == [f"dzsim_{v}_z24.v" for v in ("classic", "double_z", "microcoded", "microcoded_classic", "pipelined_and")]
     for name in files:
         text = (tmp_path / name).read_text()
         assert "module top" in text and "endmodule" in text
