@@ -114,7 +114,9 @@ class Unit:
         return {}
 
 
-FIDELITIES = ("functional", "layers", "analytic", "cycle", "rtl")
+FIDELITIES = ("functional", "layers", "analytic", "cycle")
+# Not in FIDELITIES (the levels every scene can use): rtl, which takes small integer-depth scenes.
+RESTRICTED_FIDELITIES = ("rtl",)
 
 
 def make_unit(fidelity: str, config: HardwareConfig, program: Program, width: int, height: int,
@@ -131,7 +133,7 @@ def make_unit(fidelity: str, config: HardwareConfig, program: Program, width: in
     elif fidelity == "rtl":
         from hwsim.rtl.unit import RtlUnit as cls
     else:
-        raise ValueError(f"unknown fidelity {fidelity!r}; expected one of {', '.join(FIDELITIES)}")
+        raise ValueError(f"unknown fidelity {fidelity!r}; expected one of {', '.join(FIDELITIES + RESTRICTED_FIDELITIES)}")
     return cls(config, program, width, height, z_bits, subpixel_bits)
 
 
