@@ -112,3 +112,17 @@ def test_simulate_with_the_synthesized_preset_gives_fmax_over_50(tmp_path, capsy
     t = json.loads((tmp_path / "s.json").read_text())
     assert t["clock_hz"] == pytest.approx(res["fmax_mhz_classic"] * 1e6, rel=1e-9)
     assert t["polys_per_second"] == pytest.approx(res["fmax_mhz_classic"] * 1e6 / 50, rel=0.05)
+
+
+def test_rtl_bench_measures_clocks_per_second(tmp_path, capsys, monkeypatch):
+    pytest.importorskip("amaranth", reason="the rtl extra is not installed (pip install -e '.[rtl]')")
+    import host.rtl_cmd as rc
+    monkeypatch.setattr(rc, "BENCH_SCENES", {"cell": '[grid]\nsynthetic = "warped_box"\ndims = [2, 2, 2]\n'
+                                                     '[camera]\nwidth = 12\nheight = 12\n'})
+    code, _, err = _run(["rtl", "bench", "--out", tmp_path], capsys)
+    assert code == 0, err
+    rows = list(csv.DictReader(open(tmp_path / "rtl_bench" / "bench.csv")))
+    assert [r["preset"] for r in rows] == ["ws1991", "ws1991_microcoded"]
+    for r in rows:
+        assert int(r["rtl_cycles"]) == int(r["cycle_cycles"]) > 0
+        assert float(r["rtl_cycles_per_s"]) > 0 and float(r["cycle_cycles_per_s"]) > float(r["rtl_cycles_per_s"])
