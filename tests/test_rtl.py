@@ -48,8 +48,8 @@ class Layer:
 class Monitor:
     """Runs a unit pass by pass (as host.driver.run_peel does) and records every pass's layers."""
 
-    def __init__(self, fidelity, config, program, prepared):
-        self.unit = make_unit(fidelity, config, program, prepared.width, prepared.height, 24)
+    def __init__(self, fidelity, config, program, prepared, z_bits=24):
+        self.unit = make_unit(fidelity, config, program, prepared.width, prepared.height, z_bits)
         self.unit.load_faces(prepared.triangles)
         self.layers: list[Layer] = []
         while True:
@@ -110,6 +110,14 @@ def test_rtl_matches_with_stalls_of_every_cause(prepared):
     for name in ("zunit.stall_cycles.memory_bandwidth", "zunit.stall_cycles.rmw_turnaround",
                  "zunit.iterator.stall_cycles.fifo_full", "span_gen.stall_cycles.fifo_full"):
         assert total[name] > 0, name
+
+
+@pytest.mark.parametrize("z_bits", [16, 32])
+def test_rtl_matches_at_other_depth_widths_and_multi_beat_words(z_bits, prepared):
+    """16- and 32-bit depth words on 8-bit banks: words of 2 and 4 beats, longer holds."""
+    cfg = load_config("ws1991", ["memory.bank_width_bits=8", "memory.banks_x=3"])
+    prog, p = builtin_program("double_z_front_to_back"), prepared["tets"]
+    Scoreboard(*(Monitor(f, cfg, prog, p, z_bits) for f in ("functional", "cycle", "rtl"))).check()
 
 
 def test_rtl_shared_banks_match(prepared):
