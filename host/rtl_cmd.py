@@ -381,9 +381,10 @@ def _bench(args) -> int:
         rep.section("RTL simulation speed",
                     "The rtl level (Amaranth's Python simulator, hwsim/rtl) and the cycle level (numba kernel) on "
                     "the same tiny scenes, double Z front to back, all passes. *Clocks/s*: simulated clocks per "
-                    "second of wall time of the passes (the rtl figure includes loading and reading the frame "
-                    "memories; *sim only* is the time inside the simulator). One run on a shared machine: wall "
-                    "times vary.")
+                    "second of wall time of the passes, building the design included; *sim only*: the time in the "
+                    "simulator's test bench (which loads and reads back the frame memories every pass). The cycle "
+                    "level skips quiet clocks, so its clocks/s depends on the scene. One run on a shared machine: "
+                    "wall times vary.")
         rep.markdown_table(["preset", "scene", "triangles", "raster units", "clocks", "rtl clocks/s",
                             "rtl sim only", "cycle clocks/s", "cycle / rtl"],
                            [[r["preset"], r["scene"], r["triangles"], r["raster_units"], r["rtl_cycles"],
