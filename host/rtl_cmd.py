@@ -29,7 +29,7 @@ def add_parser(sub) -> None:
     rs = p.add_subparsers(dest="rtl_command", required=True)
     s = rs.add_parser("synth", help="synthesize every variant; writes perf_reports/rtl/")
     s.add_argument("--seeds", default="1,2,3,4,5", help="nextpnr placer seeds, comma separated (default 1,2,3,4,5)")
-    s.add_argument("--quick", action="store_true", help="one variant pair (classic, double_z) at 24 bits, one seed")
+    s.add_argument("--quick", action="store_true", help="one variant pair (classic, double_z) at 24 bits, the first seed only")
     s.add_argument("--families", default="ice40,ecp5", help="FPGA families, comma separated (default ice40,ecp5)")
     s.add_argument("--out", default="perf_reports", help="parent folder (default perf_reports)")
     s.add_argument("--name", default="rtl", help="report folder name (default rtl)")
@@ -192,7 +192,8 @@ def _synth(args) -> int:
     import matplotlib.pyplot as plt
     from host.output import atomic_path
     from host.report import Report
-    seeds = (1,) if args.quick else _ints(args.seeds, "--seeds")
+    seeds = _ints(args.seeds, "--seeds")
+    seeds = seeds[:1] if args.quick else seeds
     families = tuple(f.strip() for f in args.families.split(",") if f.strip())
     from hwsim.rtl.synth import FAMILIES
     for f in families:

@@ -132,3 +132,57 @@ def test_rtl_refuses_large_images_and_float_depths():
         make_unit("rtl", cfg, prog, 128, 128, 24)
     with pytest.raises(RtlError, match="integer depth"):
         make_unit("rtl", cfg, prog, 16, 16, "float")
+
+
+@pytest.mark.parametrize("program", BUILTIN_PROGRAMS)
+@pytest.mark.parametrize("pipelined", [False, True])
+def test_synthesized_stages_compute_the_programs_flags(program, pipelined):
+    """CompareStage (hardwired, as synthesized) and MicroSequencer give microcode.execute's flags on
+    every ordering of (z, Z_buffer, previous_Z), ties included."""
+    from amaranth.sim import Simulator
+    from hwsim.rtl.conditions import CompareStage, MicroSequencer
+    from microcode.execute import execute
+    prog = builtin_program(program)
+    vectors = [(z, zb, pz) for z in (3, 5, 7) for zb in (3, 5, 7) for pz in (3, 5, 7)]
+    want = [int(execute(prog.code, float(z), float(zb), float(pz))) for z, zb, pz in vectors]
+    stage = CompareStage(prog, 16, pipelined)
+    seq = MicroSequencer(prog, 16, (1, 2) + (1,) * (len(prog.words) - 2))   # a 2-cycle word too
+    latency = 1 + 1 + (1 if pipelined and prog.ops("and") else 0)
+    got = {"stage": [], "seq": []}
+
+    async def drive_stage(ctx):
+        for z, zb, pz in vectors:
+            ctx.set(stage.z, z)
+            ctx.set(stage.zb, zb)
+            ctx.set(stage.pz, pz)
+            await ctx.tick()
+        for _ in range(latency):
+            await ctx.tick()
+
+    async def watch_stage(ctx):
+        for _ in range(latency):
+            await ctx.tick()
+        for _ in vectors:
+            got["stage"].append(ctx.get(stage.we_z) | ctx.get(stage.we_id) << 1 | ctx.get(stage.set_mod) << 2)
+            await ctx.tick()
+
+    async def drive_seq(ctx):
+        for z, zb, pz in vectors:
+            ctx.set(seq.z, z)
+            ctx.set(seq.zb, zb)
+            ctx.set(seq.pz, pz)
+            ctx.set(seq.start, 1)
+            await ctx.tick()
+            ctx.set(seq.start, 0)
+            while ctx.get(seq.busy):
+                await ctx.tick()
+            got["seq"].append(ctx.get(seq.we_z) | ctx.get(seq.we_id) << 1 | ctx.get(seq.set_mod) << 2)
+
+    for dut, benches in ((stage, (drive_stage, watch_stage)), (seq, (drive_seq,))):
+        sim = Simulator(dut)
+        sim.add_clock(1e-8)
+        for b in benches:
+            sim.add_testbench(b)
+        sim.run()
+    assert got["stage"] == want
+    assert got["seq"] == want

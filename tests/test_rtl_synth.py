@@ -48,9 +48,10 @@ def test_synth_quick_writes_the_report(tmp_path, capsys):
 def test_synth_bad_options_are_one_line_errors(tmp_path, capsys):
     _needs_tools()
     for args, expect in ((["--seeds", "a,b"], "--seeds"), (["--families", "xilinx"], "--families"),
-                         (["--out", tmp_path / "missing"], "not an existing folder")):
-        code, _, err = _run(["rtl", "synth", *args, "--quick"], capsys)
+                         (["--seeds", ""], "--seeds"), (["--out", tmp_path / "missing"], "not an existing folder")):
+        code, _, err = _run(["rtl", "synth", "--out", tmp_path, *args, "--quick"], capsys)
         assert code == 2 and len(err.strip().splitlines()) == 1 and expect in err, err
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_emit_writes_verilog_of_every_variant(tmp_path, capsys):
@@ -58,7 +59,8 @@ def test_emit_writes_verilog_of_every_variant(tmp_path, capsys):
     code, _, err = _run(["rtl", "emit", tmp_path], capsys)
     assert code == 0, err
     files = sorted(p.name for p in tmp_path.iterdir())
-    assert files == [f"dzsim_{v}_z24.v" for v in ("classic", "double_z", "microcoded", "microcoded_classic", "pipelined_and")]
+    assert files == sorted(f"dzsim_{v}_z24.v" for v in ("classic", "double_z", "pipelined_and", "microcoded",
+                                                         "microcoded_classic"))
     for name in files:
         text = (tmp_path / name).read_text()
         assert "module top" in text and "endmodule" in text

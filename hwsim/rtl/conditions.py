@@ -164,7 +164,7 @@ class MicroSequencer(Elaboratable):
             ups += [fl[k].eq(f[k]) for k in fl if f[k] is not fvals[k]]
             return ups
 
-        def advance(w, first: bool):
+        def advance(w):
             """Sync updates when word w's last clock is this one."""
             if w + 1 < n:
                 return [wr.eq(w + 1), left.eq(wc[w + 1] - 1)]
@@ -176,13 +176,13 @@ class MicroSequencer(Elaboratable):
             m.d.sync += [r.eq(0) for r in cr] + [f.eq(0) for f in fl.values()]
             if wc[0] == 1:
                 m.d.sync += run_word(0, (self.z, self.zb, self.pz), [Const(0, 1)] * 8, zero)
-                m.d.sync += advance(0, True)
+                m.d.sync += advance(0)
             else:
                 m.d.sync += [wr.eq(0), left.eq(wc[0] - 2)]
         for w in range(n):
             with m.Elif((wr == w) & (left == 0)):
                 m.d.sync += run_word(w, dz, cr, {k: fl[k] for k in fl})
-                m.d.sync += advance(w, False)
+                m.d.sync += advance(w)
             with m.Elif(wr == w):
                 m.d.sync += left.eq(left - 1)
         return m

@@ -19,7 +19,6 @@ neither flow calls it):
 from __future__ import annotations
 
 import json
-import os
 import re
 import shutil
 import subprocess
@@ -68,10 +67,10 @@ def design(variant: str, z_bits: int):
         dut = CompareStage(program, z_bits, pipelined)
         return dut, dut.ports()
     words = derive_timing(load_config("ws1991_microcoded"), program, z_bits).word_cycles
-    return RegisteredPorts(MicroSequencer(program, z_bits, words)), None
+    return registered_ports(MicroSequencer(program, z_bits, words)), None
 
 
-def RegisteredPorts(dut):
+def registered_ports(dut):
     """`dut` with every port registered at the top, so each measured path starts and ends in a flop."""
     from amaranth.hdl import Elaboratable, Module, Signal
 
@@ -112,19 +111,17 @@ def verilog_text(variant: str, z_bits: int) -> str:
 
 def _tool(name: str) -> str:
     """Path of a YoWASP console script (beside this Python, else on PATH)."""
-    module = name.replace("-", "_").replace("yowasp_nextpnr", "yowasp_nextpnr")
     local = Path(sys.executable).parent / name
     if local.exists():
         return str(local)
     found = shutil.which(name)
     if found:
         return found
-    raise RtlError(f"{name} not found (module {module}): pip install -e '.[rtl]'")
+    raise RtlError(f"{name} not found: pip install -e '.[rtl]'")
 
 
 def _run(tool: str, args: list, cwd: str, what: str = "") -> str:
-    env = dict(os.environ)
-    p = subprocess.run([tool, *args], cwd=cwd, capture_output=True, text=True, env=env)
+    p = subprocess.run([tool, *args], cwd=cwd, capture_output=True, text=True)
     if p.returncode != 0:
         tail = (p.stdout + p.stderr).strip().splitlines()[-3:]
         raise RtlError(f"{Path(tool).name} {what} failed (exit {p.returncode}): {' / '.join(tail)}")
