@@ -128,3 +128,24 @@ def test_rtl_bench_measures_clocks_per_second(tmp_path, capsys, monkeypatch):
     for r in rows:
         assert int(r["rtl_cycles"]) == int(r["cycle_cycles"]) > 0
         assert float(r["rtl_cycles_per_s"]) > 0 and float(r["cycle_cycles_per_s"]) > float(r["rtl_cycles_per_s"])
+
+
+def test_results_file_errors_name_the_file(tmp_path):
+    from hwsim.config import ConfigError, load_config
+    hw = tmp_path / "hw.toml"
+    cases = (("results = 3\n", None, "should be the path of a results TOML file"),
+             ('results = "missing.toml"\n', None, "results file not found"),
+             ('results = "r.toml"\n', "[synthesis]\nz_bits = 24\n", "has no [hardware] table"),
+             ('results = "r.toml"\n', "[hardware.zunit]\ncompare_ns = -1.0\n", "r.toml: zunit.compare_ns = -1.0"),
+             ('results = "r.toml"\n', "[hardware.zunit]\ncompar_ns = 1.0\n", "unknown hardware key"))
+    for text, results, expect in cases:
+        hw.write_text('base = "ws1991"\n' + text)
+        if results is not None:
+            (tmp_path / "r.toml").write_text(results)
+        with pytest.raises(ConfigError, match=expect.replace("[", r"\[").replace(".", r"\.")):
+            load_config(str(hw))
+    # the file's own keys win over the results file's
+    (tmp_path / "r.toml").write_text("[hardware.zunit]\ncompare_ns = 5.0\nand_delay_ns = 1.0\n")
+    hw.write_text('base = "ws1991"\nresults = "r.toml"\n[zunit]\nand_delay_ns = 2.0\n')
+    cfg = load_config(str(hw))
+    assert cfg.get("zunit.compare_ns") == 5.0 and cfg.get("zunit.and_delay_ns") == 2.0
