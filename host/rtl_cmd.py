@@ -18,8 +18,9 @@ import time
 from pathlib import Path
 
 from host.errors import DzsimError
+from hwsim.config import PRESET_DIR
 
-RESULTS = Path(__file__).resolve().parents[1] / "hwsim" / "presets" / "synth" / "ice40_hx8k.toml"
+RESULTS = PRESET_DIR / "synth" / "ice40_hx8k.toml"     # the results file ice40_synth.toml reads
 PAPER = ("The delay to accomplish the And operation in the inner loop should impact performance by no more "
          "than 25 or 30 percent")
 
