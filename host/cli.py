@@ -32,8 +32,9 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--figure", help="also write a captioned figure (image, transfer-function colour bar), .png")
     r.add_argument("--method", choices=("peel", "raycast"), default="peel",
                    help="peel: the Double Z Item Buffer; raycast: the reference ray caster")
-    r.add_argument("--fidelity", choices=("functional", "layers", "analytic", "cycle", "auto"), default="functional",
-                   help="functional (default), layers, analytic, cycle, or auto: the cheapest exact one")
+    r.add_argument("--fidelity", choices=("functional", "layers", "analytic", "cycle", "rtl", "auto"),
+                   default="functional", help="functional (default), layers, analytic, cycle, rtl (small scenes), "
+                   "or auto: the cheapest exact one")
     r.add_argument("--hw", help="hardware preset or TOML (default: the scene's [hardware] or ws1991)")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="hardware override")
     r.add_argument("--quiet", action="store_true", help="no progress line")
@@ -44,8 +45,8 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="hardware override")
     s.add_argument("--stats", required=True, help="write stats JSON here")
     s.add_argument("-o", "--output", help="also write the image, .exr")
-    s.add_argument("--fidelity", choices=("analytic", "cycle", "auto"), default="cycle",
-                   help="cycle (default), analytic, or auto: the cheapest level within --tolerance")
+    s.add_argument("--fidelity", choices=("analytic", "cycle", "rtl", "auto"), default="cycle",
+                   help="cycle (default), analytic, rtl (small scenes), or auto: the cheapest level within --tolerance")
     s.add_argument("--tolerance", type=float, default=0.05,
                    help="auto: largest relative error of cycles against the cycle level (default 0.05)")
     s.add_argument("--trace", action="append", default=[], metavar="OUT",
@@ -101,6 +102,9 @@ def _parser() -> argparse.ArgumentParser:
     w.add_argument("--out", help="CSV path (default: NAME.csv beside the sweep file); journal: OUT with .jsonl")
     w.add_argument("--retry-errors", action="store_true", help="run again the journal's points that failed")
     w.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    from host.rtl_cmd import add_parser as add_rtl
+    add_rtl(sub)
     return p
 
 
@@ -264,6 +268,11 @@ def _simulate(args) -> int:
     return 0
 
 
+def _rtl(args) -> int:
+    from host.rtl_cmd import main as rtl_main
+    return rtl_main(args)
+
+
 def main(argv=None) -> int:
     """The `dzsim` command: returns the exit status (0 done, 1 sweep points not run, 2 user error, 130 Ctrl-C)."""
     try:
@@ -272,7 +281,7 @@ def main(argv=None) -> int:
         return e.code if isinstance(e.code, int) else 2
     try:
         return {"render": _render, "simulate": _simulate, "bench": _bench, "sweep": _sweep, "ordering": _ordering,
-                "report": _report, "layers": _layers, "gallery": _gallery}[args.command](args)
+                "report": _report, "layers": _layers, "gallery": _gallery, "rtl": _rtl}[args.command](args)
     except UserError as e:
         print(f"dzsim: error: {e}", file=sys.stderr)
         return 2

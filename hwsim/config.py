@@ -3,7 +3,10 @@
 A config is nested tables of plain values.  The built-in `ws1991` preset is the schema: every
 key a user file or `--set block.key=value` names must exist there, with the same type (an
 int is accepted where a float is expected), and within `RANGES` where a range is declared.
-A user file may start from another preset with `base = "NAME"`.
+A user file may start from another preset with `base = "NAME"`, and take keys from a results file
+with `results = "PATH"` (relative to the file; its [hardware] table holds schema keys, e.g. the
+stage delays `dzsim rtl synth` writes to hwsim/presets/synth/): base, then results, then the file's
+own keys, then overrides.
 """
 from __future__ import annotations
 
@@ -189,9 +192,11 @@ def load_config(spec: str | None = None, overrides: list[str] | tuple = (), base
 
 
 def _resolve(path: Path, schema_values: dict, schema: dict, depth: int) -> dict:
-    """A config file's values: its `base` preset's (resolved the same way; default ws1991), then its own keys."""
+    """A config file's values: its `base` preset's (resolved the same way; default ws1991), then its
+    `results` file's [hardware] table, then its own keys."""
     user = _read_toml(path, "hardware config")
     base_name = user.pop("base", None)
+    results = user.pop("results", None)
     if base_name is None:
         values = copy.deepcopy(schema_values)
     elif not isinstance(base_name, str) or base_name not in presets():
@@ -201,6 +206,15 @@ def _resolve(path: Path, schema_values: dict, schema: dict, depth: int) -> dict:
                           f"{MAX_BASE_DEPTH} deep (a cycle?)")
     else:
         values = _resolve(PRESET_DIR / f"{base_name}.toml", schema_values, schema, depth + 1)
+    if results is not None:             # measured values (hwsim/presets/synth/), between the base and the file's keys
+        if not isinstance(results, str):
+            raise ConfigError(f"{path}: results = {results!r} should be the path of a results TOML file")
+        rpath = path.parent / results
+        table = _read_toml(rpath, "results file").get("hardware")
+        if not isinstance(table, dict):
+            raise ConfigError(f"{rpath}: results file has no [hardware] table")
+        for key, value in flatten(table).items():
+            _set(values, key, check_value(key, value, schema, str(rpath)))
     for key, value in flatten(user).items():
         _set(values, key, check_value(key, value, schema, str(path)))
     return values
