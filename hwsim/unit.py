@@ -6,6 +6,7 @@ Every fidelity level implements `Unit`:
   analytic    (hwsim.analytic) the functional images plus cycles from event-time recurrences
   cycle       (hwsim.pipeline) the program executed per fragment in a cycle-by-cycle pipeline
   auto:T      (hwsim.auto) analytic, checked on sampled passes against cycle; cycle when off by > T
+  rtl         (hwsim.rtl) the raster units as Amaranth RTL in Amaranth's simulator (small scenes)
 so the host drives any of them the same way.  `make_unit` picks one by name.
 """
 from __future__ import annotations
@@ -125,11 +126,13 @@ class Unit:
 
 
 FIDELITIES = ("functional", "layers", "analytic", "cycle")
+# Not in FIDELITIES (the levels every scene can use): rtl, which takes small integer-depth scenes.
+RESTRICTED_FIDELITIES = ("rtl",)
 
 
 def make_unit(fidelity: str, config: HardwareConfig, program: Program, width: int, height: int,
               z_bits, subpixel_bits: int = 16) -> Unit:
-    """The unit at a fidelity level (functional | layers | analytic | cycle), or "auto:T": the
+    """The unit at a fidelity level (functional | layers | analytic | cycle | rtl), or "auto:T": the
     analytic level checked against the cycle level on sampled passes, falling back to the cycle
     level when a sampled pass is off by more than T (relative; hwsim.auto)."""
     if fidelity.startswith("auto:"):
@@ -143,8 +146,10 @@ def make_unit(fidelity: str, config: HardwareConfig, program: Program, width: in
         from hwsim.analytic import AnalyticUnit as cls
     elif fidelity == "cycle":
         from hwsim.pipeline import CycleUnit as cls
+    elif fidelity == "rtl":
+        from hwsim.rtl.unit import RtlUnit as cls
     else:
-        raise ValueError(f"unknown fidelity {fidelity!r}; expected one of {', '.join(FIDELITIES)}")
+        raise ValueError(f"unknown fidelity {fidelity!r}; expected one of {', '.join(FIDELITIES + RESTRICTED_FIDELITIES)}")
     return cls(config, program, width, height, z_bits, subpixel_bits)
 
 
