@@ -55,6 +55,10 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--trace-pass", type=int, default=0, metavar="K", help="pass to trace (default 0)")
     s.add_argument("--trace-cycles", default="0:20000", metavar="A:B",
                    help="clocks A to B-1 of the pass (default 0:20000; at most 200,000 clocks)")
+    s.add_argument("--jobs", type=int, help="cycle level: passes simulated on this many threads at once "
+                   "(default: all cores; 1 = one after another)")
+    s.add_argument("--scheduler", metavar="ADDRESS", help="cycle level: simulate the passes on a Dask cluster "
+                   "(distributed scheduler address)")
     s.add_argument("--quiet", action="store_true", help="no progress line")
     o = sub.add_parser("ordering", help="the paper's claim: Double Z ordering time vs ray-casting cell stepping")
     o.add_argument("scene", nargs="?", help="scene TOML (omit for the built-in default scene)")
@@ -94,14 +98,6 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument("dir", help="output folder (created, with its parents, if absent)")
     g.add_argument("--size", type=int, default=256, help="longer image side in pixels, aspect kept (default 256)")
     g.add_argument("--background", default="0.32,0.34,0.43", metavar="COLOUR", help="as for render")
-
-    w = sub.add_parser("sweep", help="run a sweep file's points in parallel into one CSV (resumable)")
-    w.add_argument("sweep", help="sweep TOML (see README, Sweeps)")
-    w.add_argument("--jobs", type=int, help="local worker processes (default: all cores; 1 = in this process)")
-    w.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster (distributed scheduler address)")
-    w.add_argument("--out", help="CSV path (default: NAME.csv beside the sweep file); journal: OUT with .jsonl")
-    w.add_argument("--retry-errors", action="store_true", help="run again the journal's points that failed")
-    w.add_argument("--quiet", action="store_true", help="no progress bar")
 
     from host.rtl_cmd import add_parser as add_rtl
     add_rtl(sub)
@@ -243,10 +239,12 @@ def _simulate(args) -> int:
     from host.render import run_scene, write_outputs
     from host.report_text import summary
     from host.scene import load_scene, scene_inputs
+    from host.passes import check_jobs
     from host.traces import recorded, trace_request, write_trace
     if not 0 <= args.tolerance <= 1e6:
         raise DzsimError(f"--tolerance {args.tolerance}: expected a relative error from 0 to 1e6")
     request = trace_request(args.trace, args.trace_pass, args.trace_cycles)
+    check_jobs(args.jobs)
     with OutputSet(inputs=[args.scene, *_hw_inputs(args.hw)]) as outs:
         exr = outs.file(args.output, ".exr", "-o")
         stats_path = outs.file(args.stats, ".json", "--stats")
@@ -255,7 +253,7 @@ def _simulate(args) -> int:
         outs.protect(*scene_inputs(scene))
         image, stats = run_scene(scene, fidelity=args.fidelity, hw=args.hw, overrides=args.set,
                                  progress=False if args.quiet else None, timed=True, tolerance=args.tolerance,
-                                 trace=request)
+                                 trace=request, jobs=args.jobs, scheduler=args.scheduler)
         if request is not None:
             trace = recorded(request, stats["passes"])
             stats["trace"] = dict(trace.summary(), files=list(args.trace))

@@ -26,7 +26,8 @@ class LayerWriter:
 
 def run_scene(scene: Scene, *, method: str = "peel", fidelity: str = "functional", hw: str | None = None,
               overrides=(), layers_dir=None, progress: bool | None = None, timed: bool = False,
-              tolerance: float = 0.05, trace=None) -> tuple[np.ndarray, dict]:
+              tolerance: float = 0.05, trace=None, jobs: int | None = 1,
+              scheduler: str | None = None) -> tuple[np.ndarray, dict]:
     """Render a scene; returns (premultiplied RGBA (H, W, 4), stats dict).  Writes only the layer files,
     into `layers_dir` (an existing folder: the command's `OutputSet` temporary).
 
@@ -34,6 +35,8 @@ def run_scene(scene: Scene, *, method: str = "peel", fidelity: str = "functional
     within `tolerance` (relative) of the cycle level: the analytic level checked against the cycle
     level on sampled passes (hwsim/auto.py), which falls back to the cycle level when it is off.
     `trace`: a hwsim.trace.TraceRequest, filled in by the cycle level (scenes of one grid drawn by the peel).
+    `jobs` / `scheduler`: the cycle level's passes on that many threads (None: every core) or on a Dask
+    cluster (host.passes, hwsim.parallel); scenes of one grid drawn by the peel, without `trace`.
     """
     t0 = time.perf_counter()
     config = resolve_config(scene, hw, overrides)
@@ -51,12 +54,23 @@ def run_scene(scene: Scene, *, method: str = "peel", fidelity: str = "functional
             raise DzsimError(f"{scene.path}: --trace needs the cycle level (--fidelity cycle) and a scene of one grid")
         check_machine(trace, config)
         body = partial(_render_grid, trace=trace)
+    pool = None
+    if fidelity == "cycle" and method == "peel" and trace is None and not scene.is_mixed:
+        from functools import partial
+        from host.passes import open_pool
+        pool = open_pool(jobs, scheduler)
+        body = partial(_render_grid, pool=pool)
+    elif scheduler:
+        raise DzsimError(f"{scene.path}: --scheduler needs the cycle level (--fidelity cycle), a scene of one grid "
+                         f"and no --trace")
     bar = Progress(f"dzsim {Path(scene.path).name}", progress)
     writer = LayerWriter(layers_dir) if layers_dir is not None else None
     try:
         image, stats = body(scene, config, program, method, fidelity, writer, bar)
     finally:
         bar.close()
+        if pool is not None:
+            pool.close()
     stats["wall_seconds"] = time.perf_counter() - t0
     stats["hardware"] = {"name": config.name, "source": config.source, "values": config.values}
     if not np.all(np.isfinite(image)):
@@ -64,7 +78,8 @@ def run_scene(scene: Scene, *, method: str = "peel", fidelity: str = "functional
     return image, stats
 
 
-def _render_grid(scene, config, program, method, fidelity, writer, bar, trace=None) -> tuple[np.ndarray, dict]:
+def _render_grid(scene, config, program, method, fidelity, writer, bar, trace=None,
+                 pool=None) -> tuple[np.ndarray, dict]:
     """The body of `run_scene` for a scene of one grid (or the triangle soup)."""
     t0 = time.perf_counter()
     prepared = prepare(scene, config)
@@ -73,6 +88,11 @@ def _render_grid(scene, config, program, method, fidelity, writer, bar, trace=No
         image, stats = _raycast(prepared, config, fidelity, bar)
     else:
         unit = build_unit(prepared, config, program, fidelity)
+        if pool is not None:
+            from hwsim.parallel import ParallelCycleUnit
+            r = scene.render
+            unit = ParallelCycleUnit(config, program, prepared.width, prepared.height, r["z_bits"],
+                                     r["subpixel_bits"], pool=pool)
         if trace is not None:
             unit.trace_request = trace
         comp = compositor_for(prepared)

@@ -100,7 +100,7 @@ R_FIELDS = 13
 S_ROW, S_LO, S_HI, S_Z0, S_GAP = range(5)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def frame_spans(X, Y, Z, area2, bias, one, width, height, scale):
     """The span generator's and Z iterator's arithmetic for every triangle of the frame, done once
     per frame on the host (it is the same every pass; the kernel charges its clocks per pass).
@@ -248,7 +248,7 @@ def trace_window(window, now, t0, t1, decide, counters, fragments, z_writes, id_
             window[r, n + 2] = id_writes
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous_z, item_buffer, ip, fp, counters,
              cover, units, trace=None, window=None):
     """Simulate one pass clock by clock; updates the frame memories and `counters` in place.
