@@ -22,6 +22,8 @@ def check_jobs(jobs: int | None) -> None:
 class ThreadPool:
     """`jobs` threads of this process."""
 
+    shares_memory = True
+
     def __init__(self, jobs: int):
         from concurrent.futures import ThreadPoolExecutor
         self.workers = jobs
@@ -39,6 +41,8 @@ class ThreadPool:
 
 class DaskPool:
     """The worker threads of a Dask cluster."""
+
+    shares_memory = False
 
     def __init__(self, address: str):
         self.client = _Dask(address).client

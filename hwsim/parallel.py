@@ -12,7 +12,8 @@ PassResults in pass order; a pass whose fragments, writes or `modified` differ f
 functional level's is a bug and raises.
 
 Cycles, counters and images are bit-identical to the sequential cycle level (`CycleUnit`):
-the same kernel runs on the same inputs.  The triangles travel once per worker (a `PassFrame`);
+the same kernel runs on the same inputs.  The triangles travel once per worker (a `PassFrame`; threads share the frame's
+set-up triangles and spans instead);
 at most `2 * workers` passes are in flight, so the start states held at a time stay bounded.
 """
 from __future__ import annotations
@@ -38,6 +39,7 @@ class PassFrame:
     z_bits: object
     subpixel_bits: int
     triangles: np.ndarray                  # hwsim.setup.TRIANGLE_DTYPE
+    resident: object = None                # the frame's unit, for workers sharing its memory (threads)
     key: str = field(default_factory=lambda: uuid.uuid4().hex)
 
 
@@ -50,7 +52,10 @@ def cycle_pass(frame: PassFrame, index: int, previous_z: np.ndarray) -> PassResu
     held = getattr(_local, "unit", None)
     if held is None or held[0] != frame.key:
         unit = CycleUnit(frame.config, frame.program, frame.width, frame.height, frame.z_bits, frame.subpixel_bits)
-        unit.load_faces(frame.triangles)
+        if frame.resident is not None:
+            unit.share_faces(frame.resident)
+        else:
+            unit.load_faces(frame.triangles)
         _local.unit = held = (frame.key, unit)
     return held[1].draw_from(index, previous_z)
 
@@ -59,7 +64,9 @@ class ParallelCycleUnit(SpanUnit):
     """The cycle level's figures with passes simulated by `pool` (module docstring).
 
     `pool` has `share(frame)` (a handle the workers resolve to the frame), `submit(fn, *args)`
-    (a future with `.result()`), `workers` (how many run at once) and `close()`."""
+    (a future with `.result()`), `workers` (how many run at once), `shares_memory` (True: the
+    workers are threads of this process and take this unit's triangles and spans, set up once)
+    and `close()`."""
 
     fidelity = "cycle"
 
@@ -75,7 +82,10 @@ class ParallelCycleUnit(SpanUnit):
 
     def load_faces(self, triangles: np.ndarray) -> None:
         super().load_faces(triangles)
-        self._frame = self.pool.share(PassFrame(*self._args, triangles))
+        shared = self if self.pool.shares_memory else None
+        if shared is not None:
+            self._frame_spans()                # kept for the frame when it fits the fragment cache limit
+        self._frame = self.pool.share(PassFrame(*self._args, triangles, shared))
         self._pending, self._done = {}, {}
 
     def _draw(self, index: int) -> PassResult:

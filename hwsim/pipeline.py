@@ -884,6 +884,11 @@ class SpanUnit(Unit):
     def timing_summary(self) -> dict:
         return summarize(self.timing, self.passes, self.config)
 
+    def share_faces(self, other: "SpanUnit") -> None:
+        """`load_faces` by taking `other`'s resident triangles and spans (read only, never written) instead
+        of setting them up again: threads simulating passes of one frame (hwsim.parallel)."""
+        self.tris, self._spans, self._stream, self.passes = other.tris, other._spans, None, []
+
     def _frame_spans(self):
         """`frame_spans` of the resident triangles, kept for the frame when its fragments fit the
         fragment cache limit (it is the same every pass), else computed again each pass."""
