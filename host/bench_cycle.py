@@ -1,7 +1,7 @@
 """The cycle level's speed with its passes in parallel: `python -m host.bench_cycle [--out DIR] [--repeat N]`.
 
-Simulates the orthographic Blunt Fin at 256x256 (azimuth 30, elevation 20; the grid of
-scenes/bluntfin.toml) at the cycle level with 1 thread (`CycleUnit`, passes one after another),
+Simulates the orthographic Blunt Fin at 256x256 (azimuth 30, elevation 20: scenes/bluntfin_ortho.toml
+when the tree has it, else `BLUNTFIN_ORTHO`, the grid of scenes/bluntfin.toml) at the cycle level with 1 thread (`CycleUnit`, passes one after another),
 with every core (`ParallelCycleUnit` on `ThreadPool(os.cpu_count())`) and, when dask distributed
 is installed, on a local Dask cluster of one single-threaded worker process per core; and the
 functional level that rasterizes every pass (`functional-raster` of `dzsim bench`).  Reports
@@ -87,11 +87,23 @@ def _best(runs: list[dict], name: str, workers: int) -> dict:
     return best
 
 
+SCENE_FILE = Path(__file__).resolve().parents[1] / "scenes" / "bluntfin_ortho.toml"
+
+
+def _scene(size: int):
+    """scenes/bluntfin_ortho.toml at size x size when the tree has it, else the same view from BLUNTFIN_ORTHO."""
+    if SCENE_FILE.is_file():
+        from dataclasses import replace
+        from host.scene import load_scene
+        scene = load_scene(str(SCENE_FILE))
+        return replace(scene, camera={**scene.camera, "width": size, "height": size})
+    return parse_scene(BLUNTFIN_ORTHO.format(data=data_dir(), size=size), "bench-bluntfin-ortho.toml", Path.cwd())
+
+
 def measure(size: int = 256, repeat: int = 3) -> dict:
-    data = data_dir()
-    scene = parse_scene(BLUNTFIN_ORTHO.format(data=data, size=size), "bench-bluntfin-ortho.toml", Path.cwd())
+    scene = _scene(size)
     cores = os.cpu_count() or 1
-    small = parse_scene(BLUNTFIN_ORTHO.format(data=data, size=32), "bench-bluntfin-ortho.toml", Path.cwd())
+    small = _scene(32)
     _timed_render(small, "functional-raster")                 # JIT warm-up (numba cache loads)
     _timed_cycle(small, None)
     rows = []
@@ -127,7 +139,8 @@ def measure(size: int = 256, repeat: int = 3) -> dict:
     raster_s = rows[0]["unit_seconds"]
     for r in rows[1:]:
         r["ratio_to_functional_raster"] = r["unit_seconds"] / raster_s
-    return {"scene": f"Blunt Fin 40x32x32, orthographic az 30 el 20, {size}x{size}, z_bits 24, front_to_back",
+    return {"scene": f"Blunt Fin 40x32x32, orthographic az 30 el 20, {size}x{size} "
+                     f"({SCENE_FILE.name if SCENE_FILE.is_file() else 'host.bench_cycle.BLUNTFIN_ORTHO'})",
             "machine": {"python": platform.python_version(), "processor": platform.processor() or platform.machine(),
                         "cores": cores, "load_average": os.getloadavg()},
             "rows": rows}

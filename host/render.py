@@ -93,6 +93,7 @@ def _render_grid(scene, config, program, method, fidelity, writer, bar, trace=No
             r = scene.render
             unit = ParallelCycleUnit(config, program, prepared.width, prepared.height, r["z_bits"],
                                      r["subpixel_bits"], pool=pool)
+            unit.on_collect = lambda done, n: bar.update(f"cycle level: {done} of {n} passes simulated")
         if trace is not None:
             unit.trace_request = trace
         comp = compositor_for(prepared)

@@ -69,6 +69,7 @@ class ParallelCycleUnit(SpanUnit):
     and `close()`."""
 
     fidelity = "cycle"
+    on_collect = None           # progress: called with (passes simulated, passes drawn) while timing_summary waits
 
     def __init__(self, config, program, width, height, z_bits, subpixel_bits=16, pool=None):
         super().__init__(config, program, width, height, z_bits, subpixel_bits)
@@ -102,6 +103,8 @@ class ParallelCycleUnit(SpanUnit):
     def timing_summary(self) -> dict:
         for k in sorted(self._pending):
             self._collect(k)
+            if self.on_collect is not None:
+                self.on_collect(len(self._done), len(self.passes))
         for p in self.passes:
             r = self._done.get(p.index)
             if r is None:

@@ -2,6 +2,7 @@
 the frame's timing and the image are bit-identical to simulating the passes one after another, on
 threads and on a Dask LocalCluster, with the display-list bus (pass 0 pays) and without it."""
 import json
+import os
 
 import numpy as np
 import pytest
@@ -100,4 +101,17 @@ def test_bad_jobs_and_scheduler_are_one_line_errors(args, expect, tmp_path, caps
     assert main(["simulate", str(scene), "--stats", str(stats), "--quiet", *args]) == 2
     err = capsys.readouterr().err
     assert expect in err and err.count("\n") == 1, err
+    assert not stats.exists()
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(os.environ.get("DZSIM_SLOW") != "1", reason="waits for the 20 s connect timeout: set DZSIM_SLOW=1")
+def test_unreachable_scheduler_times_out_with_one_line(tmp_path, capsys):
+    pytest.importorskip("distributed", reason="dask distributed (the test extra) is not installed")
+    scene = tmp_path / "t.toml"
+    scene.write_text(SCENE)
+    stats = tmp_path / "s.json"
+    assert main(["simulate", str(scene), "--stats", str(stats), "--quiet", "--scheduler", "tcp://127.0.0.1:9"]) == 2
+    err = capsys.readouterr().err
+    assert "--scheduler tcp://127.0.0.1:9: cannot connect" in err and err.count("\n") == 1, err
     assert not stats.exists()
