@@ -100,6 +100,17 @@ def _scene(size: int):
     return parse_scene(BLUNTFIN_ORTHO.format(data=data_dir(), size=size), "bench-bluntfin-ortho.toml", Path.cwd())
 
 
+def _pooled(scene, pool, repeat: int, sequential: dict, name: str, workers: int) -> dict:
+    """The best of `repeat` frames on `pool` (closed after), each checked against the sequential run's cycles."""
+    try:
+        runs = [_timed_cycle(scene, pool) for _ in range(repeat)]
+    finally:
+        pool.close()
+    if any(r["cycles_per_pass"] != sequential["cycles_per_pass"] for r in runs):
+        raise RuntimeError(f"{name}: cycles differ from the sequential run (a bug)")
+    return _best(runs, name, workers)
+
+
 def measure(size: int = 256, repeat: int = 3) -> dict:
     scene = _scene(size)
     cores = os.cpu_count() or 1
@@ -112,14 +123,7 @@ def measure(size: int = 256, repeat: int = 3) -> dict:
                       "functional-raster", 1))
     seq = [_timed_cycle(scene, None) for _ in range(repeat)]
     rows.append(_best(seq, "cycle", 1))
-    pool = ThreadPool(cores)
-    try:
-        par = [_timed_cycle(scene, pool) for _ in range(repeat)]
-    finally:
-        pool.close()
-    if any(r["cycles_per_pass"] != seq[0]["cycles_per_pass"] for r in par):
-        raise RuntimeError("parallel cycle level: cycles differ from the sequential run (a bug)")
-    rows.append(_best(par, "cycle, threads", cores))
+    rows.append(_pooled(scene, ThreadPool(cores), repeat, seq[0], "cycle, threads", cores))
     try:
         import distributed
     except ImportError:
@@ -128,14 +132,8 @@ def measure(size: int = 256, repeat: int = 3) -> dict:
         from host.passes import DaskPool
         with distributed.LocalCluster(n_workers=cores, processes=True, threads_per_worker=1,
                                       dashboard_address=":0") as cluster:
-            pool = DaskPool(cluster.scheduler_address)
-            try:
-                dask_runs = [_timed_cycle(scene, pool) for _ in range(repeat)]
-            finally:
-                pool.close()
-        if any(r["cycles_per_pass"] != seq[0]["cycles_per_pass"] for r in dask_runs):
-            raise RuntimeError("Dask cycle level: cycles differ from the sequential run (a bug)")
-        rows.append(_best(dask_runs, "cycle, Dask LocalCluster", cores))
+            rows.append(_pooled(scene, DaskPool(cluster.scheduler_address), repeat, seq[0],
+                                "cycle, Dask LocalCluster", cores))
     raster_s = rows[0]["unit_seconds"]
     for r in rows[1:]:
         r["ratio_to_functional_raster"] = r["unit_seconds"] / raster_s
