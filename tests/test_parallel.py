@@ -6,7 +6,7 @@ import os
 
 import numpy as np
 import pytest
-from conftest import synthetic_scene
+from conftest import data_scene, synthetic_scene
 
 from host.cli import main
 from host.render import run_scene
@@ -16,8 +16,8 @@ SMALL = dict(width=24, height=24, azimuth=35.0, elevation=25.0)
 SCENE = synthetic_scene("spherical_shell", "dims = [5, 9, 5]", SMALL)     # a few passes, a second or less
 
 
-def _run(tmp_path, display_list: bool, **kw):
-    scene = parse_scene(SCENE, str(tmp_path / "t.toml"))
+def _run(tmp_path, display_list: bool, text: str = SCENE, **kw):
+    scene = parse_scene(text, str(tmp_path / "t.toml"))
     return run_scene(scene, fidelity="cycle", timed=True, progress=False,
                      overrides=[f"host.display_list={str(display_list).lower()}"], **kw)
 
@@ -45,6 +45,14 @@ def test_threads_equal_sequential(tmp_path, display_list):
         assert bus == [n] + [0] * (len(bus) - 1) and listed == [0] + [n] * (len(bus) - 1)
     else:
         assert bus == [n] * len(bus) and listed == [0] * len(bus)
+
+
+def test_threads_equal_sequential_on_blunt_fin(tmp_path):
+    """A real grid: about 230,000 triangles, 50 or more passes, setup-bound."""
+    text = data_scene("bluntfin", dict(SMALL, width=40, height=40), dict(z_bits=24))
+    seq = _run(tmp_path, True, text, jobs=1)
+    assert seq[1]["passes"] >= 50
+    _same(seq, _run(tmp_path, True, text, jobs=2))
 
 
 def test_more_threads_than_passes_and_a_bounded_queue(tmp_path):
