@@ -60,9 +60,11 @@ class DaskPool:
 
 def open_pool(jobs: int | None, scheduler: str | None):
     """The pool for the cycle level's passes, or None to simulate them one after another in this process
-    (`jobs` 1, or one core).  `jobs` None: every core."""
+    (`jobs` 1, or one core).  `jobs` None: every core; more jobs than cores run one per core (each
+    thread holds its own frame memories)."""
     check_jobs(jobs)
     if scheduler:
         return DaskPool(scheduler)
-    n = jobs or (os.cpu_count() or 1)
+    cores = os.cpu_count() or 1
+    n = min(jobs, cores) if jobs else cores
     return ThreadPool(n) if n > 1 else None
