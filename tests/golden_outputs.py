@@ -34,13 +34,18 @@ def _sha(path: Path) -> str:
 
 
 def _numeric(stats):
-    """The stats without wall-clock times or paths: what the model computes."""
+    """The stats' numbers (cycles, counters, passes, fragments, compositing counters, ...) without
+    wall-clock times; strings (paths, names) are left out, so the hash does not depend on where the
+    repository and the data sets are."""
     if isinstance(stats, dict):
-        return {k: _numeric(v) for k, v in sorted(stats.items())
-                if k not in WALL_KEYS and not k.endswith("_wall_seconds") and k not in ("path", "source")}
+        out = {k: _numeric(v) for k, v in sorted(stats.items())
+               if k not in WALL_KEYS and not k.endswith("_wall_seconds")}
+        return {k: v for k, v in out.items() if v is not None}
     if isinstance(stats, (list, tuple)):
         return [_numeric(v) for v in stats]
-    return stats
+    if isinstance(stats, (bool, int, float)):
+        return stats
+    return None
 
 
 def _scenes() -> list[tuple[str, str | None]]:
