@@ -8,6 +8,9 @@ from pathlib import Path
 from microcode.errors import UserError
 
 
+THREADS_HELP = "cores for the numba kernels (default: DZSIM_THREADS, else all); results do not depend on it"
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="dzsim", description="Double Z Item Buffer simulator (Uselton 1991): "
                                 "volume rendering of curvilinear and unstructured grids by depth peeling.")
@@ -21,11 +24,14 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--png", nargs="?", const="", help="also write a PNG preview (default: OUTPUT with .png)")
     r.add_argument("--method", choices=("peel", "raycast"), default="peel",
                    help="peel: the Double Z Item Buffer; raycast: the reference ray caster")
-    r.add_argument("--fidelity", choices=("functional", "layers", "analytic", "cycle", "auto"), default="functional",
-                   help="functional (default), layers, analytic, cycle, or auto: the cheapest exact one")
+    r.add_argument("--fidelity", choices=("exact", "functional", "layers", "analytic", "cycle", "auto"), default="exact",
+                   help="exact (default): the cheapest level whose image is the literal peel's bit for bit (layers: "
+                        "one sort per pixel, for the double-Z programs; else functional); functional: the literal "
+                        "pass-by-pass peel; layers, analytic, cycle; or auto")
     r.add_argument("--hw", help="hardware preset or TOML (default: the scene's [hardware] or ws1991)")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="hardware override")
     r.add_argument("--quiet", action="store_true", help="no progress line")
+    r.add_argument("--threads", help=THREADS_HELP)
 
     s = sub.add_parser("simulate", help="cycle-level simulation of a scene: passes, cycles, polys/s, stalls")
     s.add_argument("scene", nargs="?", help="scene TOML (omit for the built-in default scene)")
@@ -38,6 +44,7 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--tolerance", type=float, default=0.05,
                    help="auto: largest relative error of cycles against the cycle level (default 0.05)")
     s.add_argument("--quiet", action="store_true", help="no progress line")
+    s.add_argument("--threads", help=THREADS_HELP)
     o = sub.add_parser("ordering", help="the paper's claim: Double Z ordering time vs ray-casting cell stepping")
     o.add_argument("scene", nargs="?", help="scene TOML (omit for the built-in default scene)")
     o.add_argument("--hw", help="hardware preset or TOML")
@@ -59,6 +66,9 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--out", default="perf_reports/bench", help="output folder")
     b.add_argument("--repeat", type=int, default=3, help="renders per size and fidelity; the fastest is reported "
                    "with the median beside it (default 3)")
+    b.add_argument("--threads", help=THREADS_HELP)
+    b.add_argument("--peer", choices=("vtk",), help="also render the scene with VTK's unstructured-grid ray caster "
+                   "(the optional extra .[peers]) and write the time ratio")
 
     w = sub.add_parser("sweep", help="run a sweep file's points in parallel into one CSV (resumable)")
     w.add_argument("sweep", help="sweep TOML (see README, Sweeps)")
@@ -164,6 +174,9 @@ def _simulate(args) -> int:
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     try:
+        if hasattr(args, "threads"):
+            from host.threads import set_threads
+            set_threads(args.threads)
         return {"render": _render, "simulate": _simulate, "bench": _bench, "sweep": _sweep, "ordering": _ordering,
                 "report": _report}[args.command](args)
     except UserError as e:

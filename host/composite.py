@@ -18,7 +18,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 
 @njit(cache=True, inline="always")
@@ -135,45 +135,79 @@ def far_cell_of_triangle(face, k, dvec, cells, normal, tri_nodes, nodes):
     return cells[face, 1] if d > 0.0 else cells[face, 0]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
+def fold(rgba, py, px, face, depth, o, dv, tri_nodes, cells, normal, nodes, cell_active, scalar, points, lo, hi,
+         diagonal, exact, front_to_back, last, last_d, last_s, last_k, counts):
+    """One layer at one pixel: face `face` (> 0) at decoded world depth `depth`, after the pixel's previous
+    layer (last = its face, 0 for none; last_d, last_s, last_k its depth, value and triangle).  Composites
+    the segment between the two and returns this layer's (d, s, k).  counts as `composite_layer`'s."""
+    t, s, k = face_hit(o, dv, face, tri_nodes, nodes, scalar)
+    d = t if (exact or np.isnan(depth)) else depth
+    if np.isnan(d):
+        d = depth
+    counts[0] += 1
+    counts[3] += 1
+    if last != 0:
+        if front_to_back:
+            cell = far_cell_of_triangle(last, last_k, dv, cells, normal, tri_nodes, nodes)
+        else:
+            cell = far_cell_of_triangle(face, k, dv, cells, normal, tri_nodes, nodes)
+        if cell >= 0 and cell_active[cell]:
+            norm = math.sqrt(dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2])
+            segment(rgba, py, px, last_s, s, abs(d - last_d) * norm, lo, hi, points, diagonal, front_to_back)
+            counts[1] += 1
+        else:
+            counts[2] += 1
+    return d, s, k
+
+
+@njit(cache=True, parallel=True)
 def composite_layer(ids, depth, origin, direction, tri_nodes, cells, normal, nodes, cell_active, scalar,
                     points, lo, hi, diagonal, exact, front_to_back, prev_id, prev_d, prev_s, prev_k, rgba, counts):
     """Fold one layer (ids (H, W) uint32, depth (H, W) from the decoded stored z) into the image.
 
     prev_* hold each pixel's previous layer; counts[0..3] += layers, segments composited,
-    empty segments, interpolations.
+    empty segments, interpolations.  Parallel over rows; each pixel's arithmetic is sequential.
     """
     height, width = ids.shape
-    for py in range(height):
+    row_counts = np.zeros((height, 4), np.int64)
+    for py in prange(height):
+        rc = row_counts[py]
         for px in range(width):
             face = ids[py, px]
             if face == 0:
                 continue
-            o = origin[py, px]
-            dv = direction[py, px]
-            t, s, k = face_hit(o, dv, face, tri_nodes, nodes, scalar)
-            d = t if (exact or np.isnan(depth[py, px])) else depth[py, px]
-            if np.isnan(d):
-                d = depth[py, px]
-            counts[0] += 1
-            counts[3] += 1
-            last = prev_id[py, px]
-            if last != 0:
-                if front_to_back:
-                    cell = far_cell_of_triangle(last, prev_k[py, px], dv, cells, normal, tri_nodes, nodes)
-                else:
-                    cell = far_cell_of_triangle(face, k, dv, cells, normal, tri_nodes, nodes)
-                if cell >= 0 and cell_active[cell]:
-                    norm = math.sqrt(dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2])
-                    segment(rgba, py, px, prev_s[py, px], s, abs(d - prev_d[py, px]) * norm, lo, hi, points,
-                            diagonal, front_to_back)
-                    counts[1] += 1
-                else:
-                    counts[2] += 1
+            d, s, k = fold(rgba, py, px, face, depth[py, px], origin[py, px], direction[py, px], tri_nodes, cells,
+                           normal, nodes, cell_active, scalar, points, lo, hi, diagonal, exact, front_to_back,
+                           prev_id[py, px], prev_d[py, px], prev_s[py, px], prev_k[py, px], rc)
             prev_id[py, px] = face
             prev_d[py, px] = d
             prev_s[py, px] = s
             prev_k[py, px] = k
+    for j in range(4):
+        counts[j] += row_counts[:, j].sum()
+
+
+@njit(cache=True, parallel=True)
+def composite_lists(start, layers, face, depth, origin, direction, tri_nodes, cells, normal, nodes, cell_active,
+                    scalar, points, lo, hi, diagonal, exact, front_to_back, rgba, counts):
+    """Every layer of every pixel at once: pixel p = py * W + px has layers face/depth[start[p] :
+    start[p] + layers[p]] in peel order (hwsim.layers.layer_lists; depth decoded to world depth).  The
+    same `fold`s in the same order as one `composite_layer` per pass, so the same image bit for bit."""
+    height, width = origin.shape[:2]
+    row_counts = np.zeros((height, 4), np.int64)
+    for py in prange(height):
+        rc = row_counts[py]
+        for px in range(width):
+            p = py * width + px
+            last, last_d, last_s, last_k = 0, 0.0, 0.0, 0
+            for q in range(start[p], start[p] + layers[p]):
+                last_d, last_s, last_k = fold(rgba, py, px, face[q], depth[q], origin[py, px], direction[py, px],
+                                              tri_nodes, cells, normal, nodes, cell_active, scalar, points, lo, hi,
+                                              diagonal, exact, front_to_back, last, last_d, last_s, last_k, rc)
+                last = face[q]
+    for j in range(4):
+        counts[j] += row_counts[:, j].sum()
 
 
 @dataclass
@@ -208,6 +242,15 @@ class Compositor:
         composite_layer(ids, depth, self.origin, self.direction, f.tri_nodes, f.cells, f.normal, f.nodes,
                         f.cell_active, self.scalar, self.points, self.lo, self.hi, self.diagonal, self.exact,
                         self.front_to_back, self._id, self._d, self._s, self._k, self.rgba, self.counts)
+
+    def add_lists(self, start: np.ndarray, layers: np.ndarray, face: np.ndarray, depth: np.ndarray) -> None:
+        """Every layer at once, on a fresh compositor: `composite_lists` (depth: world depth of the stored z)."""
+        if self.counts[0]:
+            raise ValueError("add_lists needs a compositor that has no layers yet")
+        f = self.faces
+        composite_lists(start, layers, face, depth, self.origin, self.direction, f.tri_nodes, f.cells, f.normal,
+                        f.nodes, f.cell_active, self.scalar, self.points, self.lo, self.hi, self.diagonal, self.exact,
+                        self.front_to_back, self.rgba, self.counts)
 
     def stats(self) -> dict:
         return dict(zip(("layers", "segments", "empty_segments", "interpolations"), map(int, self.counts)))

@@ -161,3 +161,25 @@ def run_peel(prepared: Prepared, unit: Unit, compositor: Compositor | None = Non
             raise DzsimError(f"program {unit.program.source}: still writing after {max_passes} passes; a peeling "
                              f"program must only write depths strictly behind previous_Z")
     return passes
+
+
+def run_sorted(prepared: Prepared, unit, compositor: Compositor | None = None, on_layer=None,
+               progress: Progress | None = None) -> list[PassResult]:
+    """The exact fast path on a `hwsim.layers.LayersUnit`: rasterize once, sort every pixel's fragments,
+    composite each pixel's whole list in one kernel (`Compositor.add_lists`), no per-pass work.
+
+    Same passes, layers and image as `run_peel` on the unit, bit for bit: the layers are the peel's
+    and the compositor folds them per pixel in the same order with the same arithmetic.  Only with
+    `on_layer` (layer dumps) are the passes' buffers filled, from the sorted lists.
+    """
+    unit.load_faces(prepared.triangles)
+    if on_layer is not None:
+        passes = run_peel(prepared, unit, None, on_layer, progress)
+    else:
+        passes = unit.pass_results()
+    if compositor is not None:
+        start, layers, stored, face = unit.layer_lists()
+        compositor.add_lists(start, layers, face, prepared.camera.denormalize(unit.depth.decode(stored)))
+    if progress is not None:
+        progress.update(f"{len(passes)} passes from one sort, {unit.fragments_per_pass:,} fragments")
+    return passes

@@ -11,7 +11,7 @@ import numpy as np
 
 from host import output
 from host.driver import (Progress, build_unit, compositor_for, prepare, resolve_config, resolve_program,
-                         run_peel)
+                         run_peel, run_sorted)
 from host.errors import DzsimError
 from host.scene import Scene
 from hwsim.unit import choose_fidelity
@@ -59,12 +59,15 @@ def run_scene(scene: Scene, *, method: str = "peel", fidelity: str = "functional
               tolerance: float = 0.05) -> tuple[np.ndarray, dict]:
     """Render a scene; returns (premultiplied RGBA (H, W, 4), stats dict).  Writes only the layer folder.
 
-    fidelity "auto" picks the cheapest level (hwsim/fidelity.toml) that gives images and, when `timed`,
-    whole-frame cycles within `tolerance` (relative) of the cycle level.
+    fidelity "exact" (the CLI's default) is the cheapest level whose image is the peel's bit for bit
+    (`exact_fidelity`).  fidelity "auto" picks the cheapest level (hwsim/fidelity.toml) that gives
+    images and, when `timed`, whole-frame cycles within `tolerance` (relative) of the cycle level.
     """
     t0 = time.perf_counter()
     config = resolve_config(scene, hw, overrides)
     program = resolve_program(scene)
+    if fidelity == "exact":
+        fidelity = exact_fidelity(program, method)
     if fidelity == "auto":
         fidelity = choose_fidelity(timed, str(config.values.get("unit", "hardwired")), tolerance)
     if scene.is_mixed:      # surfaces, primitives, several grids, overset keys (README "Additional uses")
@@ -90,6 +93,14 @@ def run_scene(scene: Scene, *, method: str = "peel", fidelity: str = "functional
     return image, stats
 
 
+def exact_fidelity(program, method: str = "peel") -> str:
+    """The cheapest level whose image is bit-identical to the literal peel: the layers level (one sort,
+    `host.driver.run_sorted`) for the double-Z programs, else functional (the classic program of
+    --method raycast, user programs: the layers level does not model them)."""
+    from hwsim.layers import supports
+    return "layers" if method == "peel" and supports(program) else "functional"
+
+
 def _render_grid(scene, config, program, method, fidelity, writer, bar) -> tuple[np.ndarray, dict]:
     """The body of `run_scene` for a scene of one grid (or the triangle soup)."""
     t0 = time.perf_counter()
@@ -100,7 +111,7 @@ def _render_grid(scene, config, program, method, fidelity, writer, bar) -> tuple
     else:
         unit = build_unit(prepared, config, program, fidelity)
         comp = compositor_for(prepared)
-        passes = run_peel(prepared, unit, comp, writer, bar)
+        passes = (run_sorted if fidelity == "layers" else run_peel)(prepared, unit, comp, writer, bar)
         image = comp.rgba if comp is not None else np.zeros((prepared.height, prepared.width, 4))
         stats = _peel_stats(prepared, unit, passes, comp)
     stats["prepare_seconds"] = t_prep

@@ -20,6 +20,30 @@ from hwsim.zunit import SET_MODIFIED, WRITE_ID, WRITE_Z, quantize, relation_inde
 NARROW = 8      # bounding boxes at most this many pixels wide are tested pixel by pixel
 
 
+@njit(cache=True, inline="always")
+def edge_setup(X, Y, t, one, C, A, B):
+    """Triangle t's exact integer edge functions over pixel indices: E_i(px, py) = C_i + A_i px + B_i py."""
+    half = one >> 1
+    for i in range(3):
+        a = (i + 1) % 3
+        b = (i + 2) % 3
+        dx = X[t, b] - X[t, a]
+        dy = Y[t, b] - Y[t, a]
+        C[i] = dx * (half - Y[t, a]) - dy * (half - X[t, a])
+        A[i] = -dy * one
+        B[i] = dx * one
+
+
+@njit(cache=True, inline="always")
+def stored_depth(e0, e1, e2, b0, b1, b2, z0, z1, z2, area, scale):
+    """The stored depth of a covered pixel from its biased edge values e_i - b_i (`fragment_depth`, quantized)."""
+    acc = 0.0
+    acc += float(e0 + b0) * z0
+    acc += float(e1 + b1) * z1
+    acc += float(e2 + b2) * z2
+    return quantize(acc / area, scale)
+
+
 @njit(cache=True)
 def draw_pass(X, Y, Z, ids, area2, bias, rows, cols, one, table, scale, z_buffer, previous_z, item_buffer):
     """Draw every triangle once; returns (fragments, z writes, id writes, modified)."""
@@ -43,7 +67,6 @@ def _walk(X, Y, Z, ids, area2, bias, rows, cols, one, table, scale, z_buffer, pr
           record, pixel, depth, face_out):
     """Every covered pixel of every triangle, in draw order: compare and write, or record the fragment."""
     height, width = z_buffer.shape
-    half = one >> 1
     fragments = 0
     z_writes = 0
     id_writes = 0
@@ -60,14 +83,7 @@ def _walk(X, Y, Z, ids, area2, bias, rows, cols, one, table, scale, z_buffer, pr
         x_last = min(cols[t, 1], width - 1)
         if first > last or x_first > x_last:
             continue
-        for i in range(3):
-            a = (i + 1) % 3
-            b = (i + 2) % 3
-            dx = X[t, b] - X[t, a]
-            dy = Y[t, b] - Y[t, a]
-            C[i] = dx * (half - Y[t, a]) - dy * (half - X[t, a])
-            A[i] = -dy * one
-            B[i] = dx * one
+        edge_setup(X, Y, t, one, C, A, B)
         b0, b1, b2 = bias[t, 0], bias[t, 1], bias[t, 2]
         z0, z1, z2 = Z[t, 0], Z[t, 1], Z[t, 2]
         area = float(area2[t])
@@ -84,11 +100,7 @@ def _walk(X, Y, Z, ids, area2, bias, rows, cols, one, table, scale, z_buffer, pr
             e2 = C[2] + B[2] * py + A[2] * lo - b2
             for px in range(lo, hi + 1):
                 if (e0 | e1 | e2) >= 0:
-                    acc = 0.0
-                    acc += float(e0 + b0) * z0
-                    acc += float(e1 + b1) * z1
-                    acc += float(e2 + b2) * z2
-                    z = quantize(acc / area, scale)
+                    z = stored_depth(e0, e1, e2, b0, b1, b2, z0, z1, z2, area, scale)
                     if record:
                         pixel[fragments] = py * width + px
                         depth[fragments] = z

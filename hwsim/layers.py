@@ -1,12 +1,17 @@
 """Layers level of the unit: every layer from one rasterization, sorted per pixel.
 
-The frame's fragment stream (hwsim.functional.rasterize) is sorted once by (pixel, depth, draw
-order).  For the double-Z programs a pass writes, at each pixel, the nearest fragment strictly
-behind previous_z (front to back; farthest strictly in front for back to front), and among
-fragments of equal stored depth the first drawn (a later equal one fails the strict compare).
-So layer k is the k-th distinct depth of the pixel's sorted list, with the first-drawn face:
-the same item buffer and z_buffer as the peel, bit for bit, in one sort instead of one
-rasterization per pass.
+The frame's fragments are gathered per pixel in draw order and each pixel's list is sorted by
+stored depth (a stable sort, so equal depths stay in draw order).  For the double-Z programs a
+pass writes, at each pixel, the nearest fragment strictly behind previous_z (front to back;
+farthest strictly in front for back to front), and among fragments of equal stored depth the
+first drawn (a later equal one fails the strict compare).  So layer k is the k-th distinct depth
+of the pixel's sorted list, with the first-drawn face: the same item buffer and z_buffer as the
+peel, bit for bit, in one sort instead of one rasterization per pass.
+
+The work runs in parallel over image rows (numba prange): each row walks, in draw order, the
+triangles that touch it (a row -> triangles table), so every pixel's list and its sort depend
+only on the row, never on the thread count.  Coverage and stored depths are those of
+hwsim.functional (`edge_setup`, `row_span`, `stored_depth`): the same integers and float ops.
 
 Not modeled: the z and id writes a pass spends on fragments that a nearer one later overwrites;
 `z_writes` and `id_writes` here count the pixels written (the peel's counts are >= these).
@@ -16,44 +21,165 @@ Only the built-in double-Z function is supported: another program is an error.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
-from hwsim.functional import rasterize
-from hwsim.span_generator import span_counts
+from hwsim.functional import NARROW, edge_setup, stored_depth
+from hwsim.span_generator import row_span
 from hwsim.unit import PassResult, Unit
-from microcode.assembler import builtin_program
+from microcode.assembler import Program, builtin_program
 from microcode.errors import UserError
 from microcode.execute import truth_table
 
+INSERTION_MAX = 48      # longer pixel lists are sorted by a stable merge sort instead
+
 
 @njit(cache=True)
-def _layer_lists(pixel_sorted, depth_sorted, face_sorted, n_pixels):
-    """CSR lists of each pixel's distinct depths in peel order: (ptr, depth, face, dropped ties)."""
-    ptr = np.zeros(n_pixels + 1, np.int64)
-    n = pixel_sorted.shape[0]
-    keep = np.zeros(n, np.bool_)
-    dropped = 0
-    for q in range(n):
-        if q > 0 and pixel_sorted[q] == pixel_sorted[q - 1] and depth_sorted[q] == depth_sorted[q - 1]:
-            dropped += 1
+def row_triangles(rows, cols, area2, width, height):
+    """CSR image row -> triangles drawn on it, in draw order: (ptr (height + 1,), triangle indices)."""
+    T = rows.shape[0]
+    ptr = np.zeros(height + 1, np.int64)
+    for t in range(T):
+        first, last = max(rows[t, 0], 0), min(rows[t, 1], height - 1)
+        if area2[t] == 0 or first > last or max(cols[t, 0], 0) > min(cols[t, 1], width - 1):
             continue
-        keep[q] = True
-        ptr[pixel_sorted[q] + 1] += 1
-    for p in range(n_pixels):
-        ptr[p + 1] += ptr[p]
-    return ptr, depth_sorted[keep], face_sorted[keep], dropped
+        for r in range(first, last + 1):
+            ptr[r + 1] += 1
+    for r in range(height):
+        ptr[r + 1] += ptr[r]
+    tri = np.empty(ptr[height], np.int64)
+    fill = ptr[:-1].copy()
+    for t in range(T):
+        first, last = max(rows[t, 0], 0), min(rows[t, 1], height - 1)
+        if area2[t] == 0 or first > last or max(cols[t, 0], 0) > min(cols[t, 1], width - 1):
+            continue
+        for r in range(first, last + 1):
+            tri[fill[r]] = t
+            fill[r] += 1
+    return ptr, tri
+
+
+@njit(cache=True, parallel=True)
+def _walk_rows(X, Y, Z, ids, area2, bias, cols, one, scale, width, height, row_ptr, row_tri, record, ptr,
+               count, depth, face):
+    """Every covered pixel of every row, triangles in draw order: count it (record False) into
+    count[pixel], or store its (stored depth, id) at depth/face[ptr[pixel] + k], k its rank in draw order."""
+    for py in prange(height):
+        C = np.empty(3, np.int64)
+        A = np.empty(3, np.int64)
+        B = np.empty(3, np.int64)
+        k = np.zeros(width, np.int64)
+        base = py * width
+        for j in range(row_ptr[py], row_ptr[py + 1]):
+            t = row_tri[j]
+            x_first = max(cols[t, 0], 0)
+            x_last = min(cols[t, 1], width - 1)
+            if x_last - x_first < NARROW:
+                lo, hi = x_first, x_last
+            else:
+                lo, hi = row_span(X, Y, bias, t, py, one, width)
+            edge_setup(X, Y, t, one, C, A, B)
+            b0, b1, b2 = bias[t, 0], bias[t, 1], bias[t, 2]
+            e0 = C[0] + B[0] * py + A[0] * lo - b0
+            e1 = C[1] + B[1] * py + A[1] * lo - b1
+            e2 = C[2] + B[2] * py + A[2] * lo - b2
+            area = float(area2[t])
+            for px in range(lo, hi + 1):
+                if (e0 | e1 | e2) >= 0:
+                    if record:
+                        q = ptr[base + px] + k[px]
+                        depth[q] = stored_depth(e0, e1, e2, b0, b1, b2, Z[t, 0], Z[t, 1], Z[t, 2], area, scale)
+                        face[q] = ids[t]
+                        k[px] += 1
+                    else:
+                        count[base + px] += 1
+                e0 += A[0]
+                e1 += A[1]
+                e2 += A[2]
+
+
+@njit(cache=True, inline="always")
+def _before(a, b, descending):
+    return a > b if descending else a < b
 
 
 @njit(cache=True)
-def _fill_layer(k, ptr, depth, face, z_buffer, item_buffer):
+def _sort_pixel(depth, face, a, b, descending):
+    """depth[a:b] into peel order (stable: equal depths keep draw order), face[a:b] alike."""
+    if b - a <= INSERTION_MAX:
+        for i in range(a + 1, b):
+            d, f = depth[i], face[i]
+            j = i - 1
+            while j >= a and _before(d, depth[j], descending):
+                depth[j + 1] = depth[j]
+                face[j + 1] = face[j]
+                j -= 1
+            depth[j + 1] = d
+            face[j + 1] = f
+        return
+    key = -depth[a:b] if descending else depth[a:b].copy()
+    order = np.argsort(key, kind="mergesort")
+    d = depth[a:b][order]
+    f = face[a:b][order]
+    depth[a:b] = d
+    face[a:b] = f
+
+
+@njit(cache=True, parallel=True)
+def _sort_lists(ptr, depth, face, layers, descending, width, height):
+    """Sort every pixel's list, then keep the first of each run of equal depths at the list's front;
+    layers[pixel] = the distinct depths kept.  Parallel over rows."""
+    for py in prange(height):
+        for p in range(py * width, (py + 1) * width):
+            a, b = ptr[p], ptr[p + 1]
+            _sort_pixel(depth, face, a, b, descending)
+            m = a
+            for q in range(a, b):
+                if q == a or depth[q] != depth[q - 1]:
+                    depth[m] = depth[q]
+                    face[m] = face[q]
+                    m += 1
+            layers[p] = m - a
+
+
+def layer_lists(tris, width: int, height: int, scale: float, descending: bool):
+    """Every pixel's layers in peel order, from one rasterization of `tris` (hwsim.setup.Setup).
+
+    Returns (start, layers, depth, face, fragments): pixel p's layers are depth/face[start[p] :
+    start[p] + layers[p]] (stored depths, ids), the rest of its slot up to start[p + 1] holds the
+    fragments the strict compare drops; `fragments` = every covered pixel of every triangle.
+    """
+    one = 1 << tris.subpixel_bits
+    row_ptr, row_tri = row_triangles(tris.rows, tris.cols, tris.area2, width, height)
+    n_pixels = width * height
+    count = np.zeros(n_pixels, np.int64)
+    none_f, none_u = np.empty(0), np.empty(0, np.uint32)
+    _walk_rows(tris.X, tris.Y, tris.Z, tris.ids, tris.area2, tris.bias, tris.cols, one, scale, width, height,
+               row_ptr, row_tri, False, count, count, none_f, none_u)
+    start = np.zeros(n_pixels + 1, np.int64)
+    np.cumsum(count, out=start[1:])
+    n = int(start[-1])
+    depth, face = np.empty(n), np.empty(n, np.uint32)
+    _walk_rows(tris.X, tris.Y, tris.Z, tris.ids, tris.area2, tris.bias, tris.cols, one, scale, width, height,
+               row_ptr, row_tri, True, start, count, depth, face)
+    layers = np.empty(n_pixels, np.int64)
+    _sort_lists(start, depth, face, layers, descending, width, height)
+    return start, layers, depth, face, n
+
+
+@njit(cache=True, parallel=True)
+def _fill_layer(k, start, layers, depth, face, z_buffer, item_buffer):
     written = 0
-    for p in range(ptr.shape[0] - 1):
-        q = ptr[p] + k
-        if q < ptr[p + 1]:
-            z_buffer[p] = depth[q]
-            item_buffer[p] = face[q]
+    for p in prange(layers.shape[0]):
+        if k < layers[p]:
+            z_buffer[p] = depth[start[p] + k]
+            item_buffer[p] = face[start[p] + k]
             written += 1
     return written
+
+
+def supports(program: Program) -> bool:
+    """Whether the layers level can run `program`: the built-in double-Z function of its order."""
+    return np.array_equal(truth_table(program), truth_table(builtin_program(f"double_z_{program.order}")))
 
 
 class LayersUnit(Unit):
@@ -63,27 +189,33 @@ class LayersUnit(Unit):
 
     def __init__(self, config, program, width, height, z_bits, subpixel_bits=16):
         super().__init__(config, program, width, height, z_bits, subpixel_bits)
-        reference = builtin_program(f"double_z_{program.order}")
-        if not np.array_equal(self.table, truth_table(reference)):
+        if not supports(program):
             raise UserError(f"{program.source}: fidelity 'layers' needs the double-Z function "
-                            f"({reference.source}); use functional, analytic or cycle for this program")
+                            f"({builtin_program(f'double_z_{program.order}').source}); use functional, analytic "
+                            f"or cycle for this program")
 
     def load_faces(self, triangles: np.ndarray) -> None:
         super().load_faces(triangles)
-        t = self.tris
-        n = int(span_counts(t.X, t.Y, t.bias, t.area2, self.width, self.height, self.one)[1].sum())
-        pixel, depth, face = np.empty(n, np.int64), np.empty(n), np.empty(n, np.uint32)
-        rasterize(t.X, t.Y, t.Z, t.ids, t.area2, t.bias, t.rows, t.cols, self.one, self.depth.scale,
-                  self.width, self.height, pixel, depth, face)
-        key = depth if self.program.order == "front_to_back" else -depth
-        order = np.lexsort((np.arange(n), key, pixel))          # pixel, then depth, then draw order
+        self._start, self._layers, self._depth, self._face, n = layer_lists(
+            self.tris, self.width, self.height, self.depth.scale, self.program.order == "back_to_front")
         self.fragments_per_pass = n
-        self._ptr, self._depth, self._face, self.dropped_ties = _layer_lists(
-            pixel[order], depth[order], face[order], self.width * self.height)
-        self.max_layers = int(np.diff(self._ptr).max(initial=0))
+        self.dropped_ties = int(n - self._layers.sum())
+        self.max_layers = int(self._layers.max(initial=0))
 
-    def _draw(self, index: int) -> PassResult:
-        written = _fill_layer(index, self._ptr, self._depth, self._face, self.z_buffer.reshape(-1),
-                              self.item_buffer.reshape(-1))
+    def layer_lists(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(start, layers, stored depth, face) of `hwsim.layers.layer_lists`, for a host compositing them directly."""
+        return self._start, self._layers, self._depth, self._face
+
+    def pass_results(self) -> list[PassResult]:
+        """Every pass's counters, as `start_pass` would return them, without filling the buffers."""
+        written = np.bincount(self._layers, minlength=self.max_layers + 2)[::-1].cumsum()[::-1][1:]
+        return [self._result(k, int(written[k])) for k in range(self.max_layers + 1)]
+
+    def _result(self, index: int, written: int) -> PassResult:
         return PassResult(index, self.fragments_per_pass, written, written, written > 0, self.tris.count,
                           counters={"layers.dropped_ties": self.dropped_ties})
+
+    def _draw(self, index: int) -> PassResult:
+        written = _fill_layer(index, self._start, self._layers, self._depth, self._face, self.z_buffer.reshape(-1),
+                              self.item_buffer.reshape(-1))
+        return self._result(index, written)
