@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit, prange
 
 from host.errors import DzsimError
 from host.grid import StructuredGrid, UnstructuredGrid
@@ -98,38 +99,56 @@ def handedness(dims, xyz) -> float:
 
 
 def _structured_block_faces(dims, xyz_offset, cell_offset, id_offset, nodes):
-    """One block's faces: returns (ids, quads (F,4), cells (F,2), normal (F,3))."""
+    """One block's faces: returns (ids, quads (F,4), cells (F,2), normal (F,3)).
+
+    Orientation o = 0, 1, 2 (faces normal to i, j, k) in turn, each k-major then j, then i; quad
+    corners a, b, c, d step along the two other axes (lower first); cells[:, 0] is the cell behind
+    (index - 1 along o), cells[:, 1] the cell in front.
+    """
     ni, nj, nk = dims
     handed = handedness(dims, nodes[xyz_offset:xyz_offset + ni * nj * nk])
+    counts = [int(np.prod([n if ax == o else n - 1 for ax, n in enumerate(dims)])) for o in range(3)]
+    total = sum(counts)
+    ids, quads = np.empty(total, np.int64), np.empty((total, 4), np.int64)
+    cells, normal = np.empty((total, 2), np.int64), np.empty((total, 3))
+    _block_faces(ni, nj, nk, xyz_offset, cell_offset, id_offset, handed, nodes, ids, quads, cells, normal)
+    return [ids, quads, cells, normal]
 
-    def node(i, j, k):
-        return xyz_offset + i + ni * (j + nj * k)
 
-    def cell(i, j, k):
-        ok = (i >= 0) & (i < ni - 1) & (j >= 0) & (j < nj - 1) & (k >= 0) & (k < nk - 1)
-        return np.where(ok, cell_offset + i + (ni - 1) * (j + (nj - 1) * k), -1)
-
-    out = []
+@njit(cache=True, parallel=True)
+def _block_faces(ni, nj, nk, node_off, cell_off, id_off, handed, nodes, ids, quads, cells, normal):
+    base = 0
     for o in range(3):
-        span = [range(n) if ax == o else range(n - 1) for ax, n in enumerate(dims)]
-        k, j, i = np.meshgrid(np.arange(len(span[2])), np.arange(len(span[1])), np.arange(len(span[0])),
-                              indexing="ij")
-        i, j, k = i.ravel(), j.ravel(), k.ravel()
-        step = [np.eye(3, dtype=np.int64)[ax] for ax in range(3)]
-        u, w = [ax for ax in range(3) if ax != o]          # the two spanning axes, lower first
-        du, dw = step[u], step[w]
-        a = node(i, j, k)
-        b = node(i + du[0], j + du[1], k + du[2])
-        c = node(i + du[0] + dw[0], j + du[1] + dw[1], k + du[2] + dw[2])
-        d = node(i + dw[0], j + dw[1], k + dw[2])
-        quads = np.stack([a, b, c, d], axis=1)
-        e = step[o]
-        cells = np.stack([cell(i - e[0], j - e[1], k - e[2]), cell(i, j, k)], axis=1)
+        si = ni if o == 0 else ni - 1
+        sj = nj if o == 1 else nj - 1
+        sk = nk if o == 2 else nk - 1
+        u, w = (1, 2) if o == 0 else ((0, 2) if o == 1 else (0, 1))    # the two spanning axes, lower first
+        du = (1 if u == 0 else 0, 1 if u == 1 else 0, 1 if u == 2 else 0)
+        dw = (1 if w == 0 else 0, 1 if w == 1 else 0, 1 if w == 2 else 0)
+        e = (1 if o == 0 else 0, 1 if o == 1 else 0, 1 if o == 2 else 0)
         # (c - a) x (d - b) points along +i, -j, +k for o = 0, 1, 2 in a right-handed block.
-        n = _quad_normal(nodes, quads) * (handed * (-1.0 if o == 1 else 1.0))
-        ids = structured_id(o, i, j, k, dims, id_offset)
-        out.append((ids, quads, cells, n))
-    return [np.concatenate(parts) for parts in zip(*out)]
+        sign = handed * (-1.0 if o == 1 else 1.0)
+        for k in prange(sk):
+            for j in range(sj):
+                for i in range(si):
+                    f = base + i + si * (j + sj * k)
+                    a = node_off + i + ni * (j + nj * k)
+                    b = node_off + (i + du[0]) + ni * ((j + du[1]) + nj * (k + du[2]))
+                    c = node_off + (i + du[0] + dw[0]) + ni * ((j + du[1] + dw[1]) + nj * (k + du[2] + dw[2]))
+                    d = node_off + (i + dw[0]) + ni * ((j + dw[1]) + nj * (k + dw[2]))
+                    quads[f, 0], quads[f, 1], quads[f, 2], quads[f, 3] = a, b, c, d
+                    ib, jb, kb = i - e[0], j - e[1], k - e[2]
+                    behind = ib >= 0 and jb >= 0 and kb >= 0 and ib < ni - 1 and jb < nj - 1 and kb < nk - 1
+                    front = i < ni - 1 and j < nj - 1 and k < nk - 1
+                    cells[f, 0] = cell_off + ib + (ni - 1) * (jb + (nj - 1) * kb) if behind else -1
+                    cells[f, 1] = cell_off + i + (ni - 1) * (j + (nj - 1) * k) if front else -1
+                    ux, uy, uz = nodes[c, 0] - nodes[a, 0], nodes[c, 1] - nodes[a, 1], nodes[c, 2] - nodes[a, 2]
+                    vx, vy, vz = nodes[d, 0] - nodes[b, 0], nodes[d, 1] - nodes[b, 1], nodes[d, 2] - nodes[b, 2]
+                    normal[f, 0] = (uy * vz - uz * vy) * sign
+                    normal[f, 1] = (uz * vx - ux * vz) * sign
+                    normal[f, 2] = (ux * vy - uy * vx) * sign
+                    ids[f] = id_off + 1 + o + 3 * (i + ni * (j + nj * k))
+        base += si * sj * sk
 
 
 def _join_seams(nodes, quads, cells, normal):
@@ -166,16 +185,25 @@ def _join_seams(nodes, quads, cells, normal):
 
 def _table(n_ids, ids, quads, cells, normal, nodes, cell_active):
     valid = np.zeros(n_ids, bool)
-    valid[ids] = True
     tri_nodes = np.full((n_ids, 2, 3), -1, np.int64)
-    tri_nodes[ids, 0] = quads[:, [0, 1, 2]]
-    quad = quads[:, 3] >= 0
-    tri_nodes[ids[quad], 1] = quads[quad][:, [0, 2, 3]]
     full_cells = np.full((n_ids, 2), -1, np.int64)
-    full_cells[ids] = cells
     full_normal = np.zeros((n_ids, 3))
-    full_normal[ids] = normal
+    _fill_table(np.asarray(ids, np.int64), quads, cells, normal, valid, tri_nodes, full_cells, full_normal)
     return full_cells, full_normal, tri_nodes, valid
+
+
+@njit(cache=True)
+def _fill_table(ids, quads, cells, normal, valid, tri_nodes, full_cells, full_normal):
+    """Row r of the face arrays into the id-indexed tables at ids[r]; quad a, b, c, d -> (a, b, c), (a, c, d)."""
+    for r in range(ids.shape[0]):
+        f = ids[r]
+        valid[f] = True
+        tri_nodes[f, 0, 0], tri_nodes[f, 0, 1], tri_nodes[f, 0, 2] = quads[r, 0], quads[r, 1], quads[r, 2]
+        if quads[r, 3] >= 0:
+            tri_nodes[f, 1, 0], tri_nodes[f, 1, 1], tri_nodes[f, 1, 2] = quads[r, 0], quads[r, 2], quads[r, 3]
+        full_cells[f, 0], full_cells[f, 1] = cells[r, 0], cells[r, 1]
+        for a in range(3):
+            full_normal[f, a] = normal[r, a]
 
 
 def structured_faces(grid: StructuredGrid) -> FaceTable:

@@ -5,6 +5,7 @@ import os
 from pathlib import Path
 
 import numpy as np
+from numba import njit, prange
 
 from host.errors import DzsimError
 from host.fields import node_scalar
@@ -47,17 +48,41 @@ def _hex_volumes(corners):
     return sum(_tet_volumes(*(corners[:, n] for n in tet)) for tet in HEX_TETS)
 
 
+HEX_CORNERS = ((0, 0, 0), (0, 0, 1), (0, 1, 1), (0, 1, 0), (1, 0, 0), (1, 0, 1), (1, 1, 1), (1, 1, 0))  # dk, dj, di
+
+
+@njit(cache=True, parallel=True)
+def _block_volumes(x, vol):
+    """`_hex_volumes` of every cell of a block x (nk, nj, ni, 3), cells in i-fastest order, into vol."""
+    nk, nj, ni = x.shape[0], x.shape[1], x.shape[2]
+    corner = np.array(HEX_CORNERS)
+    tets = np.array(HEX_TETS)
+    for k in prange(nk - 1):
+        p = np.empty((8, 3))
+        for j in range(nj - 1):
+            for i in range(ni - 1):
+                for c in range(8):
+                    for a in range(3):
+                        p[c, a] = x[k + corner[c, 0], j + corner[c, 1], i + corner[c, 2], a]
+                total = 0.0
+                for t in range(6):
+                    p0, p1, p2, p3 = p[tets[t, 0]], p[tets[t, 1]], p[tets[t, 2]], p[tets[t, 3]]
+                    ux, uy, uz = p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]
+                    vx, vy, vz = p2[0] - p0[0], p2[1] - p0[1], p2[2] - p0[2]
+                    wx, wy, wz = p3[0] - p0[0], p3[1] - p0[1], p3[2] - p0[2]
+                    total += ((uy * vz - uz * vy) * wx + (uz * vx - ux * vz) * wy + (ux * vy - uy * vx) * wz) / 6.0
+                vol[i + (ni - 1) * (j + (nj - 1) * k)] = total
+
+
 def cell_volumes(grid) -> np.ndarray:
     """Signed volume of every cell (world units^3), in global cell order."""
     if isinstance(grid, StructuredGrid):
         out = []
         for b in grid.blocks:
             ni, nj, nk = b.dims
-            x = b.xyz.reshape(nk, nj, ni, 3)
-            c = [x[dk:nk - 1 + dk, dj:nj - 1 + dj, di:ni - 1 + di].reshape(-1, 3)
-                 for dk, dj, di in ((0, 0, 0), (0, 0, 1), (0, 1, 1), (0, 1, 0), (1, 0, 0), (1, 0, 1), (1, 1, 1),
-                                    (1, 1, 0))]
-            out.append(_hex_volumes(np.stack(c, axis=1)))
+            vol = np.empty((nk - 1) * (nj - 1) * (ni - 1))
+            _block_volumes(np.ascontiguousarray(b.xyz, np.float64).reshape(nk, nj, ni, 3), vol)
+            out.append(vol)
         return np.concatenate(out)
     out = []
     for ctype, conn in grid.cells:

@@ -9,7 +9,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import math
+
 import numpy as np
+from numba import njit, prange
 
 TRIANGLE_DTYPE = np.dtype([("x", "f8", 3), ("y", "f8", 3), ("z", "f8", 3), ("id", "u4")])
 MAX_IMAGE_SIDE = 8192
@@ -36,21 +39,34 @@ class Setup:
 
 def setup_triangles(tris: np.ndarray, subpixel_bits: int) -> Setup:
     """Snap vertices to 1/2^subpixel_bits pixel (round half up) and make every triangle CCW."""
-    one = 1 << subpixel_bits
-    X = np.floor(tris["x"] * one + 0.5).astype(np.int64)
-    Y = np.floor(tris["y"] * one + 0.5).astype(np.int64)
-    Z = tris["z"].astype(np.float64, copy=True)
-    area2 = (X[:, 1] - X[:, 0]) * (Y[:, 2] - Y[:, 0]) - (Y[:, 1] - Y[:, 0]) * (X[:, 2] - X[:, 0])
-    flip = area2 < 0
-    for A in (X, Y, Z):
-        A[flip, 1], A[flip, 2] = A[flip, 2].copy(), A[flip, 1].copy()
-    area2 = np.abs(area2)
-    # Edge i runs from vertex i+1 to vertex i+2; top: horizontal going right; left: going up.
-    dx = np.stack([X[:, 2] - X[:, 1], X[:, 0] - X[:, 2], X[:, 1] - X[:, 0]], axis=1)
-    dy = np.stack([Y[:, 2] - Y[:, 1], Y[:, 0] - Y[:, 2], Y[:, 1] - Y[:, 0]], axis=1)
-    top_left = ((dy == 0) & (dx > 0)) | (dy < 0)
-    bias = np.where(top_left, 0, 1).astype(np.int64)
-    half = one >> 1
-    rows = np.stack([-((half - Y.min(axis=1)) // one), (Y.max(axis=1) - half) // one], axis=1)
-    cols = np.stack([-((half - X.min(axis=1)) // one), (X.max(axis=1) - half) // one], axis=1)
+    n = len(tris)
+    X, Y, Z = np.empty((n, 3), np.int64), np.empty((n, 3), np.int64), np.empty((n, 3))
+    area2, bias = np.empty(n, np.int64), np.empty((n, 3), np.int64)
+    rows, cols = np.empty((n, 2), np.int64), np.empty((n, 2), np.int64)
+    _setup(tris["x"], tris["y"], tris["z"], 1 << subpixel_bits, X, Y, Z, area2, bias, rows, cols)
     return Setup(X, Y, Z, tris["id"].astype(np.uint32), area2, bias, subpixel_bits, rows, cols)
+
+
+@njit(cache=True, parallel=True)
+def _setup(x, y, z, one, X, Y, Z, area2, bias, rows, cols):
+    half = one >> 1
+    for t in prange(x.shape[0]):
+        for v in range(3):
+            X[t, v] = np.int64(math.floor(x[t, v] * one + 0.5))
+            Y[t, v] = np.int64(math.floor(y[t, v] * one + 0.5))
+            Z[t, v] = z[t, v]
+        a2 = (X[t, 1] - X[t, 0]) * (Y[t, 2] - Y[t, 0]) - (Y[t, 1] - Y[t, 0]) * (X[t, 2] - X[t, 0])
+        if a2 < 0:
+            X[t, 1], X[t, 2] = X[t, 2], X[t, 1]
+            Y[t, 1], Y[t, 2] = Y[t, 2], Y[t, 1]
+            Z[t, 1], Z[t, 2] = Z[t, 2], Z[t, 1]
+        area2[t] = abs(a2)
+        # Edge i runs from vertex i+1 to vertex i+2; top: horizontal going right; left: going up.
+        for i in range(3):
+            a, b = (i + 1) % 3, (i + 2) % 3
+            dx, dy = X[t, b] - X[t, a], Y[t, b] - Y[t, a]
+            bias[t, i] = 0 if (dy == 0 and dx > 0) or dy < 0 else 1
+        ymin, ymax = min(Y[t, 0], Y[t, 1], Y[t, 2]), max(Y[t, 0], Y[t, 1], Y[t, 2])
+        xmin, xmax = min(X[t, 0], X[t, 1], X[t, 2]), max(X[t, 0], X[t, 1], X[t, 2])
+        rows[t, 0], rows[t, 1] = -((half - ymin) // one), (ymax - half) // one
+        cols[t, 0], cols[t, 1] = -((half - xmin) // one), (xmax - half) // one
