@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 from host.camera import Camera, make_camera
 from host.composite import Compositor
@@ -48,12 +49,31 @@ class Prepared:
 
 
 def screen_triangles(faces: FaceTable, camera: Camera) -> np.ndarray:
-    """The faces' triangles projected to the screen, as the unit's TRIANGLE_DTYPE records."""
-    tri, ids = faces.triangles()
+    """The faces' triangles projected to the screen, as the unit's TRIANGLE_DTYPE records, in id order
+    (`FaceTable.triangles`)."""
     x, y, z = camera.project(faces.nodes)
-    out = np.empty(len(ids), TRIANGLE_DTYPE)
-    out["x"], out["y"], out["z"], out["id"] = x[tri], y[tri], z[tri], ids
+    n_tri = (faces.tri_nodes[:, :, 0] >= 0) & faces.valid[:, None]
+    out = np.empty(int(n_tri.sum()), TRIANGLE_DTYPE)
+    xyz, ids = np.empty((len(out), 3, 3)), np.empty(len(out), np.uint32)
+    _gather_triangles(faces.valid, faces.tri_nodes, x, y, z, xyz, ids)
+    out["x"], out["y"], out["z"], out["id"] = xyz[:, 0], xyz[:, 1], xyz[:, 2], ids
     return out
+
+
+@njit(cache=True)
+def _gather_triangles(valid, tri_nodes, x, y, z, xyz, ids):
+    n = 0
+    for f in range(valid.shape[0]):
+        if not valid[f]:
+            continue
+        for k in range(2):
+            if tri_nodes[f, k, 0] < 0:
+                continue
+            for v in range(3):
+                node = tri_nodes[f, k, v]
+                xyz[n, 0, v], xyz[n, 1, v], xyz[n, 2, v] = x[node], y[node], z[node]
+            ids[n] = f
+            n += 1
 
 
 def prepare(scene: Scene, config: HardwareConfig) -> Prepared:

@@ -9,8 +9,8 @@ of the pixel's sorted list, with the first-drawn face: the same item buffer and 
 peel, bit for bit, in one sort instead of one rasterization per pass.
 
 The work runs in parallel over image rows (numba prange): each row walks, in draw order, the
-triangles that touch it (a row -> triangles table), so every pixel's list and its sort depend
-only on the row, never on the thread count.  Coverage and stored depths are those of
+triangles that touch it (a row -> triangles table) and sorts its pixels' lists while they are in
+cache, so every pixel's list depends only on its row, never on the thread count.  Coverage and stored depths are those of
 hwsim.functional (`edge_setup`, `row_span`, `stored_depth`): the same integers and float ops.
 
 Not modeled: the z and id writes a pass spends on fragments that a nearer one later overwrites;
@@ -60,9 +60,10 @@ def row_triangles(rows, cols, area2, width, height):
 
 @njit(cache=True, parallel=True)
 def _walk_rows(X, Y, Z, ids, area2, bias, cols, one, scale, width, height, row_ptr, row_tri, record, ptr,
-               count, depth, face):
+               count, depth, face, layers, descending):
     """Every covered pixel of every row, triangles in draw order: count it (record False) into
-    count[pixel], or store its (stored depth, id) at depth/face[ptr[pixel] + k], k its rank in draw order."""
+    count[pixel], or store its (stored depth, id) at depth/face[ptr[pixel] + k], k its rank in draw
+    order, and then put the row's lists in peel order (`_peel_order`, layers[pixel] = distinct depths)."""
     for py in prange(height):
         C = np.empty(3, np.int64)
         A = np.empty(3, np.int64)
@@ -95,6 +96,9 @@ def _walk_rows(X, Y, Z, ids, area2, bias, cols, one, scale, width, height, row_p
                 e0 += A[0]
                 e1 += A[1]
                 e2 += A[2]
+        if record:
+            for p in range(base, base + width):
+                layers[p] = _peel_order(depth, face, ptr[p], ptr[p + 1], descending)
 
 
 @njit(cache=True, inline="always")
@@ -124,21 +128,18 @@ def _sort_pixel(depth, face, a, b, descending):
     face[a:b] = f
 
 
-@njit(cache=True, parallel=True)
-def _sort_lists(ptr, depth, face, layers, descending, width, height):
-    """Sort every pixel's list, then keep the first of each run of equal depths at the list's front;
-    layers[pixel] = the distinct depths kept.  Parallel over rows."""
-    for py in prange(height):
-        for p in range(py * width, (py + 1) * width):
-            a, b = ptr[p], ptr[p + 1]
-            _sort_pixel(depth, face, a, b, descending)
-            m = a
-            for q in range(a, b):
-                if q == a or depth[q] != depth[q - 1]:
-                    depth[m] = depth[q]
-                    face[m] = face[q]
-                    m += 1
-            layers[p] = m - a
+@njit(cache=True)
+def _peel_order(depth, face, a, b, descending):
+    """Sort one pixel's list, then keep the first of each run of equal depths at the list's front;
+    returns the distinct depths kept."""
+    _sort_pixel(depth, face, a, b, descending)
+    m = a
+    for q in range(a, b):
+        if q == a or depth[q] != depth[q - 1]:
+            depth[m] = depth[q]
+            face[m] = face[q]
+            m += 1
+    return m - a
 
 
 def layer_lists(tris, width: int, height: int, scale: float, descending: bool):
@@ -152,17 +153,15 @@ def layer_lists(tris, width: int, height: int, scale: float, descending: bool):
     row_ptr, row_tri = row_triangles(tris.rows, tris.cols, tris.area2, width, height)
     n_pixels = width * height
     count = np.zeros(n_pixels, np.int64)
-    none_f, none_u = np.empty(0), np.empty(0, np.uint32)
+    layers = np.zeros(n_pixels, np.int64)
     _walk_rows(tris.X, tris.Y, tris.Z, tris.ids, tris.area2, tris.bias, tris.cols, one, scale, width, height,
-               row_ptr, row_tri, False, count, count, none_f, none_u)
+               row_ptr, row_tri, False, count, count, np.empty(0), np.empty(0, np.uint32), layers, descending)
     start = np.zeros(n_pixels + 1, np.int64)
     np.cumsum(count, out=start[1:])
     n = int(start[-1])
     depth, face = np.empty(n), np.empty(n, np.uint32)
     _walk_rows(tris.X, tris.Y, tris.Z, tris.ids, tris.area2, tris.bias, tris.cols, one, scale, width, height,
-               row_ptr, row_tri, True, start, count, depth, face)
-    layers = np.empty(n_pixels, np.int64)
-    _sort_lists(start, depth, face, layers, descending, width, height)
+               row_ptr, row_tri, True, start, count, depth, face, layers, descending)
     return start, layers, depth, face, n
 
 
