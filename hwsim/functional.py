@@ -12,7 +12,7 @@ depth is the same floating-point expression as `fragment_depth`, so results are 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from hwsim.span_generator import row_span
 from hwsim.zunit import SET_MODIFIED, WRITE_ID, WRITE_Z, quantize, relation_index
@@ -131,22 +131,54 @@ def _walk(X, Y, Z, ids, area2, bias, rows, cols, one, table, scale, z_buffer, pr
 FRAGMENT_CACHE_LIMIT = 40_000_000
 
 
-@njit(cache=True)
-def replay_pass(pixel, depth, face, table, z_buffer, previous_z, item_buffer):
-    """One pass over a cached fragment stream (flat buffers); returns like `draw_pass`."""
+@njit(cache=True, parallel=True)
+def replay_pass(row_ptr, pixel, depth, face, table, z_buffer, previous_z, item_buffer):
+    """One pass over a cached fragment stream (flat buffers); returns like `draw_pass`.
+
+    The stream is grouped by image row (row r's fragments are [row_ptr[r], row_ptr[r + 1]), in draw
+    order within the row), so rows replay in parallel and every pixel sees its fragments in draw
+    order: the same buffers and counts as one sequential replay, for any thread count.
+    """
+    height = row_ptr.shape[0] - 1
     z_writes = 0
     id_writes = 0
-    modified = False
+    modified = 0
+    for r in prange(height):
+        zw = 0
+        iw = 0
+        mod = 0
+        for n in range(row_ptr[r], row_ptr[r + 1]):
+            p = pixel[n]
+            z = depth[n]
+            flags = table[relation_index(z, z_buffer[p], previous_z[p])]
+            if flags & WRITE_Z:
+                z_buffer[p] = z
+                zw += 1
+            if flags & WRITE_ID:
+                item_buffer[p] = face[n]
+                iw += 1
+            if flags & SET_MODIFIED:
+                mod = 1
+        z_writes += zw
+        id_writes += iw
+        modified += mod
+    return pixel.shape[0], z_writes, id_writes, modified > 0
+
+
+@njit(cache=True)
+def by_rows(pixel, depth, face, width, height):
+    """A fragment stream grouped by image row, draw order kept within each row (a counting sort):
+    (row_ptr, pixel, depth, face)."""
+    row_ptr = np.zeros(height + 1, np.int64)
     for n in range(pixel.shape[0]):
-        p = pixel[n]
-        z = depth[n]
-        flags = table[relation_index(z, z_buffer[p], previous_z[p])]
-        if flags & WRITE_Z:
-            z_buffer[p] = z
-            z_writes += 1
-        if flags & WRITE_ID:
-            item_buffer[p] = face[n]
-            id_writes += 1
-        if flags & SET_MODIFIED:
-            modified = True
-    return pixel.shape[0], z_writes, id_writes, modified
+        row_ptr[pixel[n] // width + 1] += 1
+    for r in range(height):
+        row_ptr[r + 1] += row_ptr[r]
+    fill = row_ptr[:-1].copy()
+    p_out, d_out, f_out = np.empty_like(pixel), np.empty_like(depth), np.empty_like(face)
+    for n in range(pixel.shape[0]):
+        r = pixel[n] // width
+        q = fill[r]
+        p_out[q], d_out[q], f_out[q] = pixel[n], depth[n], face[n]
+        fill[r] = q + 1
+    return row_ptr, p_out, d_out, f_out

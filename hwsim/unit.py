@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hwsim.config import HardwareConfig
-from hwsim.functional import FRAGMENT_CACHE_LIMIT, draw_pass, rasterize, replay_pass
+from hwsim.functional import FRAGMENT_CACHE_LIMIT, by_rows, draw_pass, rasterize, replay_pass
 from hwsim.span_generator import span_counts
 from hwsim.memory import encode_rgb
 from hwsim.setup import Setup, setup_triangles
@@ -83,7 +83,8 @@ class Unit:
 
     # -- levels override ----------------------------------------------------------------------
     def _fragment_stream(self):
-        """The frame's fragments (pixel, stored depth, id) in draw order, or None when over the cache limit."""
+        """The frame's fragments (row_ptr, pixel, stored depth, id), by row and in draw order within each row
+        (`hwsim.functional.by_rows`), or None when over the cache limit."""
         if self._stream is None:
             t = self.tris
             n = int(span_counts(t.X, t.Y, t.bias, t.area2, self.width, self.height, self.one)[1].sum())
@@ -93,7 +94,7 @@ class Unit:
                 pixel, depth, face = np.empty(n, np.int64), np.empty(n), np.empty(n, np.uint32)
                 rasterize(t.X, t.Y, t.Z, t.ids, t.area2, t.bias, t.rows, t.cols, self.one, self.depth.scale,
                           self.width, self.height, pixel, depth, face)
-                self._stream = (pixel, depth, face)
+                self._stream = by_rows(pixel, depth, face, self.width, self.height)
         return self._stream or None
 
     def _draw(self, index: int) -> PassResult:
