@@ -103,11 +103,16 @@ def _bench(args) -> int:
     fids = tuple(dict.fromkeys(("functional", "functional-raster") + fids))
     if args.repeat < 1:
         raise DzsimError(f"--repeat {args.repeat}: expected at least 1")
-    result = run_bench(sizes, fids, args.out, args.repeat)
+    result = run_bench(sizes, fids, args.out, args.repeat, args.peer)
     for r in result["rows"]:
-        print(f"{r['size']}x{r['size']} {r['fidelity']:>10}: {r['passes']} passes, {r['fragments']:,} fragments, "
+        print(f"{r['size']}x{r['size']} {r['fidelity']:>10} {r['threads']} thread(s): {r['passes']} passes, "
+              f"{r['fragments']:,} fragments, "
               f"{r['fragments_per_second'] / 1e6:.1f} M fragments/s (median of {r['repeats']}: "
-              f"{r['fragments_per_second_median'] / 1e6:.1f} M), wall {r['wall_seconds']:.2f} s")
+              f"{r['fragments_per_second_median'] / 1e6:.1f} M), wall {r['wall_seconds']:.3f} s"
+              + (f", {r['speedup_over_one_thread']:.2f}x one thread" if "speedup_over_one_thread" in r else ""))
+    for v in result["peers"]:
+        print(f"{v['size']}x{v['size']} vtk: first {v['first_seconds']:.3f} s, warm {v['warm_seconds']:.3f} s; dzsim "
+              f"exact {v['dzsim_exact_seconds']:.3f} s = {v['ratio_dzsim_to_vtk_warm']:.2f}x VTK warm")
     return 0
 
 

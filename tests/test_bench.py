@@ -1,6 +1,9 @@
-"""`dzsim bench` writes its table and data: the fastest of the repeats, the median beside it."""
+"""`dzsim bench` writes its table and data: the fastest of the repeats, the median beside it, one thread
+against all cores, and the VTK peer when the extra is installed."""
 import json
+import sys
 
+import pytest
 from conftest import require_data
 
 from host.cli import main
@@ -11,14 +14,25 @@ def test_bench_writes_best_and_median_of_its_repeats(tmp_path, capsys):
     out = tmp_path / "bench"
     assert main(["bench", "--sizes", "24", "--fidelity", "cycle", "--repeat", "2", "--out", str(out)]) == 0
     data = json.loads((out / "bench.json").read_text())
-    rows = {r["fidelity"]: r for r in data["rows"]}
-    assert set(rows) == {"functional", "functional-raster", "cycle"}
-    cyc = rows["cycle"]
+    cores = data["machine"]["cores_used"]
+    rows = {(r["fidelity"], r["threads"]): r for r in data["rows"]}
+    want = {("exact", cores), ("functional", cores), ("functional-raster", cores), ("cycle", cores),
+            ("exact", 1), ("functional", 1)}
+    assert set(rows) == want
+    assert data["machine"]["threading_layer"] in ("tbb", "omp", "workqueue")
+    cyc = rows["cycle", cores]
     assert len(cyc["unit_seconds_all"]) == 2 and cyc["unit_seconds"] == min(cyc["unit_seconds_all"])
     assert cyc["fragments_per_second"] >= cyc["fragments_per_second_median"] > 0
-    assert cyc["fragments"] == rows["functional"]["fragments"] > 0
-    assert cyc["wall_ratio_to_functional"] == cyc["unit_seconds"] / rows["functional"]["unit_seconds"]
-    assert "| 24x24 | cycle |" in (out / "bench.md").read_text()
+    assert cyc["fragments"] == rows["functional", cores]["fragments"] == rows["exact", 1]["fragments"] > 0
+    assert cyc["wall_ratio_to_functional"] == cyc["unit_seconds"] / rows["functional", cores]["unit_seconds"]
+    func = rows["functional", 1]
+    assert func["pass_fragments_per_second"] >= func["fragments_per_second"] > 0
+    if cores > 1:
+        assert rows["exact", cores]["speedup_over_one_thread"] == rows["exact", 1]["unit_seconds"] / rows[
+            "exact", cores]["unit_seconds"]
+    assert rows["exact", 1]["passes"] == func["passes"]
+    text = (out / "bench.md").read_text()
+    assert "| 24x24 | cycle |" in text and "| 24x24 | exact | 1 |" in text
     assert "median of 2" in capsys.readouterr().out
 
 
@@ -26,3 +40,28 @@ def test_bench_rejects_a_bad_repeat(tmp_path, capsys):
     assert main(["bench", "--repeat", "0", "--out", str(tmp_path / "b")]) != 0
     assert "--repeat 0" in capsys.readouterr().err
     assert not (tmp_path / "b").exists()
+
+
+def test_peer_vtk_without_vtk_is_a_one_line_error_naming_the_extra(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "vtk", None)           # import vtk raises ImportError
+    assert main(["bench", "--sizes", "16", "--repeat", "1", "--peer", "vtk", "--out", str(tmp_path / "b")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "dzsim[peers]" in err
+    assert not (tmp_path / "b").exists()
+
+
+def test_peer_vtk_renders_the_same_picture(tmp_path, capsys):
+    pytest.importorskip("vtk", reason="the optional extra .[peers] (vtk) is not installed")
+    require_data("bluntfin/bluntfinxyz.bin")
+    out = tmp_path / "bench"
+    try:
+        code = main(["bench", "--sizes", "32", "--repeat", "1", "--peer", "vtk", "--out", str(out)])
+    except Exception as e:          # no EGL / OpenGL on this machine
+        pytest.skip(f"VTK cannot render offscreen here: {e}")
+    assert code == 0
+    data = json.loads((out / "bench.json").read_text())
+    (v,) = data["peers"]
+    assert v["tetrahedra"] > 100_000 and v["warm_seconds"] > 0 and v["first_seconds"] > 0
+    assert v["ratio_dzsim_to_vtk_warm"] == v["dzsim_exact_seconds"] / v["warm_seconds"]
+    assert v["psnr_db_against_dzsim"] >= 25.0          # the same picture (VTK integrates differently)
+    assert "VTK peer" in (out / "bench.md").read_text() and "x VTK warm" in capsys.readouterr().out
