@@ -46,7 +46,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from host.composite import face_hit, far_cell, far_cell_of_triangle, ray_triangle, segment
 
@@ -291,7 +291,8 @@ def _find_reentry(o, dv, pix, left, left_k, t_out, cand_ptr, cand_face, tri_node
 @njit(cache=True)
 def _cast(origin, direction, first_ids, tri_nodes, cells, normal, nodes, cell_active, scalar, points, lo, hi,
           diagonal, cell_ptr, cell_face, twin, cand_ptr, cand_face, front_to_back, max_steps, tol, loose, eps,
-          rgba, counts):
+          rgba, counts, row0=0):
+    """Cast the rays of image rows row0 .. row0 + H - 1 (the arrays hold those rows)."""
     height, width = first_ids.shape
     seg_s0 = np.empty(max_steps + 1)
     seg_s1 = np.empty(max_steps + 1)
@@ -306,7 +307,7 @@ def _cast(origin, direction, first_ids, tri_nodes, cells, normal, nodes, cell_ac
             o = origin[py, px]
             dv = direction[py, px]
             norm = math.sqrt(dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2])
-            pix = py * width + px
+            pix = (row0 + py) * width + px
             # The first face: its nearest bounded triangle hit; else (the rasterizer covered a pixel the
             # exact ray just misses) `face_hit`'s clamped hit on the triangle it is most inside of.
             entry, entry_k = face, -1
@@ -367,11 +368,26 @@ def _cast(origin, direction, first_ids, tri_nodes, cells, normal, nodes, cell_ac
                 segment(rgba, py, px, seg_s0[j], seg_s1[j], seg_len[j], lo, hi, points, diagonal, front_to_back)
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
+def _cast_rows(origin, direction, first_ids, tri_nodes, cells, normal, nodes, cell_active, scalar, points, lo, hi,
+               diagonal, cell_ptr, cell_face, twin, cand_ptr, cand_face, front_to_back, max_steps, tol, loose, eps,
+               rgba, counts):
+    """`_cast` over all rows in parallel (numba prange), one row per call; counters summed at the end."""
+    height = first_ids.shape[0]
+    row_counts = np.zeros((height, counts.shape[0]), np.int64)
+    for py in prange(height):
+        _cast(origin[py:py + 1], direction[py:py + 1], first_ids[py:py + 1], tri_nodes, cells, normal, nodes,
+              cell_active, scalar, points, lo, hi, diagonal, cell_ptr, cell_face, twin, cand_ptr, cand_face,
+              front_to_back, max_steps, tol, loose, eps, rgba[py:py + 1], row_counts[py], py)
+    for j in range(counts.shape[0]):
+        counts[j] += row_counts[:, j].sum()
+
+
+@njit(cache=True, parallel=True)
 def _first_hits(origin, direction, tri_nodes, nodes, cand_ptr, cand_face, tol, out):
     """Nearest boundary face per pixel (bounded test), for scenes where no item buffer is at hand."""
     height, width = out.shape
-    for py in range(height):
+    for py in prange(height):
         for px in range(width):
             o = origin[py, px]
             dv = direction[py, px]
@@ -450,8 +466,8 @@ def raycast(faces, camera, scalar: np.ndarray, points: np.ndarray, lo: float, hi
     cand_ptr, cand_face = boundary_candidates(faces, camera)
     rgba = np.zeros((camera.height, camera.width, 4))
     counts = np.zeros(len(COUNTERS), np.int64)
-    _cast(origin, direction, first_ids, faces.tri_nodes, faces.cells, faces.normal, faces.nodes,
-          np.ascontiguousarray(faces.cell_active), scalar, points, float(lo), float(hi), diagonal, cell_ptr,
-          cell_face, twin, cand_ptr, cand_face, bool(front_to_back), int(max_steps), float(tol), LOOSE_TOL,
-          EPS_REL * diagonal, rgba, counts)
+    _cast_rows(origin, direction, first_ids, faces.tri_nodes, faces.cells, faces.normal, faces.nodes,
+               np.ascontiguousarray(faces.cell_active), scalar, points, float(lo), float(hi), diagonal, cell_ptr,
+               cell_face, twin, cand_ptr, cand_face, bool(front_to_back), int(max_steps), float(tol), LOOSE_TOL,
+               EPS_REL * diagonal, rgba, counts)
     return rgba, dict(zip(COUNTERS, map(int, counts)))
