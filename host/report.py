@@ -291,11 +291,20 @@ def section_accuracy(rep: Report) -> None:
                 for thick in ("zbuffer", "exact"):
                     img, s = run_scene(base.with_render(z_bits=bits, depth_margin=margin, thickness=thick),
                                        fidelity="analytic", progress=False)
-                    rows.append({"scene": name, "z_bits": bits, "depth_margin": margin, "thickness": thick,
-                                 "psnr_db": min(psnr(ref, img), 200.0),
+                    rows.append({"scene": name, "level": "analytic", "z_bits": bits, "depth_margin": margin,
+                                 "thickness": thick, "psnr_db": min(psnr(ref, img), 200.0),
                                  "rmse": float(np.sqrt(np.mean((ref - img) ** 2))), "passes": s["passes"],
                                  "simulated_seconds": s["frame_seconds"], "wall_seconds": s["wall_seconds"]})
+        for bits in (16, 24, 32, "float"):          # the exact fast path (render's default): the same images
+            scene = base.with_render(z_bits=bits)
+            run_scene(scene, fidelity="exact", progress=False)           # warm
+            img, s = run_scene(scene, fidelity="exact", progress=False)
+            rows.append({"scene": name, "level": "exact", "z_bits": bits, "depth_margin": 0.0, "thickness": "zbuffer",
+                         "psnr_db": min(psnr(ref, img), 200.0), "rmse": float(np.sqrt(np.mean((ref - img) ** 2))),
+                         "passes": s["passes"], "simulated_seconds": "", "wall_seconds": s["wall_seconds"]})
     rep.table_csv("accuracy.csv", rows)
+    fast = [x for x in rows if x["level"] == "exact"]
+    rows = [x for x in rows if x["level"] == "analytic"]
     fig, axes = plt.subplots(len(names), 2, figsize=(11, 4.2 * len(names)), squeeze=False)
     for row, name in enumerate(names):
         for ax, xkey, xlabel in ((axes[row, 0], "simulated_seconds", "simulated time per image (s, ws1991)"),
@@ -310,6 +319,12 @@ def section_accuracy(rep: Report) -> None:
                     front.append(x)
                     best = x["psnr_db"]
             ax.plot([x[xkey] for x in front], [x["psnr_db"] for x in front], "k-", lw=1, label="Pareto front")
+            if xkey == "wall_seconds":
+                f = [x for x in fast if x["scene"] == name]
+                ax.scatter([x[xkey] for x in f], [x["psnr_db"] for x in f], marker="D", facecolors="none",
+                           edgecolors="crimson", s=46, label="exact fast path (render default), margin 0")
+                ax.set_xscale("log")
+                ax.legend(fontsize=7)
             ax.set_title(name, fontsize=10)
             ax.set_xlabel(xlabel)
             ax.set_ylabel("PSNR vs float z, exact thickness (dB, cap 200)")
@@ -321,7 +336,9 @@ def section_accuracy(rep: Report) -> None:
                 "and compares the image with the `z_bits = \"float\"`, exact-thickness render. Fewer Z bits and "
                 "wider margins coarsen the depth step: faces closer than one step tie and the strict compare drops "
                 "one (fewer passes, faster, less accurate). Exact thickness re-intersects each face on the host and "
-                "removes the thickness error but not the dropped layers.")
+                "removes the thickness error but not the dropped layers. The open diamonds on the wall-time panel "
+                "are the exact fast path (`dzsim render`'s default: one sort per pixel, all cores) at each `z_bits`, "
+                "margin 0: the same images as the peel at that setting, at a fraction of the wall time (log axis).")
     rep.figure("accuracy.png", fig, "PSNR (dB) against simulated time (left) and host wall time (right) for every "
                "z_bits / depth_margin / thickness setting, one row per data set; the line is each row's Pareto front")
     worst = {}
