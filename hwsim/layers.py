@@ -30,7 +30,7 @@ from microcode.assembler import Program, builtin_program
 from microcode.errors import UserError
 from microcode.execute import truth_table
 
-INSERTION_MAX = 48      # longer pixel lists are sorted by a stable merge sort instead
+RUN = 16        # pixel lists are insertion-sorted in runs this long, then merged (stable)
 
 
 @njit(cache=True)
@@ -97,8 +97,12 @@ def _walk_rows(X, Y, Z, ids, area2, bias, cols, one, scale, width, height, row_p
                 e1 += A[1]
                 e2 += A[2]
         if record:
+            longest = 0
             for p in range(base, base + width):
-                layers[p] = _peel_order(depth, face, ptr[p], ptr[p + 1], descending)
+                longest = max(longest, ptr[p + 1] - ptr[p])
+            tmp_d, tmp_f = np.empty(longest, depth.dtype), np.empty(longest, face.dtype)
+            for p in range(base, base + width):
+                layers[p] = _peel_order(depth, face, ptr[p], ptr[p + 1], descending, tmp_d, tmp_f)
 
 
 @njit(cache=True, inline="always")
@@ -106,33 +110,55 @@ def _before(a, b, descending):
     return a > b if descending else a < b
 
 
+@njit(cache=True, inline="always")
+def _insertion(depth, face, a, b, descending):
+    for i in range(a + 1, b):
+        d, f = depth[i], face[i]
+        j = i - 1
+        while j >= a and _before(d, depth[j], descending):
+            depth[j + 1] = depth[j]
+            face[j + 1] = face[j]
+            j -= 1
+        depth[j + 1] = d
+        face[j + 1] = f
+
+
 @njit(cache=True)
-def _sort_pixel(depth, face, a, b, descending):
-    """depth[a:b] into peel order (stable: equal depths keep draw order), face[a:b] alike."""
-    if b - a <= INSERTION_MAX:
-        for i in range(a + 1, b):
-            d, f = depth[i], face[i]
-            j = i - 1
-            while j >= a and _before(d, depth[j], descending):
-                depth[j + 1] = depth[j]
-                face[j + 1] = face[j]
-                j -= 1
-            depth[j + 1] = d
-            face[j + 1] = f
+def _sort_pixel(depth, face, a, b, descending, tmp_d, tmp_f):
+    """depth[a:b] into peel order, stably (equal depths keep draw order), face[a:b] alike: insertion
+    sorts of RUN elements, then merges through the scratch arrays tmp_d, tmp_f (at least b - a long)."""
+    n = b - a
+    for r in range(a, b, RUN):
+        _insertion(depth, face, r, min(r + RUN, b), descending)
+    if n <= RUN:
         return
-    key = -depth[a:b] if descending else depth[a:b].copy()
-    order = np.argsort(key, kind="mergesort")
-    d = depth[a:b][order]
-    f = face[a:b][order]
-    depth[a:b] = d
-    face[a:b] = f
+    src_d, src_f, dst_d, dst_f = depth[a:b], face[a:b], tmp_d[:n], tmp_f[:n]
+    width = RUN
+    in_tmp = False
+    while width < n:
+        for lo in range(0, n, 2 * width):
+            mid, hi = min(lo + width, n), min(lo + 2 * width, n)
+            i, j = lo, mid
+            for k in range(lo, hi):
+                if j >= hi or (i < mid and not _before(src_d[j], src_d[i], descending)):
+                    dst_d[k], dst_f[k] = src_d[i], src_f[i]
+                    i += 1
+                else:
+                    dst_d[k], dst_f[k] = src_d[j], src_f[j]
+                    j += 1
+        src_d, src_f, dst_d, dst_f = dst_d, dst_f, src_d, src_f
+        in_tmp = not in_tmp
+        width *= 2
+    if in_tmp:
+        depth[a:b] = src_d
+        face[a:b] = src_f
 
 
 @njit(cache=True)
-def _peel_order(depth, face, a, b, descending):
+def _peel_order(depth, face, a, b, descending, tmp_d, tmp_f):
     """Sort one pixel's list, then keep the first of each run of equal depths at the list's front;
     returns the distinct depths kept."""
-    _sort_pixel(depth, face, a, b, descending)
+    _sort_pixel(depth, face, a, b, descending, tmp_d, tmp_f)
     m = a
     for q in range(a, b):
         if q == a or depth[q] != depth[q - 1]:
