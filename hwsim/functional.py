@@ -126,18 +126,20 @@ def _walk(X, Y, Z, ids, area2, bias, rows, cols, one, table, scale, z_buffer, pr
     return fragments, z_writes, id_writes, modified
 
 
-# The functional unit keeps the frame's fragment stream (pixel, stored depth, id: 16 bytes each)
+# The functional unit keeps the frame's fragment stream (column, stored depth, id: 14 bytes each, 10 with
+# z_bits <= 24, whose codes float32 holds exactly)
 # when it fits this many fragments, and replays it every pass instead of rasterizing again.
 FRAGMENT_CACHE_LIMIT = 40_000_000
 
 
 @njit(cache=True, parallel=True)
-def replay_pass(row_ptr, pixel, depth, face, table, z_buffer, previous_z, item_buffer):
+def replay_pass(row_ptr, col, depth, face, width, table, z_buffer, previous_z, item_buffer):
     """One pass over a cached fragment stream (flat buffers); returns like `draw_pass`.
 
-    The stream is grouped by image row (row r's fragments are [row_ptr[r], row_ptr[r + 1]), in draw
-    order within the row), so rows replay in parallel and every pixel sees its fragments in draw
-    order: the same buffers and counts as one sequential replay, for any thread count.
+    The stream is grouped by image row (`by_rows`: row r's fragments are [row_ptr[r], row_ptr[r + 1]),
+    in draw order within the row, at pixel r * width + col), so rows replay in parallel and every pixel
+    sees its fragments in draw order: the same buffers and counts as one sequential replay, for any
+    thread count.
     """
     height = row_ptr.shape[0] - 1
     z_writes = 0
@@ -147,8 +149,9 @@ def replay_pass(row_ptr, pixel, depth, face, table, z_buffer, previous_z, item_b
         zw = 0
         iw = 0
         mod = 0
+        base = r * width
         for n in range(row_ptr[r], row_ptr[r + 1]):
-            p = pixel[n]
+            p = base + col[n]
             z = depth[n]
             flags = table[relation_index(z, z_buffer[p], previous_z[p])]
             if flags & WRITE_Z:
@@ -162,23 +165,24 @@ def replay_pass(row_ptr, pixel, depth, face, table, z_buffer, previous_z, item_b
         z_writes += zw
         id_writes += iw
         modified += mod
-    return pixel.shape[0], z_writes, id_writes, modified > 0
+    return row_ptr[height], z_writes, id_writes, modified > 0
 
 
 @njit(cache=True)
 def by_rows(pixel, depth, face, width, height):
     """A fragment stream grouped by image row, draw order kept within each row (a counting sort):
-    (row_ptr, pixel, depth, face)."""
+    (row_ptr, column as uint16, depth, face): 2 + 8 bytes a fragment that every pass reads (2 + 4 with
+    float32 depths), the id only where it writes."""
     row_ptr = np.zeros(height + 1, np.int64)
     for n in range(pixel.shape[0]):
         row_ptr[pixel[n] // width + 1] += 1
     for r in range(height):
         row_ptr[r + 1] += row_ptr[r]
     fill = row_ptr[:-1].copy()
-    p_out, d_out, f_out = np.empty_like(pixel), np.empty_like(depth), np.empty_like(face)
+    c_out, d_out, f_out = np.empty(pixel.shape[0], np.uint16), np.empty_like(depth), np.empty_like(face)
     for n in range(pixel.shape[0]):
         r = pixel[n] // width
         q = fill[r]
-        p_out[q], d_out[q], f_out[q] = pixel[n], depth[n], face[n]
+        c_out[q], d_out[q], f_out[q] = pixel[n] - r * width, depth[n], face[n]
         fill[r] = q + 1
-    return row_ptr, p_out, d_out, f_out
+    return row_ptr, c_out, d_out, f_out

@@ -83,8 +83,8 @@ class Unit:
 
     # -- levels override ----------------------------------------------------------------------
     def _fragment_stream(self):
-        """The frame's fragments (row_ptr, pixel, stored depth, id), by row and in draw order within each row
-        (`hwsim.functional.by_rows`), or None when over the cache limit."""
+        """The frame's fragments (row_ptr, column, stored depth, id), by row and in draw order within each
+        row (`hwsim.functional.by_rows`), or None when over the cache limit."""
         if self._stream is None:
             t = self.tris
             n = int(span_counts(t.X, t.Y, t.bias, t.area2, self.width, self.height, self.one)[1].sum())
@@ -94,6 +94,8 @@ class Unit:
                 pixel, depth, face = np.empty(n, np.int64), np.empty(n), np.empty(n, np.uint32)
                 rasterize(t.X, t.Y, t.Z, t.ids, t.area2, t.bias, t.rows, t.cols, self.one, self.depth.scale,
                           self.width, self.height, pixel, depth, face)
+                if 0 < self.depth.bits <= 24:        # codes below 2^24: exact in float32, fewer bytes a pass
+                    depth = depth.astype(np.float32)
                 self._stream = by_rows(pixel, depth, face, self.width, self.height)
         return self._stream or None
 
@@ -102,7 +104,7 @@ class Unit:
         t = self.tris
         stream = self._fragment_stream()
         if stream is not None:
-            frags, zw, iw, mod = replay_pass(*stream, self.table, self.z_buffer.reshape(-1),
+            frags, zw, iw, mod = replay_pass(*stream, self.width, self.table, self.z_buffer.reshape(-1),
                                              self.previous_z.reshape(-1), self.item_buffer.reshape(-1))
             return PassResult(index, int(frags), int(zw), int(iw), bool(mod), t.count)
         frags, zw, iw, mod = draw_pass(t.X, t.Y, t.Z, t.ids, t.area2, t.bias, t.rows, t.cols, self.one, self.table,
