@@ -40,7 +40,8 @@ def _timed_exact(scene) -> dict:
     image, stats = run_scene(scene, fidelity="exact", progress=False)
     return {"fidelity": "exact", "passes": stats["passes"], "fragments": stats["fragments_total"],
             "wall_seconds": stats["wall_seconds"], "prepare_seconds": stats["prepare_seconds"],
-            "unit_seconds": stats["wall_seconds"], "fragments_per_second": stats["fragments_total"] / stats["wall_seconds"],
+            "unit_seconds": stats["wall_seconds"],
+            "fragments_per_second": stats["fragments_total"] / stats["wall_seconds"],
             "triangles": stats["triangles"], "image": image}
 
 

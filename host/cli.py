@@ -24,7 +24,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--png", nargs="?", const="", help="also write a PNG preview (default: OUTPUT with .png)")
     r.add_argument("--method", choices=("peel", "raycast"), default="peel",
                    help="peel: the Double Z Item Buffer; raycast: the reference ray caster")
-    r.add_argument("--fidelity", choices=("exact", "functional", "layers", "analytic", "cycle", "auto"), default="exact",
+    r.add_argument("--fidelity", choices=("exact", "functional", "layers", "analytic", "cycle", "auto"),
+                   default="exact",
                    help="exact (default): the cheapest level whose image is the literal peel's bit for bit (layers: "
                         "one sort per pixel, for the double-Z programs; else functional); functional: the literal "
                         "pass-by-pass peel; layers, analytic, cycle; or auto")

@@ -11,6 +11,10 @@ import numba
 
 from host.errors import DzsimError
 
+# Iterations (rows, mostly) per chunk of a parallel loop: threads take chunks as they finish, so an
+# image whose rows cost unevenly, or a core another process holds, does not stall the rest.
+CHUNK = 8
+
 
 def set_threads(n: int | str | None = None) -> int:
     """Set numba's thread count (1 .. the cores numba found); returns it.  None: DZSIM_THREADS or all."""
@@ -28,6 +32,7 @@ def set_threads(n: int | str | None = None) -> int:
         raise DzsimError(f"{where} {n}: expected a number of threads from 1 to {most} (the cores numba uses; "
                          f"NUMBA_NUM_THREADS raises it)")
     numba.set_num_threads(count)
+    numba.set_parallel_chunksize(CHUNK)
     return count
 
 
