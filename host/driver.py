@@ -54,14 +54,13 @@ def screen_triangles(faces: FaceTable, camera: Camera) -> np.ndarray:
     x, y, z = camera.project(faces.nodes)
     n_tri = (faces.tri_nodes[:, :, 0] >= 0) & faces.valid[:, None]
     out = np.empty(int(n_tri.sum()), TRIANGLE_DTYPE)
-    xyz, ids = np.empty((len(out), 3, 3)), np.empty(len(out), np.uint32)
-    _gather_triangles(faces.valid, faces.tri_nodes, x, y, z, xyz, ids)
-    out["x"], out["y"], out["z"], out["id"] = xyz[:, 0], xyz[:, 1], xyz[:, 2], ids
+    _gather_triangles(faces.valid, faces.tri_nodes, x, y, z, out["x"], out["y"], out["z"], out["id"])
     return out
 
 
 @njit(cache=True)
-def _gather_triangles(valid, tri_nodes, x, y, z, xyz, ids):
+def _gather_triangles(valid, tri_nodes, x, y, z, out_x, out_y, out_z, out_id):
+    """Into the record array's field views (strided): each valid face's triangles, in id order."""
     n = 0
     for f in range(valid.shape[0]):
         if not valid[f]:
@@ -71,8 +70,8 @@ def _gather_triangles(valid, tri_nodes, x, y, z, xyz, ids):
                 continue
             for v in range(3):
                 node = tri_nodes[f, k, v]
-                xyz[n, 0, v], xyz[n, 1, v], xyz[n, 2, v] = x[node], y[node], z[node]
-            ids[n] = f
+                out_x[n, v], out_y[n, v], out_z[n, v] = x[node], y[node], z[node]
+            out_id[n] = f
             n += 1
 
 
