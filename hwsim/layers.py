@@ -31,7 +31,7 @@ from microcode.assembler import Program, builtin_program
 from microcode.errors import UserError
 from microcode.execute import truth_table
 
-RUN = 16        # pixel lists are insertion-sorted in runs this long, then merged (stable)
+RUN = 16        # pixel lists up to this long are insertion-sorted
 
 
 @njit(cache=True)
@@ -102,8 +102,9 @@ def _walk_rows(X, Y, Z, ids, area2, bias, cols, one, scale, width, height, row_p
             for p in range(base, base + width):
                 longest = max(longest, ptr[p + 1] - ptr[p])
             tmp_d, tmp_f = np.empty(longest, depth.dtype), np.empty(longest, face.dtype)
+            runs = np.empty(longest + 1, np.int64)
             for p in range(base, base + width):
-                layers[p] = _peel_order(depth, face, ptr[p], ptr[p + 1], descending, tmp_d, tmp_f)
+                layers[p] = _peel_order(depth, face, ptr[p], ptr[p + 1], descending, tmp_d, tmp_f, runs)
 
 
 @njit(cache=True, inline="always")
@@ -125,20 +126,45 @@ def _insertion(depth, face, a, b, descending):
 
 
 @njit(cache=True)
-def _sort_pixel(depth, face, a, b, descending, tmp_d, tmp_f):
-    """depth[a:b] into peel order, stably (equal depths keep draw order), face[a:b] alike: insertion
-    sorts of RUN elements, then merges through the scratch arrays tmp_d, tmp_f (at least b - a long)."""
+def _sort_pixel(depth, face, a, b, descending, tmp_d, tmp_f, runs):
+    """depth[a:b] into peel order, stably (equal depths keep draw order), face[a:b] alike.
+
+    A natural merge sort: a pixel's list in draw order is a few monotonic runs (faces of one
+    orientation family), so strictly reversed runs are turned round (stable, as they hold no equal
+    depths), then neighbouring runs are merged through the scratch arrays tmp_d, tmp_f (at least
+    b - a long); runs holds the run bounds (at least b - a + 1 long).  Short lists: insertion.
+    """
     n = b - a
-    for r in range(a, b, RUN):
-        _insertion(depth, face, r, min(r + RUN, b), descending)
     if n <= RUN:
+        _insertion(depth, face, a, b, descending)
         return
+    m = 0
+    i = a
+    while i < b:
+        runs[m] = i - a
+        m += 1
+        j = i + 1
+        if j < b and _before(depth[j], depth[j - 1], descending):
+            while j < b and _before(depth[j], depth[j - 1], descending):
+                j += 1
+            lo, hi = i, j - 1
+            while lo < hi:
+                depth[lo], depth[hi] = depth[hi], depth[lo]
+                face[lo], face[hi] = face[hi], face[lo]
+                lo += 1
+                hi -= 1
+        else:
+            while j < b and not _before(depth[j], depth[j - 1], descending):
+                j += 1
+        i = j
+    runs[m] = n
     src_d, src_f, dst_d, dst_f = depth[a:b], face[a:b], tmp_d[:n], tmp_f[:n]
-    width = RUN
     in_tmp = False
-    while width < n:
-        for lo in range(0, n, 2 * width):
-            mid, hi = min(lo + width, n), min(lo + 2 * width, n)
+    while m > 1:
+        out = 0
+        for r in range(0, m, 2):
+            lo, mid = runs[r], runs[r + 1]
+            hi = runs[r + 2] if r + 2 <= m else mid
             i, j = lo, mid
             for k in range(lo, hi):
                 if j >= hi or (i < mid and not _before(src_d[j], src_d[i], descending)):
@@ -147,19 +173,22 @@ def _sort_pixel(depth, face, a, b, descending, tmp_d, tmp_f):
                 else:
                     dst_d[k], dst_f[k] = src_d[j], src_f[j]
                     j += 1
+            runs[out] = lo
+            out += 1
+        runs[out] = n
+        m = out
         src_d, src_f, dst_d, dst_f = dst_d, dst_f, src_d, src_f
         in_tmp = not in_tmp
-        width *= 2
     if in_tmp:
         depth[a:b] = src_d
         face[a:b] = src_f
 
 
 @njit(cache=True)
-def _peel_order(depth, face, a, b, descending, tmp_d, tmp_f):
+def _peel_order(depth, face, a, b, descending, tmp_d, tmp_f, runs):
     """Sort one pixel's list, then keep the first of each run of equal depths at the list's front;
     returns the distinct depths kept."""
-    _sort_pixel(depth, face, a, b, descending, tmp_d, tmp_f)
+    _sort_pixel(depth, face, a, b, descending, tmp_d, tmp_f, runs)
     m = a
     for q in range(a, b):
         if q == a or depth[q] != depth[q - 1]:

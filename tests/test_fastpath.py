@@ -141,3 +141,18 @@ def test_bad_thread_counts_are_one_line_errors(tmp_path, capsys):
         assert err.count("\n") == 1 and "--threads" in err
     assert not (tmp_path / "x.exr").exists()
     numba.set_num_threads(most)
+
+
+def test_pixel_sort_is_stable_and_in_peel_order():
+    from hwsim.layers import _sort_pixel
+    rng = np.random.default_rng(3)
+    for trial in range(600):
+        n = int(rng.integers(0, 120))
+        d = [rng.integers(0, 10, n).astype(float), rng.random(n),
+             np.concatenate([np.arange(n // 2, 0, -1), np.arange(n - n // 2)]).astype(float)][trial % 3]
+        f = np.arange(n, dtype=np.uint32)
+        for descending in (False, True):
+            dd, ff = d.copy(), f.copy()
+            _sort_pixel(dd, ff, 0, n, descending, np.empty(n), np.empty(n, np.uint32), np.empty(n + 1, np.int64))
+            order = np.lexsort((f, -d if descending else d))          # depth, then draw order
+            assert np.array_equal(dd, d[order]) and np.array_equal(ff, f[order])
