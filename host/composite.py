@@ -135,9 +135,40 @@ def far_cell_of_triangle(face, k, dvec, cells, normal, tri_nodes, nodes):
     return cells[face, 1] if d > 0.0 else cells[face, 0]
 
 
+@njit(cache=True, parallel=True)
+def far_normals(tri_nodes, normal, nodes):
+    """(n_ids, 2, 3): for each face triangle, the normal by which `far_cell_of_triangle` picks its side,
+    oriented once: the triangle's normal signed like the face's, or the face's normal where the two are
+    perpendicular.  dot(far_normal, dvec) has the sign `far_cell_of_triangle` tests, exactly (a negation
+    commutes with rounding), so `far_cell_by` picks the same cell."""
+    out = np.zeros((tri_nodes.shape[0], 2, 3))
+    for face in prange(tri_nodes.shape[0]):
+        for k in range(2):
+            a, b, c = tri_nodes[face, k, 0], tri_nodes[face, k, 1], tri_nodes[face, k, 2]
+            if a < 0:
+                continue
+            ux, uy, uz = nodes[b, 0] - nodes[a, 0], nodes[b, 1] - nodes[a, 1], nodes[b, 2] - nodes[a, 2]
+            vx, vy, vz = nodes[c, 0] - nodes[a, 0], nodes[c, 1] - nodes[a, 1], nodes[c, 2] - nodes[a, 2]
+            nx, ny, nz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+            along = nx * normal[face, 0] + ny * normal[face, 1] + nz * normal[face, 2]
+            if along == 0.0:
+                out[face, k, 0], out[face, k, 1], out[face, k, 2] = normal[face, 0], normal[face, 1], normal[face, 2]
+            else:
+                sign = 1.0 if along > 0.0 else -1.0
+                out[face, k, 0], out[face, k, 1], out[face, k, 2] = nx * sign, ny * sign, nz * sign
+    return out
+
+
 @njit(cache=True, inline="always")
-def fold(rgba, py, px, face, depth, o, dv, tri_nodes, cells, normal, nodes, cell_active, scalar, points, lo, hi,
-         diagonal, exact, front_to_back, last, last_d, last_s, last_k, counts):
+def far_cell_by(face, k, dvec, cells, far_normal):
+    """`far_cell_of_triangle` from the table of `far_normals`."""
+    d = far_normal[face, k, 0] * dvec[0] + far_normal[face, k, 1] * dvec[1] + far_normal[face, k, 2] * dvec[2]
+    return cells[face, 1] if d > 0.0 else cells[face, 0]
+
+
+@njit(cache=True, inline="always")
+def fold(rgba, py, px, face, depth, o, dv, tri_nodes, cells, far_normal, nodes, cell_active, scalar, points, lo,
+         hi, diagonal, exact, front_to_back, last, last_d, last_s, last_k, counts):
     """One layer at one pixel: face `face` (> 0) at decoded world depth `depth`, after the pixel's previous
     layer (last = its face, 0 for none; last_d, last_s, last_k its depth, value and triangle).  Composites
     the segment between the two and returns this layer's (d, s, k).  counts as `composite_layer`'s."""
@@ -149,9 +180,9 @@ def fold(rgba, py, px, face, depth, o, dv, tri_nodes, cells, normal, nodes, cell
     counts[3] += 1
     if last != 0:
         if front_to_back:
-            cell = far_cell_of_triangle(last, last_k, dv, cells, normal, tri_nodes, nodes)
+            cell = far_cell_by(last, last_k, dv, cells, far_normal)
         else:
-            cell = far_cell_of_triangle(face, k, dv, cells, normal, tri_nodes, nodes)
+            cell = far_cell_by(face, k, dv, cells, far_normal)
         if cell >= 0 and cell_active[cell]:
             norm = math.sqrt(dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2])
             segment(rgba, py, px, last_s, s, abs(d - last_d) * norm, lo, hi, points, diagonal, front_to_back)
@@ -162,7 +193,7 @@ def fold(rgba, py, px, face, depth, o, dv, tri_nodes, cells, normal, nodes, cell
 
 
 @njit(cache=True, parallel=True)
-def composite_layer(ids, depth, origin, direction, tri_nodes, cells, normal, nodes, cell_active, scalar,
+def composite_layer(ids, depth, origin, direction, tri_nodes, cells, far_normal, nodes, cell_active, scalar,
                     points, lo, hi, diagonal, exact, front_to_back, prev_id, prev_d, prev_s, prev_k, rgba, counts):
     """Fold one layer (ids (H, W) uint32, depth (H, W) from the decoded stored z) into the image.
 
@@ -178,7 +209,7 @@ def composite_layer(ids, depth, origin, direction, tri_nodes, cells, normal, nod
             if face == 0:
                 continue
             d, s, k = fold(rgba, py, px, face, depth[py, px], origin[py, px], direction[py, px], tri_nodes, cells,
-                           normal, nodes, cell_active, scalar, points, lo, hi, diagonal, exact, front_to_back,
+                           far_normal, nodes, cell_active, scalar, points, lo, hi, diagonal, exact, front_to_back,
                            prev_id[py, px], prev_d[py, px], prev_s[py, px], prev_k[py, px], rc)
             prev_id[py, px] = face
             prev_d[py, px] = d
@@ -189,7 +220,7 @@ def composite_layer(ids, depth, origin, direction, tri_nodes, cells, normal, nod
 
 
 @njit(cache=True, parallel=True)
-def composite_lists(start, layers, face, depth, origin, direction, tri_nodes, cells, normal, nodes, cell_active,
+def composite_lists(start, layers, face, depth, origin, direction, tri_nodes, cells, far_normal, nodes, cell_active,
                     scalar, points, lo, hi, diagonal, exact, front_to_back, rgba, counts):
     """Every layer of every pixel at once: pixel p = py * W + px has layers face/depth[start[p] :
     start[p] + layers[p]] in peel order (hwsim.layers.layer_lists; depth decoded to world depth).  The
@@ -203,7 +234,7 @@ def composite_lists(start, layers, face, depth, origin, direction, tri_nodes, ce
             last, last_d, last_s, last_k = 0, 0.0, 0.0, 0
             for q in range(start[p], start[p] + layers[p]):
                 last_d, last_s, last_k = fold(rgba, py, px, face[q], depth[q], origin[py, px], direction[py, px],
-                                              tri_nodes, cells, normal, nodes, cell_active, scalar, points, lo, hi,
+                                              tri_nodes, cells, far_normal, nodes, cell_active, scalar, points, lo, hi,
                                               diagonal, exact, front_to_back, last, last_d, last_s, last_k, rc)
                 last = face[q]
     for j in range(4):
@@ -235,11 +266,13 @@ class Compositor:
         self._d = np.zeros((h, w))
         self._s = np.zeros((h, w))
         self._k = np.zeros((h, w), np.int64)
+        f = self.faces
+        self._far_normal = far_normals(f.tri_nodes, f.normal, f.nodes)
 
     def add_layer(self, ids: np.ndarray, depth: np.ndarray) -> None:
         """ids (H, W) uint32 (0 = none); depth (H, W) world depth of the stored z."""
         f = self.faces
-        composite_layer(ids, depth, self.origin, self.direction, f.tri_nodes, f.cells, f.normal, f.nodes,
+        composite_layer(ids, depth, self.origin, self.direction, f.tri_nodes, f.cells, self._far_normal, f.nodes,
                         f.cell_active, self.scalar, self.points, self.lo, self.hi, self.diagonal, self.exact,
                         self.front_to_back, self._id, self._d, self._s, self._k, self.rgba, self.counts)
 
@@ -248,7 +281,7 @@ class Compositor:
         if self.counts[0]:
             raise ValueError("add_lists needs a compositor that has no layers yet")
         f = self.faces
-        composite_lists(start, layers, face, depth, self.origin, self.direction, f.tri_nodes, f.cells, f.normal,
+        composite_lists(start, layers, face, depth, self.origin, self.direction, f.tri_nodes, f.cells, self._far_normal,
                         f.nodes, f.cell_active, self.scalar, self.points, self.lo, self.hi, self.diagonal, self.exact,
                         self.front_to_back, self.rgba, self.counts)
 
