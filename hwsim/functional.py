@@ -12,12 +12,36 @@ depth is the same floating-point expression as `fragment_depth`, so results are 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from hwsim.span_generator import row_span
 from hwsim.zunit import SET_MODIFIED, WRITE_ID, WRITE_Z, quantize, relation_index
 
 NARROW = 8      # bounding boxes at most this many pixels wide are tested pixel by pixel
+
+
+@njit(cache=True, inline="always")
+def edge_setup(X, Y, t, one, C, A, B):
+    """Triangle t's exact integer edge functions over pixel indices: E_i(px, py) = C_i + A_i px + B_i py."""
+    half = one >> 1
+    for i in range(3):
+        a = (i + 1) % 3
+        b = (i + 2) % 3
+        dx = X[t, b] - X[t, a]
+        dy = Y[t, b] - Y[t, a]
+        C[i] = dx * (half - Y[t, a]) - dy * (half - X[t, a])
+        A[i] = -dy * one
+        B[i] = dx * one
+
+
+@njit(cache=True, inline="always")
+def stored_depth(e0, e1, e2, b0, b1, b2, z0, z1, z2, area, scale):
+    """The stored depth of a covered pixel from its biased edge values e_i - b_i (`fragment_depth`, quantized)."""
+    acc = 0.0
+    acc += float(e0 + b0) * z0
+    acc += float(e1 + b1) * z1
+    acc += float(e2 + b2) * z2
+    return quantize(acc / area, scale)
 
 
 @njit(cache=True)
@@ -43,7 +67,6 @@ def _walk(X, Y, Z, ids, area2, bias, rows, cols, one, table, scale, z_buffer, pr
           record, pixel, depth, face_out):
     """Every covered pixel of every triangle, in draw order: compare and write, or record the fragment."""
     height, width = z_buffer.shape
-    half = one >> 1
     fragments = 0
     z_writes = 0
     id_writes = 0
@@ -60,14 +83,7 @@ def _walk(X, Y, Z, ids, area2, bias, rows, cols, one, table, scale, z_buffer, pr
         x_last = min(cols[t, 1], width - 1)
         if first > last or x_first > x_last:
             continue
-        for i in range(3):
-            a = (i + 1) % 3
-            b = (i + 2) % 3
-            dx = X[t, b] - X[t, a]
-            dy = Y[t, b] - Y[t, a]
-            C[i] = dx * (half - Y[t, a]) - dy * (half - X[t, a])
-            A[i] = -dy * one
-            B[i] = dx * one
+        edge_setup(X, Y, t, one, C, A, B)
         b0, b1, b2 = bias[t, 0], bias[t, 1], bias[t, 2]
         z0, z1, z2 = Z[t, 0], Z[t, 1], Z[t, 2]
         area = float(area2[t])
@@ -84,11 +100,7 @@ def _walk(X, Y, Z, ids, area2, bias, rows, cols, one, table, scale, z_buffer, pr
             e2 = C[2] + B[2] * py + A[2] * lo - b2
             for px in range(lo, hi + 1):
                 if (e0 | e1 | e2) >= 0:
-                    acc = 0.0
-                    acc += float(e0 + b0) * z0
-                    acc += float(e1 + b1) * z1
-                    acc += float(e2 + b2) * z2
-                    z = quantize(acc / area, scale)
+                    z = stored_depth(e0, e1, e2, b0, b1, b2, z0, z1, z2, area, scale)
                     if record:
                         pixel[fragments] = py * width + px
                         depth[fragments] = z
@@ -114,17 +126,74 @@ def _walk(X, Y, Z, ids, area2, bias, rows, cols, one, table, scale, z_buffer, pr
     return fragments, z_writes, id_writes, modified
 
 
-# The functional unit keeps the frame's fragment stream (pixel, stored depth, id: 16 bytes each)
+# The functional unit keeps the frame's fragment stream (column, stored depth, id: 14 bytes each, 10 with
+# z_bits <= 24, whose codes float32 holds exactly)
 # when it fits this many fragments, and replays it every pass instead of rasterizing again.
 FRAGMENT_CACHE_LIMIT = 40_000_000
 
 
-@njit(cache=True)
-def replay_pass(pixel, depth, face, table, z_buffer, previous_z, item_buffer, flags_out):
+@njit(cache=True, parallel=True)
+def replay_pass(row_ptr, col, depth, face, width, table, z_buffer, previous_z, item_buffer):
     """One pass over a cached fragment stream (flat buffers); returns like `draw_pass`.
 
-    `flags_out`: an array as long as the stream receives each fragment's write flags (the
-    analytic level's timing needs them); an empty array records nothing.
+    The stream is grouped by image row (`by_rows`: row r's fragments are [row_ptr[r], row_ptr[r + 1]),
+    in draw order within the row, at pixel r * width + col), so rows replay in parallel and every pixel
+    sees its fragments in draw order: the same buffers and counts as one sequential replay, for any
+    thread count.
+    """
+    height = row_ptr.shape[0] - 1
+    z_writes = 0
+    id_writes = 0
+    modified = 0
+    for r in prange(height):
+        zw = 0
+        iw = 0
+        mod = 0
+        base = r * width
+        for n in range(row_ptr[r], row_ptr[r + 1]):
+            p = base + col[n]
+            z = depth[n]
+            flags = table[relation_index(z, z_buffer[p], previous_z[p])]
+            if flags & WRITE_Z:
+                z_buffer[p] = z
+                zw += 1
+            if flags & WRITE_ID:
+                item_buffer[p] = face[n]
+                iw += 1
+            if flags & SET_MODIFIED:
+                mod = 1
+        z_writes += zw
+        id_writes += iw
+        modified += mod
+    return row_ptr[height], z_writes, id_writes, modified > 0
+
+
+@njit(cache=True)
+def by_rows(pixel, depth, face, width, height):
+    """A fragment stream grouped by image row, draw order kept within each row (a counting sort):
+    (row_ptr, column as uint16, depth, face): 2 + 8 bytes a fragment that every pass reads (2 + 4 with
+    float32 depths), the id only where it writes."""
+    row_ptr = np.zeros(height + 1, np.int64)
+    for n in range(pixel.shape[0]):
+        row_ptr[pixel[n] // width + 1] += 1
+    for r in range(height):
+        row_ptr[r + 1] += row_ptr[r]
+    fill = row_ptr[:-1].copy()
+    c_out, d_out, f_out = np.empty(pixel.shape[0], np.uint16), np.empty_like(depth), np.empty_like(face)
+    for n in range(pixel.shape[0]):
+        r = pixel[n] // width
+        q = fill[r]
+        c_out[q], d_out[q], f_out[q] = pixel[n] - r * width, depth[n], face[n]
+        fill[r] = q + 1
+    return row_ptr, c_out, d_out, f_out
+@njit(cache=True)
+def replay_pass_in_order(pixel, depth, face, table, z_buffer, previous_z, item_buffer, flags_out):
+    """One pass over a fragment stream in its original draw order (flat buffers), sequentially;
+    returns like `draw_pass`.
+
+    `flags_out`: an array as long as the stream receives each fragment's write flags in stream
+    order (the analytic level's timing needs them); an empty array records nothing. The buffers
+    and counts equal `replay_pass` over the same stream grouped `by_rows`.
     """
     z_writes = 0
     id_writes = 0
