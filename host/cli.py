@@ -8,6 +8,9 @@ from pathlib import Path
 from microcode.errors import UserError
 
 
+THREADS_HELP = "cores for the numba kernels (default: DZSIM_THREADS, else all); results do not depend on it"
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse with dzsim's error format: one line on stderr, exit status 2 (no usage block)."""
 
@@ -20,7 +23,7 @@ def _parser() -> argparse.ArgumentParser:
                                 "volume rendering of curvilinear and unstructured grids by depth peeling.")
     sub = p.add_subparsers(dest="command", required=True)
 
-    r = sub.add_parser("render", help="render a scene to an EXR image (functional model unless --fidelity)")
+    r = sub.add_parser("render", help="render a scene to an EXR image (the exact fast path unless --fidelity)")
     r.add_argument("scene", nargs="?", help="scene TOML (omit for the built-in default scene)")
     r.add_argument("-o", "--output", required=True, help="output image, .exr")
     r.add_argument("--stats", help="write stats JSON here")
@@ -32,12 +35,15 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--figure", help="also write a captioned figure (image, transfer-function colour bar), .png")
     r.add_argument("--method", choices=("peel", "raycast"), default="peel",
                    help="peel: the Double Z Item Buffer; raycast: the reference ray caster")
-    r.add_argument("--fidelity", choices=("functional", "layers", "analytic", "cycle", "rtl", "auto"),
-                   default="functional", help="functional (default), layers, analytic, cycle, rtl (small scenes), "
-                   "or auto: the cheapest exact one")
+    r.add_argument("--fidelity", choices=("exact", "functional", "layers", "analytic", "cycle", "rtl", "auto"),
+                   default="exact",
+                   help="exact (default): the cheapest level whose image is the literal peel's bit for bit (layers: "
+                        "one sort per pixel, for the double-Z programs; else functional); functional: the literal "
+                        "pass-by-pass peel; layers, analytic, cycle, rtl (small scenes); or auto")
     r.add_argument("--hw", help="hardware preset or TOML (default: the scene's [hardware] or ws1991)")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="hardware override")
     r.add_argument("--quiet", action="store_true", help="no progress line")
+    r.add_argument("--threads", help=THREADS_HELP)
 
     s = sub.add_parser("simulate", help="cycle-level simulation of a scene: passes, cycles, polys/s, stalls")
     s.add_argument("scene", nargs="?", help="scene TOML (omit for the built-in default scene)")
@@ -60,6 +66,7 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--scheduler", metavar="ADDRESS", help="cycle level: simulate the passes on a Dask cluster "
                    "(distributed scheduler address)")
     s.add_argument("--quiet", action="store_true", help="no progress line")
+    s.add_argument("--threads", help=THREADS_HELP)
     o = sub.add_parser("ordering", help="the paper's claim: Double Z ordering time vs ray-casting cell stepping")
     o.add_argument("scene", nargs="?", help="scene TOML (omit for the built-in default scene)")
     o.add_argument("--hw", help="hardware preset or TOML")
@@ -81,6 +88,9 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--out", default="perf_reports/bench", help="output folder")
     b.add_argument("--repeat", type=int, default=3, help="renders per size and fidelity; the fastest is reported "
                    "with the median beside it (default 3)")
+    b.add_argument("--threads", help=THREADS_HELP)
+    b.add_argument("--peer", choices=("vtk",), help="also render the scene with VTK's unstructured-grid ray caster "
+                   "(the optional extra .[peers]) and write the time ratio")
 
     w = sub.add_parser("sweep", help="run a sweep file's points in parallel into one CSV (resumable)")
     w.add_argument("sweep", help="sweep TOML (see README, Sweeps)")
@@ -131,11 +141,16 @@ def _bench(args) -> int:
     fids = tuple(dict.fromkeys(("functional", "functional-raster") + fids))
     if not 1 <= args.repeat <= 100:
         raise DzsimError(f"--repeat {args.repeat}: expected 1 to 100")
-    result = run_bench(sizes, fids, args.out, args.repeat)
+    result = run_bench(sizes, fids, args.out, args.repeat, args.peer)
     for r in result["rows"]:
-        print(f"{r['size']}x{r['size']} {r['fidelity']:>10}: {r['passes']} passes, {r['fragments']:,} fragments, "
+        print(f"{r['size']}x{r['size']} {r['fidelity']:>10} {r['threads']} thread(s): {r['passes']} passes, "
+              f"{r['fragments']:,} fragments, "
               f"{r['fragments_per_second'] / 1e6:.1f} M fragments/s (median of {r['repeats']}: "
-              f"{r['fragments_per_second_median'] / 1e6:.1f} M), wall {r['wall_seconds']:.2f} s")
+              f"{r['fragments_per_second_median'] / 1e6:.1f} M), wall {r['wall_seconds']:.3f} s"
+              + (f", {r['speedup_over_one_thread']:.2f}x one thread" if "speedup_over_one_thread" in r else ""))
+    for v in result["peers"]:
+        print(f"{v['size']}x{v['size']} vtk: first {v['first_seconds']:.3f} s, warm {v['warm_seconds']:.3f} s; dzsim "
+              f"exact {v['dzsim_exact_seconds']:.3f} s = {v['ratio_dzsim_to_vtk_warm']:.2f}x VTK warm")
     return 0
 
 
@@ -279,6 +294,9 @@ def main(argv=None) -> int:
     except SystemExit as e:             # argparse: --help (0) or a usage error (2, one line printed)
         return e.code if isinstance(e.code, int) else 2
     try:
+        if hasattr(args, "threads"):
+            from host.threads import set_threads
+            set_threads(args.threads)
         return {"render": _render, "simulate": _simulate, "bench": _bench, "sweep": _sweep, "ordering": _ordering,
                 "report": _report, "layers": _layers, "gallery": _gallery, "rtl": _rtl}[args.command](args)
     except UserError as e:

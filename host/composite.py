@@ -18,7 +18,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 
 @njit(cache=True, inline="always")
@@ -135,6 +135,37 @@ def far_cell_of_triangle(face, k, dvec, cells, normal, tri_nodes, nodes):
     return cells[face, 1] if d > 0.0 else cells[face, 0]
 
 
+@njit(cache=True, parallel=True)
+def far_normals(tri_nodes, normal, nodes):
+    """(n_ids, 2, 3): for each face triangle, the normal by which `far_cell_of_triangle` picks its side,
+    oriented once: the triangle's normal signed like the face's, or the face's normal where the two are
+    perpendicular.  dot(far_normal, dvec) has the sign `far_cell_of_triangle` tests, exactly (a negation
+    commutes with rounding), so `far_cell_by` picks the same cell."""
+    out = np.zeros((tri_nodes.shape[0], 2, 3))
+    for face in prange(tri_nodes.shape[0]):
+        for k in range(2):
+            a, b, c = tri_nodes[face, k, 0], tri_nodes[face, k, 1], tri_nodes[face, k, 2]
+            if a < 0:
+                continue
+            ux, uy, uz = nodes[b, 0] - nodes[a, 0], nodes[b, 1] - nodes[a, 1], nodes[b, 2] - nodes[a, 2]
+            vx, vy, vz = nodes[c, 0] - nodes[a, 0], nodes[c, 1] - nodes[a, 1], nodes[c, 2] - nodes[a, 2]
+            nx, ny, nz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+            along = nx * normal[face, 0] + ny * normal[face, 1] + nz * normal[face, 2]
+            if along == 0.0:
+                out[face, k, 0], out[face, k, 1], out[face, k, 2] = normal[face, 0], normal[face, 1], normal[face, 2]
+            else:
+                sign = 1.0 if along > 0.0 else -1.0
+                out[face, k, 0], out[face, k, 1], out[face, k, 2] = nx * sign, ny * sign, nz * sign
+    return out
+
+
+@njit(cache=True, inline="always")
+def far_cell_by(face, k, dvec, cells, far_normal):
+    """`far_cell_of_triangle` from the table of `far_normals`."""
+    d = far_normal[face, k, 0] * dvec[0] + far_normal[face, k, 1] * dvec[1] + far_normal[face, k, 2] * dvec[2]
+    return cells[face, 1] if d > 0.0 else cells[face, 0]
+
+
 @njit(cache=True)
 def seam_partner(o, dvec, face, partner_ptr, partner_face, cells, tri_nodes, nodes):
     """Across a non-conforming seam: the partner face triangle the ray's hit on `face` lies in.
@@ -162,58 +193,97 @@ def seam_partner(o, dvec, face, partner_ptr, partner_face, cells, tri_nodes, nod
 
 
 @njit(cache=True)
-def far_cell_across(face, k, o, dvec, cells, normal, tri_nodes, nodes, partner_ptr, partner_face):
-    """`far_cell_of_triangle`, continued across a non-conforming seam when the face leads out of the grid."""
-    cell = far_cell_of_triangle(face, k, dvec, cells, normal, tri_nodes, nodes)
+def far_cell_across(face, k, o, dvec, cells, far_normal, tri_nodes, nodes, partner_ptr, partner_face):
+    """`far_cell_of_triangle` (by the `far_normals` table), continued across a non-conforming seam when the
+    face leads out of the grid."""
+    cell = far_cell_by(face, k, dvec, cells, far_normal)
     if cell < 0 and partner_ptr[face + 1] > partner_ptr[face]:
         cell = seam_partner(o, dvec, face, partner_ptr, partner_face, cells, tri_nodes, nodes)[2]
     return cell
 
 
-@njit(cache=True)
-def composite_layer(ids, depth, origin, direction, tri_nodes, cells, normal, nodes, cell_active, scalar,
+@njit(cache=True, inline="always")
+def fold(rgba, py, px, face, depth, o, dv, tri_nodes, cells, far_normal, nodes, cell_active, scalar, cell_scalar,
+         partner_ptr, partner_face, points, lo, hi, diagonal, exact, front_to_back, last, last_d, last_s, last_k,
+         counts):
+    """One layer at one pixel: face `face` (> 0) at decoded world depth `depth`, after the pixel's previous
+    layer (last = its face, 0 for none; last_d, last_s, last_k its depth, value and triangle).  Composites
+    the segment between the two and returns this layer's (d, s, k).  A segment's value is the mean of its
+    end values, or its cell's value when `cell_scalar` (n_cells,) is given (length 0: node values); a face
+    that leads out of the grid continues across a non-conforming seam (`far_cell_across`).  counts as
+    `composite_layer`'s."""
+    t, s, k = face_hit(o, dv, face, tri_nodes, nodes, scalar)
+    d = t if (exact or np.isnan(depth)) else depth
+    if np.isnan(d):
+        d = depth
+    counts[0] += 1
+    counts[3] += 1
+    if last != 0:
+        if front_to_back:
+            cell = far_cell_across(last, last_k, o, dv, cells, far_normal, tri_nodes, nodes, partner_ptr, partner_face)
+        else:
+            cell = far_cell_across(face, k, o, dv, cells, far_normal, tri_nodes, nodes, partner_ptr, partner_face)
+        if cell >= 0 and cell_active[cell]:
+            norm = math.sqrt(dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2])
+            s0, s1 = (last_s, s) if len(cell_scalar) == 0 else (cell_scalar[cell], cell_scalar[cell])
+            segment(rgba, py, px, s0, s1, abs(d - last_d) * norm, lo, hi, points, diagonal, front_to_back)
+            counts[1] += 1
+        else:
+            counts[2] += 1
+    return d, s, k
+
+
+@njit(cache=True, parallel=True)
+def composite_layer(ids, depth, origin, direction, tri_nodes, cells, far_normal, nodes, cell_active, scalar,
                     cell_scalar, partner_ptr, partner_face, points, lo, hi, diagonal, exact, front_to_back,
                     prev_id, prev_d, prev_s, prev_k, rgba, counts):
     """Fold one layer (ids (H, W) uint32, depth (H, W) from the decoded stored z) into the image.
 
-    A segment's value is the mean of its end values, or its cell's value when `cell_scalar` (n_cells,)
-    is given (length 0: node values).  prev_* hold each pixel's previous layer; counts[0..3] +=
-    layers, segments composited, empty segments, interpolations.
+    Segments as `fold`'s.  prev_* hold each pixel's previous layer; counts[0..3] += layers, segments
+    composited, empty segments, interpolations.  Parallel over rows; each pixel's arithmetic is sequential.
     """
     height, width = ids.shape
-    for py in range(height):
+    row_counts = np.zeros((height, 4), np.int64)
+    for py in prange(height):
+        rc = row_counts[py]
         for px in range(width):
             face = ids[py, px]
             if face == 0:
                 continue
-            o = origin[py, px]
-            dv = direction[py, px]
-            t, s, k = face_hit(o, dv, face, tri_nodes, nodes, scalar)
-            d = t if (exact or np.isnan(depth[py, px])) else depth[py, px]
-            if np.isnan(d):
-                d = depth[py, px]
-            counts[0] += 1
-            counts[3] += 1
-            last = prev_id[py, px]
-            if last != 0:
-                if front_to_back:
-                    cell = far_cell_across(last, prev_k[py, px], o, dv, cells, normal, tri_nodes, nodes,
-                                           partner_ptr, partner_face)
-                else:
-                    cell = far_cell_across(face, k, o, dv, cells, normal, tri_nodes, nodes, partner_ptr,
-                                           partner_face)
-                if cell >= 0 and cell_active[cell]:
-                    norm = math.sqrt(dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2])
-                    s0, s1 = (prev_s[py, px], s) if len(cell_scalar) == 0 else (cell_scalar[cell], cell_scalar[cell])
-                    segment(rgba, py, px, s0, s1, abs(d - prev_d[py, px]) * norm, lo, hi, points,
-                            diagonal, front_to_back)
-                    counts[1] += 1
-                else:
-                    counts[2] += 1
+            d, s, k = fold(rgba, py, px, face, depth[py, px], origin[py, px], direction[py, px], tri_nodes, cells,
+                           far_normal, nodes, cell_active, scalar, cell_scalar, partner_ptr, partner_face, points, lo,
+                           hi, diagonal, exact, front_to_back, prev_id[py, px], prev_d[py, px], prev_s[py, px],
+                           prev_k[py, px], rc)
             prev_id[py, px] = face
             prev_d[py, px] = d
             prev_s[py, px] = s
             prev_k[py, px] = k
+    for j in range(4):
+        counts[j] += row_counts[:, j].sum()
+
+
+@njit(cache=True, parallel=True)
+def composite_lists(start, layers, face, depth, origin, direction, tri_nodes, cells, far_normal, nodes, cell_active,
+                    scalar, cell_scalar, partner_ptr, partner_face, points, lo, hi, diagonal, exact, front_to_back,
+                    rgba, counts):
+    """Every layer of every pixel at once: pixel p = py * W + px has layers face/depth[start[p] :
+    start[p] + layers[p]] in peel order (hwsim.layers.layer_lists; depth decoded to world depth).  The
+    same `fold`s in the same order as one `composite_layer` per pass, so the same image bit for bit."""
+    height, width = origin.shape[:2]
+    row_counts = np.zeros((height, 4), np.int64)
+    for py in prange(height):
+        rc = row_counts[py]
+        for px in range(width):
+            p = py * width + px
+            last, last_d, last_s, last_k = 0, 0.0, 0.0, 0
+            for q in range(start[p], start[p] + layers[p]):
+                last_d, last_s, last_k = fold(rgba, py, px, face[q], depth[q], origin[py, px], direction[py, px],
+                                              tri_nodes, cells, far_normal, nodes, cell_active, scalar, cell_scalar,
+                                              partner_ptr, partner_face, points, lo, hi, diagonal, exact,
+                                              front_to_back, last, last_d, last_s, last_k, rc)
+                last = face[q]
+    for j in range(4):
+        counts[j] += row_counts[:, j].sum()
 
 
 @dataclass
@@ -242,16 +312,29 @@ class Compositor:
         self._d = np.zeros((h, w))
         self._s = np.zeros((h, w))
         self._k = np.zeros((h, w), np.int64)
+        f = self.faces
+        self._far_normal = far_normals(f.tri_nodes, f.normal, f.nodes)
 
     def add_layer(self, ids: np.ndarray, depth: np.ndarray) -> None:
         """ids (H, W) uint32 (0 = none); depth (H, W) world depth of the stored z."""
         f = self.faces
         cell_scalar = np.zeros(0) if self.cell_scalar is None else self.cell_scalar
         partner_ptr, partner_face = f.partners()
-        composite_layer(ids, depth, self.origin, self.direction, f.tri_nodes, f.cells, f.normal, f.nodes,
+        composite_layer(ids, depth, self.origin, self.direction, f.tri_nodes, f.cells, self._far_normal, f.nodes,
                         f.cell_active, self.scalar, cell_scalar, partner_ptr, partner_face, self.points, self.lo,
                         self.hi, self.diagonal, self.exact, self.front_to_back, self._id, self._d, self._s, self._k,
                         self.rgba, self.counts)
+
+    def add_lists(self, start: np.ndarray, layers: np.ndarray, face: np.ndarray, depth: np.ndarray) -> None:
+        """Every layer at once, on a fresh compositor: `composite_lists` (depth: world depth of the stored z)."""
+        if self.counts[0]:
+            raise ValueError("add_lists needs a compositor that has no layers yet")
+        f = self.faces
+        cell_scalar = np.zeros(0) if self.cell_scalar is None else self.cell_scalar
+        partner_ptr, partner_face = f.partners()
+        composite_lists(start, layers, face, depth, self.origin, self.direction, f.tri_nodes, f.cells, self._far_normal,
+                        f.nodes, f.cell_active, self.scalar, cell_scalar, partner_ptr, partner_face, self.points,
+                        self.lo, self.hi, self.diagonal, self.exact, self.front_to_back, self.rgba, self.counts)
 
     def stats(self) -> dict:
         return dict(zip(("layers", "segments", "empty_segments", "interpolations"), map(int, self.counts)))

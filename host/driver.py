@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 from host.camera import Camera, make_camera
 from host.composite import Compositor
@@ -53,12 +54,30 @@ class Prepared:
 
 
 def screen_triangles(faces: FaceTable, camera: Camera) -> np.ndarray:
-    """The faces' triangles projected to the screen, as the unit's TRIANGLE_DTYPE records."""
-    tri, ids = faces.triangles()
+    """The faces' triangles projected to the screen, as the unit's TRIANGLE_DTYPE records, in id order
+    (`FaceTable.triangles`)."""
     x, y, z = camera.project(faces.nodes)
-    out = np.empty(len(ids), TRIANGLE_DTYPE)
-    out["x"], out["y"], out["z"], out["id"] = x[tri], y[tri], z[tri], ids
+    n_tri = (faces.tri_nodes[:, :, 0] >= 0) & faces.valid[:, None]
+    out = np.empty(int(n_tri.sum()), TRIANGLE_DTYPE)
+    _gather_triangles(faces.valid, faces.tri_nodes, x, y, z, out["x"], out["y"], out["z"], out["id"])
     return out
+
+
+@njit(cache=True)
+def _gather_triangles(valid, tri_nodes, x, y, z, out_x, out_y, out_z, out_id):
+    """Into the record array's field views (strided): each valid face's triangles, in id order."""
+    n = 0
+    for f in range(valid.shape[0]):
+        if not valid[f]:
+            continue
+        for k in range(2):
+            if tri_nodes[f, k, 0] < 0:
+                continue
+            for v in range(3):
+                node = tri_nodes[f, k, v]
+                out_x[n, v], out_y[n, v], out_z[n, v] = x[node], y[node], z[node]
+            out_id[n] = f
+            n += 1
 
 
 def prepare(scene: Scene, config: HardwareConfig) -> Prepared:
@@ -169,4 +188,26 @@ def run_peel(prepared: Prepared, unit: Unit, compositor: Compositor | None = Non
         if len(passes) >= max_passes:
             raise DzsimError(f"program {unit.program.source}: still writing after {max_passes} passes; a peeling "
                              f"program must only write depths strictly behind previous_Z")
+    return passes
+
+
+def run_sorted(prepared: Prepared, unit, compositor: Compositor | None = None, on_layer=None,
+               progress: Progress | None = None) -> list[PassResult]:
+    """The exact fast path on a `hwsim.layers.LayersUnit`: rasterize once, sort every pixel's fragments,
+    composite each pixel's whole list in one kernel (`Compositor.add_lists`), no per-pass work.
+
+    Same passes, layers and image as `run_peel` on the unit, bit for bit: the layers are the peel's
+    and the compositor folds them per pixel in the same order with the same arithmetic.  Only with
+    `on_layer` (layer dumps) are the passes' buffers filled, from the sorted lists.
+    """
+    unit.load_faces(prepared.triangles)
+    if on_layer is not None:
+        passes = run_peel(prepared, unit, None, on_layer, progress)
+    else:
+        passes = unit.pass_results()
+    if compositor is not None:
+        start, layers, stored, face = unit.layer_lists()
+        compositor.add_lists(start, layers, face, prepared.camera.denormalize(unit.depth.decode(stored)))
+    if progress is not None:
+        progress.update(f"{len(passes)} passes from one sort, {unit.fragments_per_pass:,} fragments")
     return passes

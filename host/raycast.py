@@ -51,7 +51,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from host.composite import face_hit, far_cell, far_cell_of_triangle, ray_triangle, seam_partner, segment
 
@@ -386,14 +386,16 @@ def _walk(o, dv, face, pix, tri_nodes, cells, normal, nodes, cell_active, scalar
 @njit(cache=True)
 def _cast(origin, direction, first_ids, tri_nodes, cells, normal, nodes, cell_active, scalar, cell_scalar, points,
           lo, hi, diagonal, cell_ptr, cell_face, twin, partner_ptr, partner_face, cand_ptr, cand_face, front_to_back,
-          max_steps, tol, loose, eps, rgba, counts):
+          max_steps, tol, loose, eps, rgba, counts, row0, row1):
+    """Cast the rays of image rows row0 .. row1 - 1 (the arrays hold the whole image: a degenerate ray is
+    nudged towards its neighbours on the next row and column)."""
     height, width = first_ids.shape
     seg_s0 = np.empty(max_steps + 1)
     seg_s1 = np.empty(max_steps + 1)
     seg_len = np.empty(max_steps + 1)
     o = np.empty(3)
     dv = np.empty(3)
-    for py in range(height):
+    for py in range(row0, row1):
         for px in range(width):
             counts[_RAYS] += 1
             face = np.int64(first_ids[py, px])
@@ -429,11 +431,26 @@ def _cast(origin, direction, first_ids, tri_nodes, cells, normal, nodes, cell_ac
                 segment(rgba, py, px, seg_s0[j], seg_s1[j], seg_len[j], lo, hi, points, diagonal, front_to_back)
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
+def _cast_rows(origin, direction, first_ids, tri_nodes, cells, normal, nodes, cell_active, scalar, cell_scalar,
+               points, lo, hi, diagonal, cell_ptr, cell_face, twin, partner_ptr, partner_face, cand_ptr, cand_face,
+               front_to_back, max_steps, tol, loose, eps, rgba, counts):
+    """`_cast` over all rows in parallel (numba prange), one row per call; counters summed at the end."""
+    height = first_ids.shape[0]
+    row_counts = np.zeros((height, counts.shape[0]), np.int64)
+    for py in prange(height):
+        _cast(origin, direction, first_ids, tri_nodes, cells, normal, nodes, cell_active, scalar, cell_scalar, points,
+              lo, hi, diagonal, cell_ptr, cell_face, twin, partner_ptr, partner_face, cand_ptr, cand_face,
+              front_to_back, max_steps, tol, loose, eps, rgba, row_counts[py], py, py + 1)
+    for j in range(counts.shape[0]):
+        counts[j] += row_counts[:, j].sum()
+
+
+@njit(cache=True, parallel=True)
 def _first_hits(origin, direction, tri_nodes, nodes, cand_ptr, cand_face, tol, out):
     """Nearest boundary face per pixel (bounded test), for scenes where no item buffer is at hand."""
     height, width = out.shape
-    for py in range(height):
+    for py in prange(height):
         for px in range(width):
             o = origin[py, px]
             dv = direction[py, px]
@@ -517,8 +534,8 @@ def raycast(faces, camera, scalar: np.ndarray, points: np.ndarray, lo: float, hi
     cell_scalar = np.zeros(0) if cell_scalar is None else np.ascontiguousarray(cell_scalar, dtype=np.float64)
     rgba = np.zeros((camera.height, camera.width, 4))
     counts = np.zeros(len(COUNTERS), np.int64)
-    _cast(origin, direction, first_ids, faces.tri_nodes, faces.cells, faces.normal, faces.nodes,
-          np.ascontiguousarray(faces.cell_active), scalar, cell_scalar, points, float(lo), float(hi), diagonal,
-          cell_ptr, cell_face, twin, partner_ptr, partner_face, cand_ptr, cand_face, bool(front_to_back),
-          int(max_steps), float(tol), LOOSE_TOL, EPS_REL * diagonal, rgba, counts)
+    _cast_rows(origin, direction, first_ids, faces.tri_nodes, faces.cells, faces.normal, faces.nodes,
+               np.ascontiguousarray(faces.cell_active), scalar, cell_scalar, points, float(lo), float(hi), diagonal,
+               cell_ptr, cell_face, twin, partner_ptr, partner_face, cand_ptr, cand_face, bool(front_to_back),
+               int(max_steps), float(tol), LOOSE_TOL, EPS_REL * diagonal, rgba, counts)
     return rgba, dict(zip(COUNTERS, map(int, counts)))

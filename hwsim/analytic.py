@@ -44,7 +44,7 @@ import math
 import numpy as np
 from numba import njit
 
-from hwsim.functional import replay_pass
+from hwsim.functional import replay_pass_in_order
 from hwsim.pipeline import (F_BUS_BPC, F_PPC, F_TRI_BYTES, P_BX, P_BY, P_CMD_D, P_DECIDE, P_FRAG_D, P_ISSUE,
                             P_RD_Z, P_READS_PZ, P_SETUP, P_SETUP_D, P_SHARED, P_SPAN, P_SPAN_D, P_TURN,
                             P_WR_ID, P_WR_Z, S_GAP, S_HI, S_LO, S_ROW, S_Z0, SpanUnit, host_pass_cycles,
@@ -344,8 +344,8 @@ class AnalyticUnit(SpanUnit):
         span0, rows, tail, spans, zs = self._frame_spans()
         pixel, depth, face = self._stream_of(span0, spans, zs)
         flags = np.empty(zs.shape[0], np.uint8)
-        frags, zw, iw, mod = replay_pass(pixel, depth, face, self.table, self.z_buffer.reshape(-1),
-                                         self.previous_z.reshape(-1), self.item_buffer.reshape(-1), flags)
+        frags, zw, iw, mod = replay_pass_in_order(pixel, depth, face, self.table, self.z_buffer.reshape(-1),
+                                                  self.previous_z.reshape(-1), self.item_buffer.reshape(-1), flags)
         r = PassResult(index, int(frags), int(zw), int(iw), bool(mod), t.count)
         bus_pass = index == 0 or not bool(cfg.get("host.display_list"))
         ip, fp = kernel_params(cfg, self.program, tm, self.depth, bus_pass, True, self.width, self.height, t.count)

@@ -415,7 +415,7 @@ def commands() -> list[Case]:
                         expect="--sections"))
     out.append(Case("report_size_0", "commands", ["report", "--out", "out", "--size", "0"], expect="--size"))
     argv_bad = {"no_command": [], "unknown_command": ["paint"], "render_no_o": ["render", "s.toml"],
-                "bad_choice": ["render", "s.toml", "-o", "out/o.exr", "--fidelity", "exact"],
+                "bad_choice": ["render", "s.toml", "-o", "out/o.exr", "--fidelity", "fastest"],
                 "jobs_not_int": ["sweep", "w.toml", "--jobs", "many"],
                 "tolerance_not_float": ["simulate", "s.toml", "--stats", "out/s.json", "--tolerance", "tiny"],
                 "unknown_flag": ["render", "s.toml", "-o", "out/o.exr", "--colour"],
