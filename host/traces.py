@@ -28,8 +28,6 @@ def trace_request(paths, pass_index: int, cycles: str) -> TraceRequest | None:
     for p in map(Path, paths):
         if p.suffix.lower() not in SUFFIXES:
             raise DzsimError(f"{p}: --trace should be a .vcd or .json file")
-        if not p.parent.exists():
-            raise DzsimError(f"{p}: output folder {p.parent} does not exist")
     try:
         a, b = (int(x) for x in cycles.split(":"))
     except ValueError:
