@@ -16,9 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from host.driver import build_unit, compositor_for, prepare, resolve_config, resolve_program
+from host.driver import PassClock, build_unit, compositor_for, prepare, resolve_config, resolve_program, run_peel
 from host.errors import DzsimError
-from host.faces import decode_rgb
 from host.loaders import data_dir
 from host.output import OutputSet, write_json
 from host.render import run_scene
@@ -53,25 +52,12 @@ def _timed_render(scene, fidelity: str) -> dict:
     if fidelity == "functional-raster":
         unit.fragment_cache_limit = 0
     comp = compositor_for(prepared)
-    unit.load_faces(prepared.triangles)
-    t_unit = t_comp = t_replay = 0.0
-    passes = fragments = 0
+    clock = PassClock()
     t0 = time.perf_counter()
-    while True:
-        t = time.perf_counter()
-        result = unit.start_pass()
-        t_replay += time.perf_counter() - t
-        rgb, stored = unit.read_back()
-        t_unit += time.perf_counter() - t
-        passes += 1
-        fragments += result.fragments
-        if not result.modified:
-            break
-        t = time.perf_counter()
-        ids = decode_rgb(rgb)
-        comp.add_layer(ids, prepared.camera.denormalize(np.where(ids > 0, unit.depth.decode(stored), 1.0)))
-        t_comp += time.perf_counter() - t
+    results = run_peel(unit, prepared.triangles, comp, clock=clock)
     total = time.perf_counter() - t0
+    passes, fragments = len(results), sum(r.fragments for r in results)
+    t_unit, t_replay, t_comp = clock.unit_seconds, clock.pass_seconds, clock.composite_seconds
     return {"fidelity": fidelity, "passes": passes, "fragments": fragments, "unit_seconds": t_unit,
             "pass_seconds": t_replay, "pass_fragments_per_second": fragments / t_replay,
             "fragments_per_second": fragments / t_unit, "composite_seconds": t_comp, "wall_seconds": total,

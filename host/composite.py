@@ -286,9 +286,29 @@ def composite_lists(start, layers, face, depth, origin, direction, tri_nodes, ce
         counts[j] += row_counts[:, j].sum()
 
 
+@dataclass(frozen=True)
+class LayerDepth:
+    """Read-back stored depths -> world depth along the ray (the compositors' d_k)."""
+
+    depth_format: object     # hwsim.zunit.DepthFormat of the unit's z_bits
+    camera: object           # host.camera.Camera
+
+    def __call__(self, ids: np.ndarray, stored: np.ndarray) -> np.ndarray:
+        """One layer: world depth of each pixel's stored z (the yon plane's where no face)."""
+        return self.camera.denormalize(np.where(ids > 0, self.depth_format.decode(stored), 1.0))
+
+    def of_codes(self, stored: np.ndarray) -> np.ndarray:
+        """Stored depths of fragments (every one a face's) -> world depth."""
+        return self.camera.denormalize(self.depth_format.decode(stored))
+
+
 @dataclass
 class Compositor:
-    """Per-pixel compositing state for one image; `add_layer` once per pass, in peel order."""
+    """The single-grid compositor (SPEC §5): per-pixel compositing state for one image.
+
+    The compositor protocol, which `host.multigrid.LayerStack` (mixed scenes) implements too:
+    `add_layer(ids, stored)` once per written layer, in peel order; `finish()` -> RGBA (H, W, 4),
+    premultiplied; `stats()` -> its counters."""
 
     faces: object            # host.faces.FaceTable
     scalar: np.ndarray       # (N,) node values
@@ -300,6 +320,7 @@ class Compositor:
     direction: np.ndarray
     exact: bool
     front_to_back: bool
+    depth: LayerDepth        # stored depths -> world depth
     cell_scalar: np.ndarray | None = None    # (n_cells,) a constant per cell (a VTK cell array), or None
     rgba: np.ndarray = field(init=False)
     counts: np.ndarray = field(init=False)
@@ -315,26 +336,30 @@ class Compositor:
         f = self.faces
         self._far_normal = far_normals(f.tri_nodes, f.normal, f.nodes)
 
-    def add_layer(self, ids: np.ndarray, depth: np.ndarray) -> None:
-        """ids (H, W) uint32 (0 = none); depth (H, W) world depth of the stored z."""
+    def add_layer(self, ids: np.ndarray, stored: np.ndarray) -> None:
+        """ids (H, W) uint32 (0 = none); stored (H, W) the unit's read-back z_buffer."""
         f = self.faces
         cell_scalar = np.zeros(0) if self.cell_scalar is None else self.cell_scalar
         partner_ptr, partner_face = f.partners()
-        composite_layer(ids, depth, self.origin, self.direction, f.tri_nodes, f.cells, self._far_normal, f.nodes,
-                        f.cell_active, self.scalar, cell_scalar, partner_ptr, partner_face, self.points, self.lo,
-                        self.hi, self.diagonal, self.exact, self.front_to_back, self._id, self._d, self._s, self._k,
-                        self.rgba, self.counts)
+        composite_layer(ids, self.depth(ids, stored), self.origin, self.direction, f.tri_nodes, f.cells,
+                        self._far_normal, f.nodes, f.cell_active, self.scalar, cell_scalar, partner_ptr, partner_face,
+                        self.points, self.lo, self.hi, self.diagonal, self.exact, self.front_to_back, self._id,
+                        self._d, self._s, self._k, self.rgba, self.counts)
 
-    def add_lists(self, start: np.ndarray, layers: np.ndarray, face: np.ndarray, depth: np.ndarray) -> None:
-        """Every layer at once, on a fresh compositor: `composite_lists` (depth: world depth of the stored z)."""
+    def add_lists(self, start: np.ndarray, layers: np.ndarray, face: np.ndarray, stored: np.ndarray) -> None:
+        """Every layer at once, on a fresh compositor: `composite_lists` (stored: the fragments' stored z)."""
         if self.counts[0]:
             raise ValueError("add_lists needs a compositor that has no layers yet")
         f = self.faces
         cell_scalar = np.zeros(0) if self.cell_scalar is None else self.cell_scalar
         partner_ptr, partner_face = f.partners()
-        composite_lists(start, layers, face, depth, self.origin, self.direction, f.tri_nodes, f.cells, self._far_normal,
-                        f.nodes, f.cell_active, self.scalar, cell_scalar, partner_ptr, partner_face, self.points,
-                        self.lo, self.hi, self.diagonal, self.exact, self.front_to_back, self.rgba, self.counts)
+        composite_lists(start, layers, face, self.depth.of_codes(stored), self.origin, self.direction, f.tri_nodes,
+                        f.cells, self._far_normal, f.nodes, f.cell_active, self.scalar, cell_scalar, partner_ptr,
+                        partner_face, self.points, self.lo, self.hi, self.diagonal, self.exact, self.front_to_back,
+                        self.rgba, self.counts)
+
+    def finish(self) -> np.ndarray:
+        return self.rgba
 
     def stats(self) -> dict:
         return dict(zip(("layers", "segments", "empty_segments", "interpolations"), map(int, self.counts)))

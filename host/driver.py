@@ -8,23 +8,27 @@ from __future__ import annotations
 
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
 from numba import njit
 
 from host.camera import Camera, make_camera
-from host.composite import Compositor
+from host.composite import Compositor, LayerDepth
 from host.errors import DzsimError
-from host.faces import FaceTable, check_face_ids, check_id_capacity, decode_rgb, grid_faces, merge_tables
-from host.loaders import load_grid, scene_scalars
-from host.meshcheck import check_grids
+from host.faces import FaceTable, check_id_capacity, decode_rgb
+from host.fields import node_scalar
+from host.loaders import scene_scalars
+from host.multigrid import IdTable, LayerStack, apply_priority, id_table, load_grid_uses, relevant_ids
 from host.scene import Scene
+from host.synthetic import make_triangle_soup
 from host.transfer import data_range
 from hwsim.config import HardwareConfig, load_config
 from hwsim.setup import MAX_IMAGE_SIDE, TRIANGLE_DTYPE
 from hwsim.unit import PassResult, Unit, make_unit
+from hwsim.zunit import DepthFormat
 from microcode.assembler import Program, builtin_program, load_program
 
 
@@ -43,6 +47,8 @@ class Prepared:
     transfer_range_from: str = "scene"      # how lo, hi were chosen: scene | minmax | percentile P-Q
     cell_scalar: np.ndarray | None = None    # (n_cells,) when the scalar is a VTK cell array
     mesh_warnings: tuple[str, ...] = ()      # host.meshcheck findings, already printed on stderr
+    ids: IdTable | None = None               # the scene's one id table (None for the triangle soup)
+    total_faces: int = 0                     # ids before discarding irrelevant grid faces
 
     @property
     def width(self) -> int:
@@ -51,6 +57,17 @@ class Prepared:
     @property
     def height(self) -> int:
         return self.scene.camera["height"]
+
+    @property
+    def discarded(self) -> int:
+        """Irrelevant grid faces not streamed (`[render] discard_irrelevant`)."""
+        return self.total_faces - (self.faces.n_faces if self.faces is not None else 0)
+
+    @cached_property
+    def diagonal(self) -> float:
+        """The grids' bounding-box diagonal (every node's when the scene has no grid): the mixed compositor's D."""
+        nodes = self.faces.nodes[:self.ids.grid_nodes] if self.ids.grid_nodes else self.faces.nodes
+        return float(np.linalg.norm(nodes.max(axis=0) - nodes.min(axis=0)))
 
 
 def screen_triangles(faces: FaceTable, camera: Camera) -> np.ndarray:
@@ -81,28 +98,42 @@ def _gather_triangles(valid, tri_nodes, x, y, z, out_x, out_y, out_z, out_id):
 
 
 def prepare(scene: Scene, config: HardwareConfig) -> Prepared:
-    """Load grids, number faces, place the camera and project every face (SPEC §1-§4)."""
+    """Load grids, build the scene's one id table, place the camera and project every streamed face
+    (SPEC §1-§4; README "Additional uses" for the mixed scenes' ids, overset priority and discarding).
+
+    A scene of one grid is the table's simplest case: its faces only, nothing discarded."""
     cam = scene.camera
+    id_bits = int(config.get("memory.id_bits"))
     if scene.is_soup:
-        from host.synthetic import make_triangle_soup
         tris = make_triangle_soup(scene.grids[0].keys, scene.grids[0].where, cam["width"], cam["height"])
-        check_id_capacity(int(tris["id"].max(initial=0)), int(config.get("memory.id_bits")), scene.path)
+        check_id_capacity(int(tris["id"].max(initial=0)), id_bits, scene.path)
         return Prepared(scene, None, None, None, tris, 0.0, 1.0, np.array(scene.transfer_points), "default")
-    grids = [load_grid(spec) for spec in scene.grids]
-    check_face_ids(grids)
-    tables = [grid_faces(g) for g in grids]
-    faces = merge_tables(tables)
-    if faces.n_faces == 0:
-        raise DzsimError(f"{scene.path}: the grid has no faces to draw")
-    check_id_capacity(faces.max_id, int(config.get("memory.id_bits")), scene.path)
-    scalar, cell_scalar = scene_scalars(grids, scene.grids)
-    camera = make_camera(faces.nodes, cam["projection"], cam["azimuth"], cam["elevation"], cam["fov"],
+    loaded = [load_grid_uses(spec) for spec in scene.grids]
+    grids = [g for g, _ in loaded]
+    ids = id_table(scene, grids, [ib for _, ib in loaded], id_bits)
+    table = ids.table
+    if table.n_faces == 0:
+        what = "the scene has no faces or polygons to draw" if scene.is_mixed else "the grid has no faces to draw"
+        raise DzsimError(f"{scene.path}: {what}")
+    check_id_capacity(table.max_id, id_bits, scene.path)
+    apply_priority(ids)
+    discard = scene.is_mixed and scene.discard_irrelevant
+    ids.streamed = relevant_ids(ids) if discard else table.valid.copy()
+    streamed = replace(table, valid=ids.streamed) if discard else table
+    if scene.is_mixed:
+        scalar = np.concatenate([node_scalar(g, s.scalar, s.where) for g, s in zip(grids, scene.grids)] or [np.zeros(0)])
+        cell_scalar = None
+        lo, hi, how = data_range(scene, scalar)
+        scalar = np.concatenate([scalar, np.zeros(len(table.nodes) - len(scalar))])
+    else:
+        scalar, cell_scalar = scene_scalars(grids, scene.grids)
+        lo, hi, how = data_range(scene, scalar if cell_scalar is None else cell_scalar)
+    camera = make_camera(table.nodes, cam["projection"], cam["azimuth"], cam["elevation"], cam["fov"],
                          cam["width"], cam["height"], scene.render["depth_margin"],
                          f"{Path(scene.path).name} [render]", cam["zoom"])
-    lo, hi, how = data_range(scene, scalar if cell_scalar is None else cell_scalar)
-    notes = check_grids(grids, tables, [spec.where for spec in scene.grids])
-    return Prepared(scene, faces, scalar, camera, screen_triangles(faces, camera), lo, hi,
-                    np.array(scene.transfer_points, np.float64), how, cell_scalar, notes)
+    return Prepared(scene, streamed, scalar, camera, screen_triangles(streamed, camera), lo, hi,
+                    np.array(scene.transfer_points, np.float64), how, cell_scalar, ids.mesh_warnings, ids,
+                    table.n_faces)
 
 
 def resolve_program(scene: Scene) -> Program:
@@ -133,14 +164,20 @@ def build_unit(prepared: Prepared, config: HardwareConfig, program: Program, fid
     return make_unit(fidelity, config, program, prepared.width, prepared.height, r["z_bits"], r["subpixel_bits"])
 
 
-def compositor_for(prepared: Prepared) -> Compositor | None:
+def compositor_for(prepared: Prepared) -> Compositor | LayerStack | None:
+    """The scene's compositor: the single-grid one (SPEC §5), the mixed-scene one (README "Additional
+    uses"), or None for the triangle soup.  Both take `add_layer(ids, stored)` once per layer, in peel
+    order, then `finish()` -> RGBA and `stats()`."""
     if prepared.faces is None:
         return None
-    origin, direction = prepared.camera.rays()
     r = prepared.scene.render
+    depth = LayerDepth(DepthFormat.parse(r["z_bits"]), prepared.camera)
+    if prepared.scene.is_mixed:
+        return LayerStack(prepared, depth, r["order"] == "back_to_front")
+    origin, direction = prepared.camera.rays()
     return Compositor(prepared.faces, prepared.scalar, prepared.transfer_points, prepared.transfer_lo,
                       prepared.transfer_hi, 2.0 * prepared.camera.radius, origin, direction,
-                      r["thickness"] == "exact", r["order"] == "front_to_back", prepared.cell_scalar)
+                      r["thickness"] == "exact", r["order"] == "front_to_back", depth, prepared.cell_scalar)
 
 
 class Progress:
@@ -160,38 +197,60 @@ class Progress:
             sys.stderr.write("\n")
 
 
-def run_peel(prepared: Prepared, unit: Unit, compositor: Compositor | None = None, on_layer=None,
-             progress: Progress | None = None) -> list[PassResult]:
-    """The seed's while loop: passes until one writes nothing (or one pass for a non-peeling program).
+@dataclass
+class PassClock:
+    """Wall time a peel spends: inside start_pass (the pass), start_pass + read_back (the unit), and in
+    decoding and compositing the layers (`dzsim bench`)."""
 
-    `on_layer(k, ids, z)` receives every pass's decoded ids and normalized z (1 where none),
-    the last, empty pass included.
+    pass_seconds: float = 0.0
+    unit_seconds: float = 0.0
+    composite_seconds: float = 0.0
+
+
+def run_peel(unit: Unit, triangles: np.ndarray, compositor=None, on_layer=None, progress: Progress | None = None,
+             previous_z: np.ndarray | None = None, clock: PassClock | None = None,
+             stop_after: int | None = None) -> list[PassResult]:
+    """The seed's while loop, the only pass loop: passes until one writes nothing (or one pass for a
+    non-peeling program), each written layer to `compositor.add_layer(ids, stored)`.
+
+    `on_layer(k, ids, z)` receives every pass's decoded ids and normalized z (1 where none), the last,
+    empty pass included.  `previous_z` (stored depths) replaces the first pass's previous_Z (a host
+    depth write: the optimized transparency's bound).  `stop_after`: at most that many passes.
     """
-    unit.load_faces(prepared.triangles)
+    unit.load_faces(triangles)
+    if previous_z is not None:
+        unit.previous_z[...] = previous_z
     peels = unit.program.reads_previous_z
-    max_passes = len(prepared.triangles) + 2
+    max_passes = len(triangles) + 2
     passes: list[PassResult] = []
+    clock = clock if clock is not None else PassClock()
     while True:
+        t0 = time.perf_counter()
         result = unit.start_pass()
-        passes.append(result)
+        t1 = time.perf_counter()
         rgb, stored = unit.read_back()
+        t2 = time.perf_counter()
+        clock.pass_seconds += t1 - t0
+        clock.unit_seconds += t2 - t0
+        passes.append(result)
         ids = decode_rgb(rgb)
-        z = np.where(ids > 0, unit.depth.decode(stored), 1.0)
         if on_layer is not None:
-            on_layer(result.index, ids, z)
+            on_layer(result.index, ids, np.where(ids > 0, unit.depth.decode(stored), 1.0))
         if progress is not None:
             progress.update(f"pass {result.index + 1}, {result.fragments:,} fragments, {result.z_writes:,} written")
-        if not result.modified or not peels:
+        if not result.modified or not peels or len(passes) == stop_after:
+            clock.composite_seconds += time.perf_counter() - t2
             break
         if compositor is not None:
-            compositor.add_layer(ids, prepared.camera.denormalize(z))
+            compositor.add_layer(ids, stored)
+        clock.composite_seconds += time.perf_counter() - t2
         if len(passes) >= max_passes:
             raise DzsimError(f"program {unit.program.source}: still writing after {max_passes} passes; a peeling "
                              f"program must only write depths strictly behind previous_Z")
     return passes
 
 
-def run_sorted(prepared: Prepared, unit, compositor: Compositor | None = None, on_layer=None,
+def run_sorted(unit, triangles: np.ndarray, compositor: Compositor | None = None, on_layer=None,
                progress: Progress | None = None) -> list[PassResult]:
     """The exact fast path on a `hwsim.layers.LayersUnit`: rasterize once, sort every pixel's fragments,
     composite each pixel's whole list in one kernel (`Compositor.add_lists`), no per-pass work.
@@ -200,14 +259,14 @@ def run_sorted(prepared: Prepared, unit, compositor: Compositor | None = None, o
     and the compositor folds them per pixel in the same order with the same arithmetic.  Only with
     `on_layer` (layer dumps) are the passes' buffers filled, from the sorted lists.
     """
-    unit.load_faces(prepared.triangles)
+    unit.load_faces(triangles)
     if on_layer is not None:
-        passes = run_peel(prepared, unit, None, on_layer, progress)
+        passes = run_peel(unit, triangles, None, on_layer, progress)
     else:
         passes = unit.pass_results()
     if compositor is not None:
         start, layers, stored, face = unit.layer_lists()
-        compositor.add_lists(start, layers, face, prepared.camera.denormalize(unit.depth.decode(stored)))
+        compositor.add_lists(start, layers, face, stored)
     if progress is not None:
         progress.update(f"{len(passes)} passes from one sort, {unit.fragments_per_pass:,} fragments")
     return passes

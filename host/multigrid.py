@@ -42,7 +42,7 @@ from host.grid import StructuredGrid, UnstructuredGrid
 from host.meshcheck import check_grids
 from host.surfaces import existing_file, integer, number, vector
 
-KIND_NONE, KIND_GRID, KIND_COLOUR, KIND_REGION = 0, 1, 2, 3
+KIND_GRID, KIND_COLOUR, KIND_REGION = 1, 2, 3      # IdTable.kind of an id (0: no face)
 
 
 # ---------------------------------------------------------------- scene keys
@@ -64,7 +64,7 @@ def parse_grid_uses_keys(t: dict, where: str, base: Path) -> dict:
 def check_mixed_scene(scene) -> None:
     """Combinations that are errors before anything is loaded."""
     name = Path(scene.path).name
-    if scene.render.get("transparency") == "optimized":
+    if scene.transparency == "optimized":
         if scene.grids or any(p.mode == "region" for p in scene.primitives):
             raise DzsimError(f"{name} [render]: transparency = \"optimized\" is for polygon scenes (surfaces and "
                              f"boundary primitives only); a scene with grids or regions uses \"full\"")
@@ -90,6 +90,8 @@ def load_grid_uses(spec):
     """A grid with its placement and IBLANK file applied: (grid, node iblank or None for unstructured)."""
     from host.loaders import load_grid
     grid = load_grid(spec)
+    if spec.scale is None and spec.translate is None and spec.iblank is None:
+        return grid, None
     s = spec.scale if spec.scale is not None else 1.0
     t = np.asarray(spec.translate if spec.translate is not None else (0.0, 0.0, 0.0))
     moved = spec.scale is not None or spec.translate is not None
@@ -125,7 +127,10 @@ def _unstructured_active(grid: UnstructuredGrid, ib: np.ndarray) -> np.ndarray:
 # ---------------------------------------------------------------- the mixed face table
 
 @dataclass
-class MixedTable:
+class IdTable:
+    """A scene's one id space (`host.driver.prepare`): grid faces, then surface / primitive triangles.
+    A scene of one grid is its simplest case: the grid's face table, every id of kind KIND_GRID."""
+
     table: FaceTable                 # every id: grid faces, then surface / primitive triangles
     kind: np.ndarray                 # (n_ids,) int8 KIND_*
     owner: np.ndarray                # (n_ids,) int32: grid index, colour index or region index
@@ -142,8 +147,8 @@ class MixedTable:
     mesh_warnings: tuple = ()        # host.meshcheck findings per grid (printed on stderr)
 
 
-def build_table(scene, grids, iblanks, id_bits: int | None = None) -> MixedTable:
-    """Grids, surfaces and primitives into one id space (README "Additional uses" §ids)."""
+def id_table(scene, grids, iblanks, id_bits: int | None = None) -> IdTable:
+    """Grids, surfaces and primitives into one id space (SPEC §1, README "Additional uses" §ids)."""
     from host.primitives import primitive_mesh
     from host.surfaces import surface_mesh
     name = Path(scene.path).name
@@ -186,10 +191,29 @@ def build_table(scene, grids, iblanks, id_bits: int | None = None) -> MixedTable
         item_ids.append((spec.where, first, last))
         placed.append((first, mesh, kd, own))
         next_id = max(next_id, last + 1)
+    prio = [g.priority if g.priority is not None else 0 for g in scene.grids]
+    win_order = np.array(sorted(range(len(scene.grids)), key=lambda g: (-prio[g], g)), np.int64)
+    cg = np.concatenate(cell_grid) if cell_grid else np.zeros(0, np.int32)
+    table, kind, owner = _place_items(base, placed, cg, id_bits, scene.path)
+    return IdTable(table, kind, owner, cg, grid_ids, item_ids, np.array(colours, np.float64).reshape(-1, 4), regions,
+                   win_order, len(base.nodes), blanked, mesh_warnings=notes)
+
+
+def _place_items(base: FaceTable, placed: list, cell_grid: np.ndarray, id_bits, path: str):
+    """The grids' table with the items' triangles placed at their ids: (table, kind, owner).  Without
+    items the table is the grids' own (a copy of cell_active, which `apply_priority` changes)."""
     n_ids = max([base.n_ids] + [f + len(m.tris) for f, m, _, _ in placed])
-    if id_bits is not None:                  # before the id-indexed tables are allocated
-        check_id_capacity(n_ids - 1, id_bits, scene.path)
-    check_table_size(n_ids, Path(scene.path).name)
+    if id_bits is not None and placed:       # before the id-indexed tables are allocated
+        check_id_capacity(n_ids - 1, id_bits, path)
+    check_table_size(n_ids, Path(path).name)
+    kind = np.zeros(n_ids, np.int8)
+    kind[:base.n_ids][base.valid] = KIND_GRID
+    owner = np.full(n_ids, -1, np.int32)
+    gid = np.flatnonzero(base.valid)
+    fc = np.where(base.cells[gid, 0] >= 0, base.cells[gid, 0], base.cells[gid, 1])
+    owner[gid] = cell_grid[fc] if len(cell_grid) else 0
+    if not placed:
+        return replace(base, cell_active=base.cell_active.copy()), kind, owner
     valid = np.zeros(n_ids, bool)
     valid[:base.n_ids] = base.valid
     tri = np.full((n_ids, 2, 3), -1, np.int64)
@@ -198,13 +222,6 @@ def build_table(scene, grids, iblanks, id_bits: int | None = None) -> MixedTable
     cells[:base.n_ids] = base.cells
     normal = np.zeros((n_ids, 3))
     normal[:base.n_ids] = base.normal
-    kind = np.zeros(n_ids, np.int8)
-    kind[:base.n_ids][base.valid] = KIND_GRID
-    owner = np.full(n_ids, -1, np.int32)
-    cg = np.concatenate(cell_grid) if cell_grid else np.zeros(0, np.int32)
-    gid = np.flatnonzero(base.valid)
-    fc = np.where(base.cells[gid, 0] >= 0, base.cells[gid, 0], base.cells[gid, 1])
-    owner[gid] = cg[fc] if len(cg) else 0
     nodes = [base.nodes]
     n_nodes = len(base.nodes)
     for first, mesh, kd, own in placed:
@@ -217,12 +234,8 @@ def build_table(scene, grids, iblanks, id_bits: int | None = None) -> MixedTable
         owner[ids] = own
         nodes.append(mesh.nodes)
         n_nodes += len(mesh.nodes)
-    prio = [g.priority if g.priority is not None else 0 for g in scene.grids]
-    win_order = np.array(sorted(range(len(scene.grids)), key=lambda g: (-prio[g], g)), np.int64)
     table = FaceTable(valid, tri, cells, normal, np.concatenate(nodes), base.cell_active.copy(), base.seam_faces)
-    return MixedTable(table, kind, owner, cg, grid_ids, item_ids,
-                      np.array(colours, np.float64).reshape(-1, 4), regions, win_order, len(base.nodes), blanked,
-                      mesh_warnings=notes)
+    return table, kind, owner
 
 
 # ---------------------------------------------------------------- overset priority
@@ -324,7 +337,7 @@ def _bin(tets):
     return lo, size, dims, start, members
 
 
-def apply_priority(mt: MixedTable) -> None:
+def apply_priority(mt: IdTable) -> None:
     """Mark cells overridden by a higher-precedence grid as inactive (README "Additional uses" §overset)."""
     t = mt.table
     if len(mt.win_order) < 2:
@@ -367,7 +380,7 @@ def apply_priority(mt: MixedTable) -> None:
     t.cell_active[overridden] = False
 
 
-def relevant_ids(mt: MixedTable) -> np.ndarray:
+def relevant_ids(mt: IdTable) -> np.ndarray:
     """(n_ids,) bool: ids worth streaming (items, and grid faces with an active cell on a side)."""
     t = mt.table
     c0, c1 = t.cells[:, 0], t.cells[:, 1]
@@ -382,7 +395,7 @@ def relevant_ids(mt: MixedTable) -> np.ndarray:
 def _next_touch(m, n, w, faces, kind, cells, cell_grid, svals, fallback):
     for j in range(m, n):
         f = faces[j]
-        if kind[f] != 1:
+        if kind[f] != KIND_GRID:
             continue
         c0, c1 = cells[f, 0], cells[f, 1]
         if (c0 >= 0 and cell_grid[c0] == w) or (c1 >= 0 and cell_grid[c1] == w):
@@ -465,7 +478,7 @@ def composite_stack(ids, depth, reverse, origin, direction, kind, owner, tri_nod
                             blend(rgba, py, px, cr, cg, cb, 1.0 - math.exp(-sigma * length / diagonal), True)
                 f = faces[m]
                 kd = kind[f]
-                if kd == 1:
+                if kd == KIND_GRID:
                     far = far_cell_of_triangle(f, ks[m], dv, cells, normal, tri_nodes, nodes)
                     for side in range(2):
                         c = cells[f, side]
@@ -473,11 +486,11 @@ def composite_stack(ids, depth, reverse, origin, direction, kind, owner, tri_nod
                             g = cell_grid[c]
                             cur[g] = far if (far >= 0 and cell_grid[far] == g) else -1
                             last_s[g] = svals[m]
-                elif kd == 2:
+                elif kd == KIND_COLOUR:
                     j = owner[f]
                     blend(rgba, py, px, colours[j, 0], colours[j, 1], colours[j, 2], colours[j, 3], True)
                     counts[2] += 1
-                elif kd == 3:
+                elif kd == KIND_REGION:
                     r = owner[f]
                     dn = normal[f, 0] * dv[0] + normal[f, 1] * dv[1] + normal[f, 2] * dv[2]
                     inreg[r] = dn < 0.0
@@ -501,135 +514,36 @@ def region_arrays(regions, default_lo, default_hi):
 
 @dataclass
 class LayerStack:
-    """The compositor of a mixed scene: keeps every layer, composites each pixel's list at the end."""
+    """The mixed-scene compositor (the compositor protocol of `host.composite.Compositor`): keeps every
+    layer, composites each pixel's list at the end (`finish`)."""
 
-    mp: "MixedPrepared"
-    reverse: bool
+    prepared: object                 # host.driver.Prepared of a mixed scene
+    depth: object                    # host.composite.LayerDepth
+    reverse: bool                    # a back_to_front peel: each pixel's list is reversed
     ids: list = field(default_factory=list)
-    depth: list = field(default_factory=list)
+    world: list = field(default_factory=list)
     counts: np.ndarray = field(default_factory=lambda: np.zeros(4, np.int64))
     rgba: np.ndarray | None = None
 
-    def add_layer(self, ids: np.ndarray, depth: np.ndarray) -> None:
+    def add_layer(self, ids: np.ndarray, stored: np.ndarray) -> None:
         self.ids.append(ids.astype(np.uint32, copy=True))
-        self.depth.append(np.asarray(depth, np.float64).copy())
+        self.world.append(np.asarray(self.depth(ids, stored), np.float64).copy())
 
     def finish(self) -> np.ndarray:
-        mp = self.mp
-        h, w = mp.prepared.height, mp.prepared.width
-        self.rgba = np.zeros((h, w, 4))
+        p = self.prepared
+        self.rgba = np.zeros((p.height, p.width, 4))
         if not self.ids:
             return self.rgba
-        origin, direction = mp.prepared.camera.rays()
-        t, mt = mp.mixed.table, mp.mixed
-        pts, npts, lohi, value = region_arrays(mt.regions, mp.prepared.transfer_lo, mp.prepared.transfer_hi)
-        composite_stack(np.stack(self.ids), np.stack(self.depth), self.reverse, origin, direction, mt.kind,
-                        mt.owner, t.tri_nodes, t.cells, t.normal, t.nodes, mp.prepared.scalar, t.cell_active,
+        origin, direction = p.camera.rays()
+        t, mt = p.ids.table, p.ids
+        pts, npts, lohi, value = region_arrays(mt.regions, p.transfer_lo, p.transfer_hi)
+        composite_stack(np.stack(self.ids), np.stack(self.world), self.reverse, origin, direction, mt.kind,
+                        mt.owner, t.tri_nodes, t.cells, t.normal, t.nodes, p.scalar, t.cell_active,
                         mt.cell_grid if len(mt.cell_grid) else np.zeros(1, np.int32), mt.win_order,
                         mt.colours if len(mt.colours) else np.zeros((1, 4)), pts, npts, lohi, value,
-                        mp.prepared.transfer_points, mp.prepared.transfer_lo, mp.prepared.transfer_hi,
-                        mp.diagonal, mp.prepared.scene.render["thickness"] == "exact", self.rgba, self.counts)
+                        p.transfer_points, p.transfer_lo, p.transfer_hi, p.diagonal,
+                        p.scene.render["thickness"] == "exact", self.rgba, self.counts)
         return self.rgba
 
     def stats(self) -> dict:
         return dict(zip(("layers", "grid_pieces", "surface_blends", "region_pieces"), map(int, self.counts)))
-
-
-# ---------------------------------------------------------------- prepare and run
-
-@dataclass
-class MixedPrepared:
-    prepared: object                 # host.driver.Prepared over the streamed ids
-    mixed: MixedTable
-    diagonal: float
-    total_faces: int                 # ids before discarding
-    discarded: int                   # irrelevant grid faces not streamed
-
-
-def prepare_mixed(scene, config) -> MixedPrepared:
-    from host.camera import make_camera
-    from host.driver import Prepared, screen_triangles
-    from host.transfer import data_range
-    from host.fields import node_scalar
-    loaded = [load_grid_uses(spec) for spec in scene.grids]
-    grids = [g for g, _ in loaded]
-    mt = build_table(scene, grids, [ib for _, ib in loaded], int(config.get("memory.id_bits")))
-    t = mt.table
-    if t.n_faces == 0:
-        raise DzsimError(f"{scene.path}: the scene has no faces or polygons to draw")
-    check_id_capacity(t.max_id, int(config.get("memory.id_bits")), scene.path)
-    apply_priority(mt)
-    total = t.n_faces
-    keep = relevant_ids(mt) if scene.render.get("discard_irrelevant", True) else t.valid.copy()
-    mt.streamed = keep
-    streamed = replace(t, valid=keep)
-    if grids:
-        scalar = np.concatenate([node_scalar(g, s.scalar, s.where) for g, s in zip(grids, scene.grids)])
-        lo, hi, how = data_range(scene, scalar)
-        gn = t.nodes[:mt.grid_nodes]
-        diagonal = float(np.linalg.norm(gn.max(axis=0) - gn.min(axis=0)))
-    else:
-        scalar = np.zeros(0)
-        lo, hi, how = data_range(scene, scalar)
-        diagonal = float(np.linalg.norm(t.nodes.max(axis=0) - t.nodes.min(axis=0)))
-    scalar = np.concatenate([scalar, np.zeros(len(t.nodes) - len(scalar))])
-    cam = scene.camera
-    camera = make_camera(t.nodes, cam["projection"], cam["azimuth"], cam["elevation"], cam["fov"], cam["width"],
-                         cam["height"], scene.render["depth_margin"],
-                         f"{Path(scene.path).name} [render]", cam["zoom"])
-    prepared = Prepared(scene, streamed, scalar, camera, screen_triangles(streamed, camera), lo, hi,
-                        np.array(scene.transfer_points, np.float64), how, mesh_warnings=mt.mesh_warnings)
-    return MixedPrepared(prepared, mt, diagonal, total, int(total - keep.sum()))
-
-
-def uses_record(mp: MixedPrepared) -> dict:
-    mt = mp.mixed
-    return {
-        "grids": [{"ids": list(r), "priority": g.priority if g.priority is not None else 0}
-                  for r, g in zip(mt.grid_ids, mp.prepared.scene.grids)],
-        "items": [{"where": w, "ids": [lo, hi]} for w, lo, hi in mt.item_ids],
-        "precedence": [int(g) for g in mt.win_order],
-        "blanked_cells": mt.blanked_cells,
-        "overridden_cells": mt.overridden_cells,
-        "faces_total": mp.total_faces,
-        "faces_streamed": int(mt.streamed.sum()),
-        "faces_discarded": mp.discarded,
-        "transparency": mp.prepared.scene.render.get("transparency", "full"),
-    }
-
-
-def render_mixed(scene, config, program, method, fidelity, writer, bar):
-    """The body of `host.render.run_scene` for mixed scenes: the same outputs and stats, plus `uses`."""
-    import time
-    from host.driver import build_unit, run_peel
-    from host.render import _peel_stats, transfer_record
-    t0 = time.perf_counter()
-    mp = prepare_mixed(scene, config)
-    t_prep = time.perf_counter() - t0
-    if method == "raycast":
-        from host.sorted_reference import reference_image
-        image = reference_image(mp)
-        stats = {"method": "sorted_reference", "faces": mp.total_faces}
-    elif scene.render.get("transparency") == "optimized":
-        from host.transparency import run_optimized
-        image, stats = run_optimized(mp, config, fidelity, writer, bar)
-    else:
-        unit = build_unit(mp.prepared, config, program, fidelity)
-        stack = LayerStack(mp, unit.program.order == "back_to_front")
-        passes = run_peel(mp.prepared, unit, stack, writer, bar)
-        image = stack.finish()
-        stats = _peel_stats(mp.prepared, unit, passes, stack)
-    stats["uses"] = uses_record(mp)
-    stats["mesh_warnings"] = list(mp.mixed.mesh_warnings)
-    stats["prepare_seconds"] = t_prep
-    p = mp.prepared
-    stats["scene"] = {"path": scene.path, "camera": scene.camera, "render": scene.render,
-                      "transfer": transfer_record(p),
-                      "grids": [{"file": str(g.file) if g.file else None, "q": str(g.q) if g.q else None,
-                                 "scalar": g.scalar, "synthetic": g.synthetic, "keys": g.keys,
-                                 "priority": g.priority, "iblank": str(g.iblank) if g.iblank else None,
-                                 "translate": g.translate, "scale": g.scale} for g in scene.grids],
-                      "surfaces": [s.where for s in scene.surfaces],
-                      "primitives": [q.where for q in scene.primitives],
-                      "hither": p.camera.hither, "yon": p.camera.yon}
-    return image, stats

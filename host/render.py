@@ -10,6 +10,7 @@ from host import output
 from host.driver import (Progress, build_unit, compositor_for, prepare, resolve_config, resolve_program,
                          run_peel, run_sorted)
 from host.errors import DzsimError
+from host.records import peel_stats, scene_record, uses_record
 from host.scene import Scene
 from hwsim.unit import choose_fidelity
 
@@ -47,23 +48,20 @@ def run_scene(scene: Scene, *, method: str = "peel", fidelity: str = "functional
         fidelity = exact_fidelity(program, method)
     if fidelity == "auto":
         fidelity = choose_fidelity(timed, str(config.values.get("unit", "hardwired")), tolerance)
-    if scene.is_mixed:      # surfaces, primitives, several grids, overset keys (README "Additional uses")
-        from host.multigrid import render_mixed as body
-    else:
-        body = _render_grid
+    body = _render
     if trace is not None:
         from functools import partial
         from host.traces import check_machine
         if fidelity != "cycle" or method != "peel" or scene.is_mixed:
             raise DzsimError(f"{scene.path}: --trace needs the cycle level (--fidelity cycle) and a scene of one grid")
         check_machine(trace, config)
-        body = partial(_render_grid, trace=trace)
+        body = partial(_render, trace=trace)
     pool = None
     if fidelity == "cycle" and method == "peel" and trace is None and not scene.is_mixed:
         from functools import partial
         from host.passes import open_pool
         pool = open_pool(jobs, scheduler)
-        body = partial(_render_grid, pool=pool)
+        body = partial(_render, pool=pool)
     elif scheduler:
         raise DzsimError(f"{scene.path}: --scheduler needs the cycle level (--fidelity cycle), a scene of one grid "
                          f"and no --trace")
@@ -90,14 +88,17 @@ def exact_fidelity(program, method: str = "peel") -> str:
     return "layers" if method == "peel" and supports(program) else "functional"
 
 
-def _render_grid(scene, config, program, method, fidelity, writer, bar, trace=None,
-                 pool=None) -> tuple[np.ndarray, dict]:
-    """The body of `run_scene` for a scene of one grid (or the triangle soup)."""
+def _render(scene, config, program, method, fidelity, writer, bar, trace=None, pool=None) -> tuple[np.ndarray, dict]:
+    """The body of `run_scene`: prepare, then the peel (or the fast path, the optimized transparency, the
+    reference), then the stats."""
     t0 = time.perf_counter()
     prepared = prepare(scene, config)
     t_prep = time.perf_counter() - t0
     if method == "raycast":
-        image, stats = _raycast(prepared, config, fidelity, bar)
+        image, stats = _reference(prepared, config, fidelity, bar)
+    elif scene.transparency == "optimized":
+        from host.transparency import run_optimized
+        image, stats = run_optimized(prepared, config, fidelity, writer, bar)
     else:
         unit = build_unit(prepared, config, program, fidelity)
         if pool is not None:
@@ -109,42 +110,27 @@ def _render_grid(scene, config, program, method, fidelity, writer, bar, trace=No
         if trace is not None:
             unit.trace_request = trace
         comp = compositor_for(prepared)
-        passes = (run_sorted if fidelity == "layers" else run_peel)(prepared, unit, comp, writer, bar)
-        image = comp.rgba if comp is not None else np.zeros((prepared.height, prepared.width, 4))
-        stats = _peel_stats(prepared, unit, passes, comp)
+        one_sort = fidelity == "layers" and not scene.is_mixed      # the mixed compositor folds layers, not lists
+        passes = (run_sorted if one_sort else run_peel)(unit, prepared.triangles, comp, writer, bar)
+        image = comp.finish() if comp is not None else np.zeros((prepared.height, prepared.width, 4))
+        stats = peel_stats(prepared, [(unit, passes)], comp)
+    if scene.is_mixed:
+        stats["uses"] = uses_record(prepared)
+        stats["mesh_warnings"] = list(prepared.mesh_warnings)
     stats["prepare_seconds"] = t_prep
-    if prepared.faces is not None:
+    if prepared.faces is not None and not scene.is_mixed:
         stats["mesh_warnings"] = list(prepared.mesh_warnings)
         stats["nonconforming_seam_faces"] = prepared.faces.nonconforming_faces
-    stats["scene"] = _scene_record(scene, prepared)
+    stats["scene"] = scene_record(prepared)
     return image, stats
 
 
-def _peel_stats(prepared, unit, passes, comp) -> dict:
-    stats = {
-        "method": "peel",
-        "fidelity": unit.fidelity,
-        "program": unit.program.name,
-        "passes": len(passes),
-        "faces": int(prepared.faces.n_faces) if prepared.faces is not None else int(len(prepared.triangles)),
-        "triangles": int(len(prepared.triangles)),
-        "fragments_per_pass": [p.fragments for p in passes],
-        "writes_per_pass": [p.z_writes for p in passes],
-        "fragments_total": int(sum(p.fragments for p in passes)),
-        "writes_total": int(sum(p.z_writes for p in passes)),
-    }
-    if prepared.faces is not None:
-        stats["seam_faces"] = prepared.faces.seam_faces
-    if hasattr(unit, "dropped_ties"):
-        stats["dropped_ties"] = int(unit.dropped_ties)     # fragments the strict compare drops (layers level)
-    if comp is not None:
-        stats["composite"] = comp.stats()
-    timing = unit.timing_summary()
-    if timing:
-        stats.update(timing)
-        stats["cycles_per_pass"] = [p.cycles for p in passes]
-        stats["counters_per_pass"] = [p.counters for p in passes]
-    return stats
+def _reference(prepared, config, fidelity, bar) -> tuple[np.ndarray, dict]:
+    """--method raycast: the ray caster for a scene of one grid, the sorted reference for a mixed scene."""
+    if prepared.scene.is_mixed:
+        from host.sorted_reference import reference_image
+        return reference_image(prepared), {"method": "sorted_reference", "faces": prepared.total_faces}
+    return _raycast(prepared, config, fidelity, bar)
 
 
 def _raycast(prepared, config, fidelity, bar) -> tuple[np.ndarray, dict]:
@@ -163,25 +149,6 @@ def _raycast(prepared, config, fidelity, bar) -> tuple[np.ndarray, dict]:
                               prepared.transfer_lo, prepared.transfer_hi, decode_rgb(rgb),
                               prepared.scene.render["order"] == "front_to_back", cell_scalar=prepared.cell_scalar)
     return image, {"method": "raycast", "faces": int(prepared.faces.n_faces), "raycast": counters}
-
-
-def _scene_record(scene: Scene, prepared) -> dict:
-    rec = {"path": scene.path, "camera": scene.camera, "render": scene.render,
-           "transfer": transfer_record(prepared),
-           "grids": [{"file": str(g.file) if g.file else None, "q": str(g.q) if g.q else None, "scalar": g.scalar,
-                      "synthetic": g.synthetic, "keys": g.keys} for g in scene.grids]}
-    if prepared.camera is not None:
-        rec["hither"], rec["yon"] = prepared.camera.hither, prepared.camera.yon
-    return rec
-
-
-def transfer_record(prepared) -> dict:
-    """The stats' scene.transfer: the range used and how it was chosen, the colormap if any, the points."""
-    rec = {"range": [prepared.transfer_lo, prepared.transfer_hi], "range_from": prepared.transfer_range_from}
-    if prepared.scene.transfer_colormap is not None:
-        rec["colormap"] = prepared.scene.transfer_colormap
-    rec["points"] = prepared.transfer_points.tolist()
-    return rec
 
 
 def write_outputs(image, stats, out=None, stats_path=None, png=None, background=output.DEFAULT_BACKGROUND,

@@ -112,6 +112,16 @@ class Scene:
     def is_soup(self) -> bool:
         return len(self.grids) == 1 and self.grids[0].synthetic == "triangle_soup"
 
+    @property
+    def transparency(self) -> str:
+        """[render] transparency: "full" (every polygon peeled) or "optimized" (opaque first)."""
+        return self.render.get("transparency", USES_RENDER_KEYS["transparency"])
+
+    @property
+    def discard_irrelevant(self) -> bool:
+        """[render] discard_irrelevant: stream only the grid faces with an active cell on a side."""
+        return self.render.get("discard_irrelevant", USES_RENDER_KEYS["discard_irrelevant"])
+
     def with_render(self, **changes) -> "Scene":
         return replace(self, render={**self.render, **changes})
 
@@ -306,7 +316,7 @@ def parse_scene(text: str, path: str = "<built-in default scene>", base_dir: Pat
     if "transparency" in ren:
         render["transparency"] = _choice(ren["transparency"], ("full", "optimized"), "transparency", w)
     if "discard_irrelevant" in ren:
-        render["discard_irrelevant"] = _get(ren, "discard_irrelevant", bool, True, w)
+        render["discard_irrelevant"] = _get(ren, "discard_irrelevant", bool, USES_RENDER_KEYS["discard_irrelevant"], w)
 
     hw = doc.get("hardware", {})
     w = f"{name} [hardware]"
@@ -320,7 +330,7 @@ def parse_scene(text: str, path: str = "<built-in default scene>", base_dir: Pat
         primitives = parse_primitives(doc.get("primitives"), name, base)
     scene = Scene(str(path), base, grids, camera, rng, points, render, hardware, surfaces, primitives,
                   percentiles, cmap)
-    if scene.is_mixed or render.get("transparency") == "optimized":
+    if scene.is_mixed or scene.transparency == "optimized":
         from host.multigrid import check_mixed_scene
         check_mixed_scene(scene)
     return scene

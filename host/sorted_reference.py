@@ -16,6 +16,7 @@ import numpy as np
 from numba import njit, prange
 
 from host.composite import transfer
+from host.multigrid import KIND_COLOUR, KIND_GRID, KIND_REGION, region_arrays
 
 
 @njit(cache=True)
@@ -135,7 +136,7 @@ def _reference(origin, direction, tri, tri_id, tri_k, nodes, scalar, kind, owner
                 prev = -1
                 for q in range(n):
                     f = id_s[q]
-                    if kind[f] != 1:
+                    if kind[f] != KIND_GRID:
                         continue
                     c0, c1 = cells[f, 0], cells[f, 1]
                     if not ((c0 >= 0 and cell_grid[c0] == g) or (c1 >= 0 and cell_grid[c1] == g)):
@@ -155,7 +156,7 @@ def _reference(origin, direction, tri, tri_id, tri_k, nodes, scalar, kind, owner
                 enter = np.nan
                 for q in range(n):
                     f = id_s[q]
-                    if kind[f] != 3 or owner[f] != r:
+                    if kind[f] != KIND_REGION or owner[f] != r:
                         continue
                     dn = normal[f, 0] * d[0] + normal[f, 1] * d[1] + normal[f, 2] * d[2]
                     if dn < 0.0:
@@ -204,7 +205,7 @@ def _reference(origin, direction, tri, tri_id, tri_k, nodes, scalar, kind, owner
                         C2 += a * cb
                         A += a
                 f = id_s[q]
-                if kind[f] == 2:
+                if kind[f] == KIND_COLOUR:
                     j = owner[f]
                     a = (1.0 - A) * colours[j, 3]
                     C0 += a * colours[j, 0]
@@ -217,10 +218,9 @@ def _reference(origin, direction, tri, tri_id, tri_k, nodes, scalar, kind, owner
             rgba[py, px, 3] = A
 
 
-def reference_image(mp, cap: int = 4096) -> np.ndarray:
-    """The sorted reference of a prepared mixed scene (host.multigrid.MixedPrepared): RGBA (H, W, 4)."""
-    from host.multigrid import region_arrays
-    mt, p = mp.mixed, mp.prepared
+def reference_image(p, cap: int = 4096) -> np.ndarray:
+    """The sorted reference of a prepared mixed scene (host.driver.Prepared): RGBA (H, W, 4)."""
+    mt = p.ids
     t = mt.table
     ids = np.flatnonzero(t.valid)                      # every id, discarded ones included
     tri = t.tri_nodes[ids]                             # (F, 2, 3)
@@ -243,5 +243,5 @@ def reference_image(mp, cap: int = 4096) -> np.ndarray:
                t.tri_nodes, t.cells, t.normal, t.cell_active,
                mt.cell_grid if len(mt.cell_grid) else np.zeros(1, np.int32), mt.win_order,
                mt.colours if len(mt.colours) else np.zeros((1, 4)), pts, npts, lohi, value, p.transfer_points,
-               p.transfer_lo, p.transfer_hi, mp.diagonal, cap, cand_ptr, cand, rgba)
+               p.transfer_lo, p.transfer_hi, p.diagonal, cap, cand_ptr, cand, rgba)
     return rgba

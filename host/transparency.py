@@ -21,41 +21,19 @@ from __future__ import annotations
 
 import numpy as np
 
+from host.driver import build_unit, run_peel
 from host.faces import decode_rgb
 from host.multigrid import KIND_COLOUR
+from host.records import peel_stats
 from microcode.assembler import builtin_program
 
 UNBOUNDED_LEVELS = ("layers",)      # unit levels whose passes do not start from the unit's previous_Z
-TIMED_SUMS = ("cycles", "simulated_seconds", "frame_cycles", "frame_seconds", "triangles_total",
-              "fragments_total", "bus_bytes")
 
 
-def _merge_timing(a: dict, b: dict) -> dict:
-    """Whole-frame timing of two units run one after the other (opaque pass, then the peel)."""
-    if not a:
-        return b
-    if not b:
-        return a
-    out = dict(b)
-    for k in TIMED_SUMS:
-        if k in a and k in b:
-            out[k] = a[k] + b[k]
-    out["passes"] = a.get("passes", 0) + b.get("passes", 0)
-    for k in ("memory_bytes", "stall_cycles"):
-        if isinstance(a.get(k), dict) and isinstance(b.get(k), dict):
-            out[k] = {n: a[k].get(n, 0) + b[k].get(n, 0) for n in set(a[k]) | set(b[k])}
-    s = out.get("simulated_seconds", 0.0)
-    out["polys_per_second"] = out.get("triangles_total", 0) / s if s else 0.0
-    out["fragments_per_second"] = out.get("fragments_total", 0) / s if s else 0.0
-    fs = out.get("frame_seconds", 0.0)
-    out["polys_per_second_with_readback"] = out.get("triangles_total", 0) / fs if fs else 0.0
-    return out
-
-
-def split_opaque(mp) -> tuple[np.ndarray, np.ndarray]:
+def split_opaque(prepared) -> tuple[np.ndarray, np.ndarray]:
     """(opaque, transparent) masks over the prepared triangles."""
-    mt = mp.mixed
-    tris = mp.prepared.triangles
+    mt = prepared.ids
+    tris = prepared.triangles
     kind = mt.kind[tris["id"]]
     own = mt.owner[tris["id"]]
     opacity = np.where(kind == KIND_COLOUR, mt.colours[np.maximum(own, 0), 3] if len(mt.colours) else 0.0, 0.0)
@@ -63,90 +41,68 @@ def split_opaque(mp) -> tuple[np.ndarray, np.ndarray]:
     return opaque, ~opaque
 
 
-def run_optimized(mp, config, fidelity, writer=None, bar=None) -> tuple[np.ndarray, dict]:
-    from host.driver import build_unit
-    p, mt = mp.prepared, mp.mixed
+class OverCompositor:
+    """The optimized way's compositor (the compositor protocol): the opaque layer (`add_opaque`), then
+    each transparent layer over it, back to front: C = a rgb + (1 - a) C, A = a + (1 - a) A."""
+
+    def __init__(self, prepared):
+        self.ids = prepared.ids
+        self.rgba = np.zeros((prepared.height, prepared.width, 4))
+        self.bound = None
+        self.opaque = self.blends = 0
+
+    def add_opaque(self, ids: np.ndarray, bound: np.ndarray | None) -> None:
+        """The opaque pass's ids; `bound`: its stored depths when the host drops the transparent layers at
+        or behind them (a level that does not start from previous_Z), else None."""
+        mt = self.ids
+        hit = ids > 0
+        col = mt.colours[np.maximum(mt.owner[ids], 0)] if len(mt.colours) else np.zeros(ids.shape + (4,))
+        self.rgba[hit, :3] = col[hit, :3]
+        self.rgba[hit, 3] = 1.0
+        self.opaque = int(hit.sum())
+        self.bound = bound
+
+    def add_layer(self, ids: np.ndarray, stored: np.ndarray) -> None:
+        mt, rgba = self.ids, self.rgba
+        m = ids > 0
+        if self.bound is not None:
+            m &= stored < self.bound
+        c = mt.colours[np.maximum(mt.owner[ids], 0)]
+        a = np.where(m, c[..., 3], 0.0)
+        rgba[..., :3] = a[..., None] * c[..., :3] + (1.0 - a[..., None]) * rgba[..., :3]
+        rgba[..., 3] = a + (1.0 - a) * rgba[..., 3]
+        self.blends += int(m.sum())
+
+    def finish(self) -> np.ndarray:
+        return self.rgba
+
+    def stats(self) -> dict:
+        return {"layers": self.blends + self.opaque, "surface_blends": self.blends}
+
+
+def run_optimized(prepared, config, fidelity, writer=None, bar=None) -> tuple[np.ndarray, dict]:
+    """Two peels: the opaque polygons' one classic pass, then the transparent ones back to front from
+    the opaque depth as the starting previous_Z."""
+    p = prepared
     tris = p.triangles
-    opaque, transparent = split_opaque(mp)
-    h, w = p.height, p.width
-    rgba = np.zeros((h, w, 4))
+    opaque, transparent = split_opaque(p)
+    comp = OverCompositor(p)
     # 1. the opaque polygons, one classic pass
     # (the layers level takes only double-Z programs: its opaque pass runs at the functional level)
     ua = build_unit(p, config, builtin_program("classic"), "functional" if fidelity in UNBOUNDED_LEVELS else fidelity)
-    ua.load_faces(tris[opaque])
-    ra = ua.start_pass()
+    pa = run_peel(ua, tris[opaque], on_layer=writer, progress=bar)
     rgb, stored = ua.read_back()
-    ids = decode_rgb(rgb)
-    if writer is not None:
-        writer(0, ids, np.where(ids > 0, ua.depth.decode(stored), 1.0))
-    hit = ids > 0
-    col = mt.colours[np.maximum(mt.owner[ids], 0)] if len(mt.colours) else np.zeros((h, w, 4))
-    rgba[hit, :3] = col[hit, :3]
-    rgba[hit, 3] = 1.0
     # 2. the transparent polygons, back to front, bounded by the opaque depth
     ub = build_unit(p, config, builtin_program("double_z_back_to_front"), fidelity)
-    ub.load_faces(tris[transparent])
     # The bound: a host depth write into previous_Z (yon where no opaque polygon).  A level that
     # derives its layers without reading previous_Z (the layers level) cannot take it; there the
     # host drops the layers at or behind the opaque depth instead, and the peel runs its passes.
     bound = "host_discard" if ub.fidelity in UNBOUNDED_LEVELS else "previous_z"
-    if bound == "previous_z":
-        ub.previous_z[...] = stored
-    passes = []
-    layers = blends = 0
-    while True:
-        r = ub.start_pass()
-        passes.append(r)
-        rgb, z = ub.read_back()
-        ids = decode_rgb(rgb)
-        if writer is not None:
-            writer(1 + r.index, ids, np.where(ids > 0, ub.depth.decode(z), 1.0))
-        if bar is not None:
-            bar.update(f"transparent pass {r.index + 1}, {r.fragments:,} fragments")
-        if not r.modified:
-            break
-        m = ids > 0
-        if bound == "host_discard":
-            m &= z < stored
-        layers += int(m.sum())
-        c = mt.colours[np.maximum(mt.owner[ids], 0)]
-        a = np.where(m, c[..., 3], 0.0)
-        # 3. over the opaque colour (premultiplied): C = a rgb + (1 - a) C
-        rgba[..., :3] = a[..., None] * c[..., :3] + (1.0 - a[..., None]) * rgba[..., :3]
-        rgba[..., 3] = a + (1.0 - a) * rgba[..., 3]
-        blends += int(m.sum())
-        if len(passes) > len(tris) + 2:
-            raise RuntimeError("back-to-front peel did not end")
-    all_passes = [ra] + passes
-    stats = {
-        "method": "peel",
-        "fidelity": ub.fidelity,
-        "program": f"{ua.program.name} + {ub.program.name}",
-        "passes": len(all_passes),
-        "faces": int(mt.streamed.sum()),
-        "triangles": int(len(tris)),
-        "fragments_per_pass": [q.fragments for q in all_passes],
-        "writes_per_pass": [q.z_writes for q in all_passes],
-        "fragments_total": int(sum(q.fragments for q in all_passes)),
-        "writes_total": int(sum(q.z_writes for q in all_passes)),
-        "composite": {"layers": layers + int(hit.sum()), "surface_blends": blends},
-        "transparency": {
-            "mode": "optimized",
-            "opaque_triangles": int(opaque.sum()),
-            "transparent_triangles": int(transparent.sum()),
-            "opaque_passes": 1,
-            "transparent_passes": len(passes),
-            "bound": bound,
-            "host_depth_write_bytes": int(h * w * ub.depth.word_bytes) if bound == "previous_z" else 0,
-        },
-    }
-    ta, tb = ua.timing_summary(), ub.timing_summary()
-    if ta or tb:
-        timing = _merge_timing(ta, tb)
-        timing.pop("passes", None)
-        stats.update(timing)
-        stats["cycles_per_pass"] = [q.cycles for q in all_passes]
-        stats["counters_per_pass"] = [q.counters for q in all_passes]
-        stats["transparency"]["opaque_cycles"] = ta.get("cycles")
-        stats["transparency"]["transparent_cycles"] = tb.get("cycles")
-    return rgba, stats
+    comp.add_opaque(decode_rgb(rgb), stored if bound == "host_discard" else None)
+    after_opaque = None if writer is None else (lambda k, ids, z: writer(len(pa) + k, ids, z))
+    pb = run_peel(ub, tris[transparent], comp, after_opaque, bar, previous_z=stored if bound == "previous_z" else None)
+    h, w = p.height, p.width
+    record = {"mode": "optimized", "opaque_triangles": int(opaque.sum()), "transparent_triangles": int(transparent.sum()),
+              "opaque_passes": len(pa), "transparent_passes": len(pb), "bound": bound,
+              "host_depth_write_bytes": int(h * w * ub.depth.word_bytes) if bound == "previous_z" else 0}
+    return comp.finish(), peel_stats(p, [(ua, pa), (ub, pb)], comp, record)

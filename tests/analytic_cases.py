@@ -14,6 +14,7 @@ from functools import lru_cache
 import numpy as np
 
 from host.camera import make_camera
+from host.driver import run_peel
 from host.faces import face_table
 from host.synthetic import spherical_shell, triangle_soup, warped_box, warped_box_tets
 from hwsim.config import load_config
@@ -114,9 +115,5 @@ def run_case(case: Case, fidelity: str, **unit_attrs):
     unit = make_unit(fidelity, cfg, program, SIZE, SIZE, 24)
     for k, v in unit_attrs.items():
         setattr(unit, k, v)
-    unit.load_faces(triangles(case.workload))
-    while True:
-        r = unit.start_pass()
-        if not r.modified or not program.reads_previous_z or len(unit.passes) >= 64:
-            break
+    run_peel(unit, triangles(case.workload), stop_after=64)
     return unit

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from analytic_cases import PRESETS, cases, project, run_case
 
+from host.driver import run_peel
 from host.synthetic import triangle_soup, warped_box
 from hwsim.config import load_config
 from hwsim.unit import make_unit
@@ -31,11 +32,7 @@ def both(preset, program, tris, w, h, sets=(), passes=None):
     out = {}
     for fid in ("analytic", "cycle"):
         u = make_unit(fid, cfg, program, w, h, 24)
-        u.load_faces(tris)
-        while True:
-            r = u.start_pass()
-            if not r.modified or (passes and len(u.passes) >= passes):
-                break
+        run_peel(u, tris, stop_after=passes)
         out[fid] = u
     return out["analytic"], out["cycle"]
 

@@ -35,19 +35,17 @@ def test_disjoint_grids_equal_the_single_grid_compositor():
     body = warped(5) + warped(4, "translate = [1.6, 0.2, 0.1]\n")
     s = scene(body, w=56, h=40)
     img, stats = render(s)
-    # old path: the same two grids (moved by editing nodes) through driver.prepare and the Compositor
-    from host.multigrid import prepare_mixed
-    mp = prepare_mixed(s, resolve_config(s))
+    # old path: the same two grids (moved by editing nodes) through the single-grid Compositor
+    from host.composite import Compositor, LayerDepth
+    from host.driver import prepare
+    from hwsim.zunit import DepthFormat
     config = resolve_config(s)
-    prep = mp.prepared
-    comp_prep = type(prep)(prep.scene, mp.mixed.table, prep.scalar, prep.camera, prep.triangles, prep.transfer_lo,
-                           prep.transfer_hi, prep.transfer_points)
-    from host.composite import Compositor
+    prep = prepare(s, config)
     origin, direction = prep.camera.rays()
-    f = mp.mixed.table
-    comp = Compositor(f, prep.scalar, prep.transfer_points, prep.transfer_lo, prep.transfer_hi, mp.diagonal, origin,
-                      direction, False, True)
-    run_peel(comp_prep, build_unit(comp_prep, config, resolve_program(s), "functional"), comp)
+    f = prep.ids.table
+    comp = Compositor(f, prep.scalar, prep.transfer_points, prep.transfer_lo, prep.transfer_hi, prep.diagonal, origin,
+                      direction, False, True, LayerDepth(DepthFormat.parse(s.render["z_bits"]), prep.camera))
+    run_peel(build_unit(prep, config, resolve_program(s), "functional"), prep.triangles, comp)
     assert img[..., 3].max() > 0.05
     assert psnr(img, comp.rgba) >= 60.0
     assert stats["uses"]["overridden_cells"] == 0 and stats["uses"]["faces_discarded"] == 0

@@ -68,7 +68,7 @@ def test_more_threads_than_passes_and_a_bounded_queue(tmp_path):
         pool = ThreadPool(jobs)
         try:
             unit = ParallelCycleUnit(cfg, resolve_program(scene), prep.width, prep.height, 24, 16, pool=pool)
-            passes = run_peel(prep, unit)
+            passes = run_peel(unit, prep.triangles)
             unit.timing_summary()
         finally:
             pool.close()

@@ -14,11 +14,6 @@ from microcode import assemble, builtin_program
 from microcode.execute import execute, relation_index, truth_table
 
 
-class _Prepared:
-    def __init__(self, tris):
-        self.triangles = tris
-
-
 def _scene_tris(name="warped_box", view=0, w=48, h=40, **keys):
     grid = synthetic.GENERATORS[name](**keys)
     faces = face_table([grid])
@@ -31,7 +26,7 @@ def _scene_tris(name="warped_box", view=0, w=48, h=40, **keys):
 def _layers(tris, w, h, z_bits="float", order="front_to_back", program=None):
     unit = Unit(load_config(), program or builtin_program(f"double_z_{order}"), w, h, z_bits)
     out = []
-    passes = run_peel(_Prepared(tris), unit, on_layer=lambda k, ids, z: out.append((ids.copy(), z.copy())))
+    passes = run_peel(unit, tris, on_layer=lambda k, ids, z: out.append((ids.copy(), z.copy())))
     return passes, out
 
 
@@ -151,7 +146,7 @@ def test_fragment_stream_replay_equals_rasterizing_every_pass(z_bits):
         if limit is not None:
             unit.fragment_cache_limit = limit
         out = []
-        passes = run_peel(_Prepared(tris), unit, on_layer=lambda k, ids, z: out.append((ids.copy(), z.copy())))
+        passes = run_peel(unit, tris, on_layer=lambda k, ids, z: out.append((ids.copy(), z.copy())))
         runs.append((passes, out))
     (pa, la), (pb, lb) = runs
     assert [(p.fragments, p.z_writes, p.id_writes) for p in pa] == [(p.fragments, p.z_writes, p.id_writes) for p in pb]
@@ -168,7 +163,7 @@ def test_sorted_layers_level_gives_the_peels_layers(name, order, z_bits):
     _, peel = _layers(tris, w, h, z_bits, order)
     unit = LayersUnit(load_config(), builtin_program(f"double_z_{order}"), w, h, z_bits)
     fast = []
-    run_peel(_Prepared(tris), unit, on_layer=lambda k, ids, z: fast.append((ids.copy(), z.copy())))
+    run_peel(unit, tris, on_layer=lambda k, ids, z: fast.append((ids.copy(), z.copy())))
     assert len(fast) == len(peel)
     for (ia, za), (ib, zb) in zip(peel, fast):
         assert (ia == ib).all() and (za == zb).all()

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from host.driver import run_peel
 from host.synthetic import triangle_soup
 from hwsim.config import load_config
 from hwsim.setup import TRIANGLE_DTYPE, setup_triangles
@@ -40,14 +41,9 @@ def random_triangles(n, w, h, seed, max_size=14.0, layers=None):
 
 
 def peel(unit, tris, max_passes=200):
-    unit.load_faces(tris)
+    """Every pass's read-back buffers: (item buffer RGB, stored depths)."""
     images = []
-    for _ in range(max_passes):
-        r = unit.start_pass()
-        rgb, z = unit.read_back()
-        images.append((rgb, z))
-        if not r.modified:
-            break
+    run_peel(unit, tris, on_layer=lambda k, ids, z: images.append(unit.read_back()), stop_after=max_passes)
     return images
 
 

@@ -84,6 +84,6 @@ def test_blanked_cells_contribute_nothing(tmp_path):
         prep = Prepared(scene, faces, b.fields["analytic"], cam, screen_triangles(faces, cam), 0.0, 1.0,
                         np.array(scene.transfer_points))
         comp = compositor_for(prep)
-        run_peel(prep, Unit(load_config(), builtin_program("double_z_front_to_back"), 32, 32, "float"), comp)
+        run_peel(Unit(load_config(), builtin_program("double_z_front_to_back"), 32, 32, "float"), prep.triangles, comp)
         images.append(comp.rgba.copy())
     assert images[0][..., 3].max() > 0.1 and images[1].max() == 0.0

@@ -22,7 +22,7 @@ import pytest
 
 pytest.importorskip("amaranth", reason="the rtl extra is not installed (pip install -e '.[rtl]')")
 
-from host.driver import prepare  # noqa: E402
+from host.driver import prepare, run_peel  # noqa: E402
 from host.scene import parse_scene  # noqa: E402
 from hwsim.config import load_config  # noqa: E402
 from hwsim.rtl import RtlError  # noqa: E402
@@ -50,13 +50,12 @@ class Monitor:
 
     def __init__(self, fidelity, config, program, prepared, z_bits=24):
         self.unit = make_unit(fidelity, config, program, prepared.width, prepared.height, z_bits)
-        self.unit.load_faces(prepared.triangles)
         self.layers: list[Layer] = []
-        while True:
-            r = self.unit.start_pass()
-            self.layers.append(Layer(r, self.unit.item_buffer.copy(), self.unit.z_buffer.copy()))
-            if not r.modified or not program.reads_previous_z or len(self.layers) > 40:
-                break
+        run_peel(self.unit, prepared.triangles, on_layer=self._record, stop_after=41)
+
+    def _record(self, k, ids, z):
+        u = self.unit
+        self.layers.append(Layer(u.passes[-1], u.item_buffer.copy(), u.z_buffer.copy()))
 
 
 class Scoreboard:

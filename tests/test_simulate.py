@@ -19,7 +19,7 @@ def _layers(scene, fidelity):
     cfg = resolve_config(scene)
     prep = prepare(scene, cfg)
     unit = build_unit(prep, cfg, resolve_program(scene), fidelity)
-    passes = run_peel(prep, unit, on_layer=lambda k, ids, z: out.append((ids.copy(), z.copy())))
+    passes = run_peel(unit, prep.triangles, on_layer=lambda k, ids, z: out.append((ids.copy(), z.copy())))
     return out, passes, unit
 
 
