@@ -116,7 +116,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _sweep(args) -> int:
-    from host.sweep import run_sweep
+    from host.studies.sweep import run_sweep
     r = run_sweep(args.sweep, jobs=args.jobs, scheduler=args.scheduler, out=args.out, quiet=args.quiet,
                   retry_errors=args.retry_errors)
     print(f"dzsim: {r.csv}: {r.points} points ({r.ran} run, {r.skipped} from the journal, {r.errors} with errors"
@@ -125,7 +125,7 @@ def _sweep(args) -> int:
 
 
 def _bench(args) -> int:
-    from host.bench import run_bench
+    from host.studies.bench import run_bench
     from host.errors import DzsimError
     try:
         sizes = tuple(int(s) for s in args.sizes.split(","))
@@ -160,9 +160,9 @@ def _hw_inputs(hw) -> list:
 
 
 def _ordering(args) -> int:
-    from host.ordering import check_ordering_scene, describe, load_cpu, ordering_comparison
-    from host.output import OutputSet, write_json
-    from host.scene import load_scene, scene_inputs
+    from host.studies.ordering import check_ordering_scene, describe, load_cpu, ordering_comparison
+    from host.render.output import OutputSet, write_json
+    from host.scene.scene import load_scene, scene_inputs
     with OutputSet(inputs=[args.scene, args.cpu if args.cpu and Path(args.cpu).is_file() else None,
                            *_hw_inputs(args.hw)]) as outs:
         js = outs.file(args.json, ".json", "--json")
@@ -178,7 +178,7 @@ def _ordering(args) -> int:
 
 def _report(args) -> int:
     from host.errors import DzsimError
-    from host.report import SECTIONS, run_report
+    from host.studies.report import SECTIONS, run_report
     try:
         only = tuple(int(x) for x in args.sections.split(",") if x.strip())
     except ValueError:
@@ -198,9 +198,9 @@ def _report(args) -> int:
 
 
 def _render(args) -> int:
-    from host.output import OutputSet, parse_background
-    from host.render import run_scene, write_outputs
-    from host.scene import load_scene, scene_inputs
+    from host.render.output import OutputSet, parse_background
+    from host.render.run import run_scene, write_outputs
+    from host.scene.scene import load_scene, scene_inputs
     png = None
     if args.png is not None:
         png = args.png or str(Path(args.output).with_suffix(".png"))
@@ -226,8 +226,8 @@ def _render(args) -> int:
 
 def _layers(args) -> int:
     from host.errors import DzsimError
-    from host.figures import depth_complexity, layers_figure, read_layers
-    from host.output import OutputSet, save_figure
+    from host.render.figures import depth_complexity, layers_figure, read_layers
+    from host.render.output import OutputSet, save_figure
     if not 1 <= args.first <= 64:
         raise DzsimError(f"--first {args.first}: expected 1 to 64 layers")
     with OutputSet(inputs=[args.dir]) as outs:
@@ -242,8 +242,8 @@ def _layers(args) -> int:
 
 
 def _gallery(args) -> int:
-    from host.gallery import run_gallery
-    from host.output import parse_background
+    from host.studies.gallery import run_gallery
+    from host.render.output import parse_background
     for path, line in run_gallery(args.dir, args.size, parse_background(args.background)):
         print(f"dzsim: {path}: {line}", file=sys.stderr)
     return 0
@@ -251,12 +251,12 @@ def _gallery(args) -> int:
 
 def _simulate(args) -> int:
     from host.errors import DzsimError
-    from host.output import OutputSet
-    from host.render import run_scene, write_outputs
-    from host.report_text import summary
-    from host.scene import load_scene, scene_inputs
-    from host.passes import check_jobs
-    from host.traces import recorded, trace_request, write_trace
+    from host.render.output import OutputSet
+    from host.render.run import run_scene, write_outputs
+    from host.render.report_text import summary
+    from host.scene.scene import load_scene, scene_inputs
+    from host.render.passes import check_jobs
+    from host.render.traces import recorded, trace_request, write_trace
     if not 0 <= args.tolerance <= 1e6:
         raise DzsimError(f"--tolerance {args.tolerance}: expected a relative error from 0 to 1e6")
     request = trace_request(args.trace, args.trace_pass, args.trace_cycles)

@@ -59,7 +59,7 @@ def _ints(text: str, what: str) -> tuple:
 
 
 def _emit(args) -> int:
-    from host.output import OutputSet
+    from host.render.output import OutputSet
     from hwsim.rtl.synth import VARIANTS, verilog_text
     out = Path(args.dir)
     if not out.is_dir():
@@ -188,8 +188,8 @@ def _synth(args) -> int:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from host.output import OutputSet
-    from host.report import Report
+    from host.render.output import OutputSet
+    from host.studies.report import Report
     seeds = _ints(args.seeds, "--seeds")
     seeds = seeds[:1] if args.quick else seeds
     families = tuple(f.strip() for f in args.families.split(",") if f.strip())
@@ -334,8 +334,8 @@ BENCH_SCENES = {
 
 def bench_rows(log=print) -> list[dict]:
     """Clocks simulated per second of wall time, rtl and cycle levels, per preset and scene."""
-    from host.driver import prepare
-    from host.scene import parse_scene
+    from host.render.driver import prepare
+    from host.scene.scene import parse_scene
     from hwsim.config import load_config
     from hwsim.unit import make_unit
     from microcode.assembler import builtin_program
@@ -367,8 +367,8 @@ def bench_rows(log=print) -> list[dict]:
 
 
 def _bench(args) -> int:
-    from host.output import OutputSet
-    from host.report import Report
+    from host.render.output import OutputSet
+    from host.studies.report import Report
     out_root = Path(args.out)
     if not out_root.is_dir():
         raise DzsimError(f"--out {out_root}: not an existing folder")

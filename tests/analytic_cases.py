@@ -13,10 +13,10 @@ from functools import lru_cache
 
 import numpy as np
 
-from host.camera import make_camera
-from host.driver import run_peel
-from host.faces import face_table
-from host.synthetic import spherical_shell, triangle_soup, warped_box, warped_box_tets
+from host.render.camera import make_camera
+from host.render.driver import run_peel
+from host.faces.table import face_table
+from host.geometry.synthetic import spherical_shell, triangle_soup, warped_box, warped_box_tets
 from hwsim.config import load_config
 from hwsim.setup import TRIANGLE_DTYPE
 from hwsim.unit import make_unit

@@ -53,9 +53,9 @@ def _scenes() -> list[tuple[str, str | None]]:
 
 
 def _run(name: str, path: str | None, level: str, tmp: Path) -> dict:
-    from host import output
-    from host.render import run_scene
-    from host.scene import load_scene
+    from host.render import output
+    from host.render.run import run_scene
+    from host.scene.scene import load_scene
     scene = load_scene(path)
     scene = dataclasses.replace(scene, camera={**scene.camera, "width": SIZE, "height": SIZE})
     layers = tmp / f"{name}_{level}_layers" if level == "functional" else None

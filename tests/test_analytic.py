@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from analytic_cases import PRESETS, cases, project, run_case
 
-from host.driver import run_peel
-from host.synthetic import triangle_soup, warped_box
+from host.render.driver import run_peel
+from host.geometry.synthetic import triangle_soup, warped_box
 from hwsim.config import load_config
 from hwsim.unit import make_unit
 from microcode.assembler import builtin_program

@@ -9,7 +9,7 @@ import pytest
 from conftest import box_nodes, require_data, write_plot3d
 
 from host.cli import main
-from host.output import read_exr
+from host.render.output import read_exr
 
 
 def _run(args, capsys):

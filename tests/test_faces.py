@@ -4,11 +4,11 @@ import pytest
 from conftest import require_data
 
 from host.errors import DzsimError
-from host.faces import check_id_capacity, decode_rgb, encode_rgb, face_table, structured_id
-from host.grid import StructuredBlock, StructuredGrid, UnstructuredGrid
-from host.plot3d import load_plot3d
-from host.vtkmesh import load_vtk
-from host import synthetic
+from host.faces.table import check_id_capacity, decode_rgb, encode_rgb, face_table, structured_id
+from host.geometry.grid import StructuredBlock, StructuredGrid, UnstructuredGrid
+from host.geometry.plot3d import load_plot3d
+from host.geometry.vtkmesh import load_vtk
+from host.geometry import synthetic
 
 
 def _box(dims=(3, 4, 5)):

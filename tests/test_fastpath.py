@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 from conftest import data_scene, synthetic_scene
 
-from host import output
+from host.render import output
 from host.cli import main
-from host.render import exact_fidelity, run_scene
-from host.scene import load_scene, parse_scene
+from host.render.run import exact_fidelity, run_scene
+from host.scene.scene import load_scene, parse_scene
 from microcode import builtin_program
 
 ROOT = Path(__file__).resolve().parents[1]

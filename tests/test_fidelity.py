@@ -3,8 +3,8 @@ passes against the cycle level, the cycle level where the check fails (hwsim/aut
 import pytest
 from conftest import ALL_DATA, data_scene
 
-from host.render import run_scene
-from host.scene import parse_scene
+from host.render.run import run_scene
+from host.scene.scene import parse_scene
 from hwsim.unit import choose_fidelity, fidelity_levels
 
 CAM = dict(width=48, height=48, azimuth=35.0, elevation=25.0, projection="perspective")
@@ -72,7 +72,7 @@ def test_auto_falls_back_to_the_cycle_level_when_a_sampled_pass_is_off():
 
 def test_auto_works_on_mixed_scenes_too():
     from pathlib import Path
-    from host.scene import load_scene
+    from host.scene.scene import load_scene
     scene = load_scene(Path(__file__).resolve().parents[1] / "scenes" / "uses_transparency.toml")
     _, got = run_scene(scene, fidelity="auto", timed=True, progress=False)
     assert got["fidelity"] in ("analytic", "cycle") and got["cycles"] > 0 and "uses" in got

@@ -6,7 +6,7 @@ import pytest
 from conftest import require_data
 
 from host.cli import main
-from host.output import DEFAULT_BACKGROUND, read_rgba
+from host.render.output import DEFAULT_BACKGROUND, read_rgba
 
 SCENE = ('[grid]\nsynthetic = "spherical_shell"\ndims = [6, 13, 7]\nscalar = "analytic"\n'
          '[camera]\nprojection = "perspective"\nwidth = 40\nheight = 32\n'
@@ -67,9 +67,9 @@ def test_bad_background_is_a_one_line_error(tmp_path, capsys, value):
 
 
 def test_figure_has_a_labelled_colour_bar_with_opacity_and_a_caption(tmp_path, capsys):
-    from host.figures import image_figure
-    from host.render import run_scene
-    from host.scene import load_scene
+    from host.render.figures import image_figure
+    from host.render.run import run_scene
+    from host.scene.scene import load_scene
     image, stats = run_scene(load_scene(_scene(tmp_path)), progress=False)
     fig = image_figure(image, stats)
     texts = [t.get_text() for t in fig.texts]
@@ -90,7 +90,7 @@ def test_figure_has_a_labelled_colour_bar_with_opacity_and_a_caption(tmp_path, c
 
 
 def test_scalar_labels_name_units_where_known():
-    from host.figures import scalar_label
+    from host.render.figures import scalar_label
     rec = lambda name: {"scene": {"grids": [{"scalar": name}]}}     # noqa: E731
     assert scalar_label(rec("density")) == "density (nondimensional)"
     assert scalar_label(rec("q3")) == "q3 (nondimensional)"
@@ -99,7 +99,7 @@ def test_scalar_labels_name_units_where_known():
 
 
 def test_layers_figure_shows_depth_complexity_whose_maximum_sets_the_passes(tmp_path, capsys):
-    from host.figures import depth_complexity, layers_figure, read_layers
+    from host.render.figures import depth_complexity, layers_figure, read_layers
     code, err = _run(["render", _scene(tmp_path), "-o", tmp_path / "o.exr", "--stats", tmp_path / "s.json",
                       "--layers", tmp_path / "L", "--quiet"], capsys)
     assert code == 0, err
@@ -127,7 +127,7 @@ BAD_LAYERS = {"missing": "not a folder", "empty": "no pass_NNN.exr files", "gap"
 
 
 def _bad_layer_dir(tmp_path, case):
-    from host.output import write_image, write_layer
+    from host.render.output import write_image, write_layer
     d = tmp_path / case
     if case == "missing":
         return d
@@ -149,7 +149,7 @@ def test_bad_layer_folders_are_one_line_errors(tmp_path, capsys, case):
 
 
 def test_gallery_default_image_is_what_the_readme_first_command_writes(tmp_path, capsys):
-    from host.gallery import run_gallery
+    from host.studies.gallery import run_gallery
     [(path, line)] = list(run_gallery(tmp_path / "g", names=("default",)))
     assert path.name == "default.png" and "passes" in line
     code, err = _run(["render", "-o", tmp_path / "default.exr", "--png", "--quiet"], capsys)

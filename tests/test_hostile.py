@@ -127,7 +127,7 @@ def run_subprocess(args, cwd: Path) -> tuple[int, str, float]:
 
 
 def check_outputs(case, d: Path, before: dict, after: dict) -> None:
-    from host.output import read_exr
+    from host.render.output import read_exr
     for rel in case.outputs:
         p = d / rel
         assert p.is_file(), f"{rel} not written"
@@ -233,7 +233,7 @@ def test_ctrl_c_exits_130_quietly_and_leaves_nothing(cmd, tmp_path):
 
 
 def test_cycle_level_sweep_csv_reads_with_the_standard_reader(tmp_path):
-    from host.sweep import CSV_CELL_LIMIT, per_pass_path
+    from host.studies.sweep import CSV_CELL_LIMIT, per_pass_path
     (tmp_path / "s.toml").write_text(TINY)
     (tmp_path / "w.toml").write_text('scenes = ["s.toml"]\nfidelity = ["cycle"]\n')
     code, err, _ = run_inprocess(["sweep", "w.toml", "--jobs", "1", "--quiet"], tmp_path)
@@ -248,7 +248,7 @@ def test_cycle_level_sweep_csv_reads_with_the_standard_reader(tmp_path):
 
 
 def test_a_per_pass_list_too_long_for_csv_goes_to_the_side_file(tmp_path):
-    from host.sweep import per_pass_path, write_csv
+    from host.studies.sweep import per_pass_path, write_csv
     long = json.dumps(list(range(40_000)))          # 228,890 characters
     rows = [{"key": "k1", "passes": 40_000, "cycles_per_pass": long, "counters_per_pass": "[]"}]
     out = tmp_path / "x.csv"
@@ -271,7 +271,7 @@ def test_two_thousand_small_grids_render_in_time(tmp_path):
 
 def test_stats_json_refuses_non_finite_numbers(tmp_path):
     from host.errors import DzsimError
-    from host.output import OutputSet, write_json
+    from host.render.output import OutputSet, write_json
     with pytest.raises(DzsimError, match=r"cycles_per_pass\[1\] = nan"):
         with OutputSet() as outs:
             write_json(outs.file(tmp_path / "s.json", ".json"), {"cycles_per_pass": [1.0, float("nan")]})
@@ -338,7 +338,7 @@ def test_fuzz_scene_values(tmp_path_factory):
     values = st.recursive(scalars, lambda inner: st.lists(inner, max_size=6), max_leaves=12)
 
     def toml(v):
-        from host.sweep import toml_value
+        from host.studies.sweep import toml_value
         return toml_value(v)
 
     @_fuzz_settings()
@@ -361,7 +361,7 @@ def test_fuzz_scene_values(tmp_path_factory):
 # ---------------------------------------------------------------- OutputSet itself
 
 def test_output_set_commits_all_or_nothing(tmp_path):
-    from host.output import OutputSet
+    from host.render.output import OutputSet
     (tmp_path / "a.json").write_text("old")
     with pytest.raises(KeyboardInterrupt):
         with OutputSet() as outs:
@@ -377,7 +377,7 @@ def test_output_set_commits_all_or_nothing(tmp_path):
 
 def test_output_set_replaces_a_folder_only_at_commit(tmp_path):
     from host.errors import DzsimError
-    from host.output import OutputSet
+    from host.render.output import OutputSet
     (tmp_path / "R").mkdir()
     (tmp_path / "R" / "old.md").write_text("old")
     with pytest.raises(DzsimError, match="not empty"):
@@ -394,7 +394,7 @@ def test_output_set_replaces_a_folder_only_at_commit(tmp_path):
 
 
 def test_output_set_files_in_a_new_or_existing_folder(tmp_path):
-    from host.output import OutputSet
+    from host.render.output import OutputSet
     for folder in (tmp_path / "new", tmp_path):
         with OutputSet() as outs:
             for p in outs.files_in(folder, ("b.json", "b.md")):

@@ -11,13 +11,13 @@ import pytest
 
 from conftest import psnr, require_data
 from host.errors import DzsimError
-from host.faces import face_table
-from host.grid import StructuredBlock, StructuredGrid, UnstructuredGrid
-from host.meshcheck import mesh_warnings
-from host.render import run_scene
-from host.scene import load_scene
-from host.synthetic import box_nodes, tetrahedralize, warped_box, warped_box_tets
-from host.vtkmesh import VTK_EXTRA, load_vtk
+from host.faces.table import face_table
+from host.geometry.grid import StructuredBlock, StructuredGrid, UnstructuredGrid
+from host.faces.meshcheck import mesh_warnings
+from host.render.run import run_scene
+from host.scene.scene import load_scene
+from host.geometry.synthetic import box_nodes, tetrahedralize, warped_box, warped_box_tets
+from host.geometry.vtkmesh import VTK_EXTRA, load_vtk
 
 HEX = np.array([0, 1, 3, 2, 4, 5, 7, 6])          # box_nodes corner order (i fastest) -> VTK hexahedron order
 

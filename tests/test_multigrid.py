@@ -1,12 +1,12 @@
 """Multiple intersecting grids and I-blanking priority (README "Additional uses"), against the per-pixel
-sorted reference (host.sorted_reference) and the single-grid compositor."""
+sorted reference (host.reference.sorted_reference) and the single-grid compositor."""
 import numpy as np
 import pytest
 from conftest import psnr
 from uses_helpers import (assert_clean_failure, box_iblank_hole, check_against_reference, cli, render, scene,
                           warped)
 
-from host.driver import build_unit, resolve_config, resolve_program, run_peel
+from host.render.driver import build_unit, resolve_config, resolve_program, run_peel
 
 OVERLAP = warped(6) + warped(5, 'translate = [0.45, 0.35, 0.3]\nscale = 0.8\n')
 
@@ -36,8 +36,8 @@ def test_disjoint_grids_equal_the_single_grid_compositor():
     s = scene(body, w=56, h=40)
     img, stats = render(s)
     # old path: the same two grids (moved by editing nodes) through the single-grid Compositor
-    from host.composite import Compositor, LayerDepth
-    from host.driver import prepare
+    from host.render.composite import Compositor, LayerDepth
+    from host.render.driver import prepare
     from hwsim.zunit import DepthFormat
     config = resolve_config(s)
     prep = prepare(s, config)
@@ -84,7 +84,7 @@ def test_overset_on_shared_data_block_with_generated_patch(tmp_path):
     from conftest import require_data
     xyz = require_data("bluntfin/bluntfinxyz.bin")
     q = require_data("bluntfin/bluntfinq.bin")
-    from host.plot3d import load_plot3d
+    from host.geometry.plot3d import load_plot3d
     g = load_plot3d(xyz, q)
     nodes = np.concatenate([b.xyz for b in g.blocks])
     lo, hi = nodes.min(axis=0), nodes.max(axis=0)
@@ -129,7 +129,7 @@ SCENES = ["uses_transparency", "uses_multigrid", "uses_overset", "uses_beam"]
 def test_example_scenes_match_the_sorted_reference(name):
     from dataclasses import replace
     from pathlib import Path
-    from host.scene import load_scene
+    from host.scene.scene import load_scene
     from uses_helpers import reference
     path = Path(__file__).resolve().parents[1] / "scenes" / f"{name}.toml"
     s = load_scene(path)

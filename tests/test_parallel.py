@@ -1,4 +1,4 @@
-"""The cycle level's passes in parallel (hwsim.parallel, host.passes): every pass's cycles and counters,
+"""The cycle level's passes in parallel (hwsim.parallel, host.render.passes): every pass's cycles and counters,
 the frame's timing and the image are bit-identical to simulating the passes one after another, on
 threads and on a Dask LocalCluster, with the display-list bus (pass 0 pays) and without it."""
 import json
@@ -9,8 +9,8 @@ import pytest
 from conftest import data_scene, synthetic_scene
 
 from host.cli import main
-from host.render import run_scene
-from host.scene import parse_scene
+from host.render.run import run_scene
+from host.scene.scene import parse_scene
 
 SMALL = dict(width=24, height=24, azimuth=35.0, elevation=25.0)
 SCENE = synthetic_scene("spherical_shell", "dims = [5, 9, 5]", SMALL)     # a few passes, a second or less
@@ -58,9 +58,9 @@ def test_threads_equal_sequential_on_blunt_fin(tmp_path):
 def test_more_threads_than_passes_and_a_bounded_queue(tmp_path):
     """jobs 1 pass in flight at a time (the queue bound is 2 * workers) and jobs well above the pass count."""
     seq = _run(tmp_path, True, jobs=1)
-    from host.passes import ThreadPool
+    from host.render.passes import ThreadPool
     from hwsim.parallel import ParallelCycleUnit
-    from host.driver import prepare, resolve_config, resolve_program, run_peel
+    from host.render.driver import prepare, resolve_config, resolve_program, run_peel
     scene = parse_scene(SCENE, str(tmp_path / "t.toml"))
     cfg = resolve_config(scene, None, ["host.display_list=true"])
     prep = prepare(scene, cfg)

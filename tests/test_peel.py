@@ -2,10 +2,10 @@
 import numpy as np
 import pytest
 
-from host import synthetic
-from host.camera import make_camera
-from host.driver import run_peel, screen_triangles
-from host.faces import face_table
+from host.geometry import synthetic
+from host.render.camera import make_camera
+from host.render.driver import run_peel, screen_triangles
+from host.faces.table import face_table
 from hwsim.config import load_config
 from hwsim.setup import TRIANGLE_DTYPE, setup_triangles
 from hwsim.span_generator import coverage, fragment_depth, row_range, row_span

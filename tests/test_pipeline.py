@@ -9,8 +9,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from host.driver import run_peel
-from host.synthetic import triangle_soup
+from host.render.driver import run_peel
+from host.geometry.synthetic import triangle_soup
 from hwsim.config import load_config
 from hwsim.setup import TRIANGLE_DTYPE, setup_triangles
 from hwsim.span_generator import coverage, span_counts

@@ -6,7 +6,7 @@ import pytest
 
 from conftest import require_data
 from host.errors import DzsimError
-from host.plot3d import load_plot3d, read_q, read_xyz
+from host.geometry.plot3d import load_plot3d, read_q, read_xyz
 
 
 def write_plot3d(path, blocks, kind, endian=">", markers=False, multi=False, real=4, iblank=False, pad=b""):

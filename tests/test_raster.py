@@ -2,10 +2,10 @@
 import numpy as np
 import pytest
 
-from host import synthetic
-from host.camera import make_camera
-from host.driver import screen_triangles
-from host.faces import face_table
+from host.geometry import synthetic
+from host.render.camera import make_camera
+from host.render.driver import screen_triangles
+from host.faces.table import face_table
 from hwsim.setup import TRIANGLE_DTYPE, setup_triangles
 from hwsim.span_generator import coverage, fragment_depth, span_counts
 

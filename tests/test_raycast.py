@@ -1,4 +1,4 @@
-"""The Garrity-style reference ray caster (host/raycast.py) against analytic images and an
+"""The Garrity-style reference ray caster (host/reference/raycast.py) against analytic images and an
 independent brute-force ordering (every ray-triangle hit over all faces, sorted by depth)."""
 from __future__ import annotations
 
@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from host.camera import make_camera
-from host.faces import face_table
-from host.grid import StructuredBlock, StructuredGrid, UnstructuredGrid
-from host.raycast import COUNTERS, first_hits, raycast
+from host.render.camera import make_camera
+from host.faces.table import face_table
+from host.geometry.grid import StructuredBlock, StructuredGrid, UnstructuredGrid
+from host.reference.raycast import COUNTERS, first_hits, raycast
 
 W = H = 24
 

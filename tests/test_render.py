@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 from conftest import data_scene, psnr, synthetic_scene
 
-from host.render import run_scene
-from host.scene import parse_scene
+from host.render.run import run_scene
+from host.scene.scene import parse_scene
 
 VIEWS = [dict(azimuth=35.0, elevation=25.0), dict(azimuth=200.0, elevation=-40.0)]
 DATA = ["bluntfin", "combustor", "oxygen_post", "post_tets"]
@@ -62,11 +62,11 @@ def test_exact_thickness_equals_zbuffer_at_float():
 
 
 def test_blanked_cells_contribute_nothing(tmp_path):
-    from host import synthetic
-    from host.grid import StructuredBlock, StructuredGrid
-    from host.driver import Prepared, compositor_for, run_peel, screen_triangles
-    from host.faces import face_table
-    from host.camera import make_camera
+    from host.geometry import synthetic
+    from host.geometry.grid import StructuredBlock, StructuredGrid
+    from host.render.driver import Prepared, compositor_for, run_peel, screen_triangles
+    from host.faces.table import face_table
+    from host.render.camera import make_camera
     from hwsim.config import load_config
     from hwsim.unit import Unit
     from microcode import builtin_program

@@ -22,8 +22,8 @@ import pytest
 
 pytest.importorskip("amaranth", reason="the rtl extra is not installed (pip install -e '.[rtl]')")
 
-from host.driver import prepare, run_peel  # noqa: E402
-from host.scene import parse_scene  # noqa: E402
+from host.render.driver import prepare, run_peel  # noqa: E402
+from host.scene.scene import parse_scene  # noqa: E402
 from hwsim.config import load_config  # noqa: E402
 from hwsim.rtl import RtlError  # noqa: E402
 from hwsim.unit import make_unit  # noqa: E402
@@ -46,7 +46,7 @@ class Layer:
 
 
 class Monitor:
-    """Runs a unit pass by pass (as host.driver.run_peel does) and records every pass's layers."""
+    """Runs a unit pass by pass (as host.render.driver.run_peel does) and records every pass's layers."""
 
     def __init__(self, fidelity, config, program, prepared, z_bits=24):
         self.unit = make_unit(fidelity, config, program, prepared.width, prepared.height, z_bits)

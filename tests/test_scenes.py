@@ -6,8 +6,8 @@ from pathlib import Path
 import pytest
 from conftest import psnr, require_data
 
-from host.render import run_scene
-from host.scene import load_scene
+from host.render.run import run_scene
+from host.scene.scene import load_scene
 
 SCENES = Path(__file__).resolve().parents[1] / "scenes"
 DATA = {"bluntfin": "bluntfin/bluntfinxyz.bin", "combustor": "combustor/combxyz.bin",

@@ -6,7 +6,7 @@ import pytest
 from conftest import ALL_DATA, data_scene, synthetic_scene
 
 from host.cli import main
-from host.scene import parse_scene
+from host.scene.scene import parse_scene
 
 SMALL = dict(width=32, height=32, azimuth=35.0, elevation=25.0)
 SYNTHETIC = [("warped_box", "dims = [6, 6, 6]"), ("spherical_shell", "dims = [5, 9, 5]"),
@@ -15,7 +15,7 @@ SYNTHETIC = [("warped_box", "dims = [6, 6, 6]"), ("spherical_shell", "dims = [5,
 
 def _layers(scene, fidelity):
     out = []
-    from host.driver import build_unit, prepare, resolve_config, resolve_program, run_peel
+    from host.render.driver import build_unit, prepare, resolve_config, resolve_program, run_peel
     cfg = resolve_config(scene)
     prep = prepare(scene, cfg)
     unit = build_unit(prep, cfg, resolve_program(scene), fidelity)

@@ -12,8 +12,8 @@ import pytest
 from conftest import box_nodes, psnr, synthetic_scene, write_plot3d
 
 from host.errors import DzsimError
-from host.render import run_scene
-from host.scene import parse_scene
+from host.render.run import run_scene
+from host.scene.scene import parse_scene
 
 CAM = dict(projection="orthographic", azimuth=30.0, elevation=25.0, width=48, height=48)
 
@@ -107,8 +107,8 @@ def test_inverted_cell_is_a_clear_error(tmp_path):
 
 
 def test_ids_at_the_id_buffer_limit(tmp_path):
-    from host.faces import face_table
-    from host.plot3d import load_plot3d
+    from host.faces.table import face_table
+    from host.geometry.plot3d import load_plot3d
     dims = (6, 5, 4)
     scene = _scene(tmp_path, box_nodes(dims), dims)
     max_id = face_table([load_plot3d(tmp_path / "g.bin")]).max_id

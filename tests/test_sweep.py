@@ -16,7 +16,7 @@ import pytest
 
 from host.cli import main
 from host.errors import DzsimError
-from host.sweep import TIMING_COLUMNS, load_sweep, run_sweep, toml_document
+from host.studies.sweep import TIMING_COLUMNS, load_sweep, run_sweep, toml_document
 from hwsim.config import load_config
 
 REPO = Path(__file__).resolve().parents[1]

@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from host.errors import DzsimError
-from host.grid import StructuredGrid, UnstructuredGrid
-from host.synthetic import (GENERATORS, box_field, make, make_triangle_soup, shell_field, spherical_shell,
+from host.geometry.grid import StructuredGrid, UnstructuredGrid
+from host.geometry.synthetic import (GENERATORS, box_field, make, make_triangle_soup, shell_field, spherical_shell,
                             spherical_shell_tets, tetrahedralize, triangle_soup, warped_box, warped_box_tets)
 
 

@@ -1,4 +1,4 @@
-"""Pipeline traces (hwsim.trace, host.traces, `dzsim simulate --trace`): a trace's clocks add up to the
+"""Pipeline traces (hwsim.trace, host.render.traces, `dzsim simulate --trace`): a trace's clocks add up to the
 pass's counters, the VCD parses back with pyvcd to the recorded values, the JSON is trace-event format,
 and tracing leaves every counter and image as they are."""
 from __future__ import annotations
@@ -11,7 +11,7 @@ from conftest import data_scene, synthetic_scene
 from test_pipeline import PROGRAMS, SKIP_CASES, peel, random_triangles
 
 from host.cli import main
-from host.traces import write_trace_events, write_vcd
+from host.render.traces import write_trace_events, write_vcd
 from hwsim import stats, trace as tr
 from hwsim.config import load_config
 from hwsim.unit import make_unit

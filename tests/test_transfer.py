@@ -6,9 +6,9 @@ import pytest
 from conftest import data_scene, psnr, synthetic_scene
 
 from host.cli import main
-from host.render import run_scene
-from host.scene import parse_scene
-from host.transfer import COLORMAP_SAMPLES, COLORMAP_TOLERANCE, EXAMPLE_COLORMAPS, expand_colormap
+from host.render.run import run_scene
+from host.scene.scene import parse_scene
+from host.scene.transfer import COLORMAP_SAMPLES, COLORMAP_TOLERANCE, EXAMPLE_COLORMAPS, expand_colormap
 
 SHELL = 'dims = [6, 13, 7]\nscalar = "analytic"'
 OPACITY = [[0.0, 0.0], [0.3, 2.0], [0.3, 5.0], [0.55, 1.0], [1.0, 20.0]]     # with a step at 0.3
@@ -72,7 +72,7 @@ def test_a_colormap_data_scene_renders_bit_identical_to_its_points():
 
 
 def _node_values(text):
-    from host.loaders import load_grid, scene_scalars
+    from host.geometry.loaders import load_grid, scene_scalars
     s = parse_scene(text, "t.toml")
     return scene_scalars([load_grid(g) for g in s.grids], s.grids)[0]
 
@@ -156,7 +156,7 @@ def test_bad_transfer_tables_are_one_line_errors(case, tmp_path, capsys):
 
 def test_a_region_primitive_takes_a_colormap_but_not_a_percentile_range():
     from host.errors import DzsimError
-    from host.primitives import parse_transfer_table
+    from host.geometry.primitives import parse_transfer_table
     rng, points = parse_transfer_table({"range": [0.0, 2.0], "colormap": "cividis"}, "p [primitives.transfer]")
     assert rng == (0.0, 2.0) and points == expand_colormap("cividis")
     with pytest.raises(DzsimError, match=r"p \[primitives.transfer\]: range = \"percentile\" is for the scene"):

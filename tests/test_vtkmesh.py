@@ -3,7 +3,7 @@ import pytest
 
 from conftest import require_data
 from host.errors import DzsimError
-from host.vtkmesh import load_vtk
+from host.geometry.vtkmesh import load_vtk
 
 POINTS = [(0, 0, 0), (1, 0, 0), (0, 1, 0), (0, 0, 1), (1, 1, 1)]
 

@@ -5,8 +5,8 @@ import numpy as np
 from conftest import psnr
 
 from host.cli import main
-from host.render import run_scene
-from host.scene import parse_scene
+from host.render.run import run_scene
+from host.scene.scene import parse_scene
 
 CAMERA = '[camera]\nwidth = {w}\nheight = {h}\nazimuth = {az}\nelevation = {el}\nprojection = "{proj}"\n'
 
@@ -58,7 +58,7 @@ def warped(n=6, extra=""):
 
 def box_iblank_hole(dims, lo, hi, warp=0.15):
     """IBLANK (0 in a hole, 1 elsewhere) of a warped_box whose nodes lie strictly inside [lo, hi]^3."""
-    from host import synthetic
+    from host.geometry import synthetic
     g = synthetic.warped_box(dims=dims, warp=warp)
     xyz = g.blocks[0].xyz
     inside = np.all((xyz > lo) & (xyz < hi), axis=1)

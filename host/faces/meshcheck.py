@@ -1,0 +1,235 @@
+"""Mesh checks (README "Mesh checks"), run once per grid on its face table: each finding is one line
+for stderr and for the stats' `mesh_warnings`.  They warn; they do not change the image.
+
+- Overlapping or folded cells.  Each cell's volume (by the divergence theorem over its own faces) and
+  the volume the boundary faces enclose are sums of the same per-face terms, so in a valid mesh the
+  cells' absolute volumes add up, to rounding, to the enclosed volume; a folded cell counts negative in
+  the enclosed volume, and its absolute volume makes the sum exceed it.
+- Overlapping pieces.  Cells in separate pieces (no face in common) may overlap each other, which the
+  divergence sum cannot see (the enclosed volume then counts the overlap twice too): the generalized
+  winding number of each piece's boundary (1 inside, 1/2 on it, 0 outside) is evaluated at the other
+  pieces' boundary nodes and the centroids of their cells on the boundary, inside its bounding box.
+- Non-conforming seams: boundary faces that cover each other without being the same faces; host.faces.table joins
+  them (the ray goes on into the cell on the other side), the warning says how many.
+
+Units: volumes in world units^3; `VOLUME_REL_TOL` is relative to the sum of the cells' volumes.
+"""
+from __future__ import annotations
+
+import math
+import sys
+
+import numpy as np
+from numba import njit
+
+from host.faces.table import VTK_FACES
+from host.geometry.loaders import cell_corner_blocks
+from host.reference.raycast import face_corners
+
+VOLUME_REL_TOL = 1e-6     # volumes agree to rounding (~1e-12 relative) in a valid mesh
+WINDING_WORK = 2e8        # point x triangle evaluations at most per pair of pieces (points are strided past it)
+MAX_PIECES = 256          # meshes of more pieces are not tested between pieces (the test is per pair)
+
+
+def polygon_flux(p: np.ndarray) -> np.ndarray:
+    """(F, 3 or 4, 3) corners in winding order -> (F,) (1/3) of the flux of x through each face.
+
+    A triangle gives a . (b x c) / 6; a quadrilateral the mean over its two triangulations, so the value
+    depends only on the corners' cyclic order and the two cells sharing a face get exactly opposite values.
+    """
+    a, b, c = p[:, 0], p[:, 1], p[:, 2]
+    if p.shape[1] == 3:
+        return np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0
+    d = p[:, 3]
+    return (np.einsum("ij,ij->i", a, np.cross(b, c) + np.cross(c, d))
+            + np.einsum("ij,ij->i", b, np.cross(c, d) + np.cross(d, a))) / 12.0
+
+
+@njit(cache=True)
+def _cell_flux(corners, centre, local, out):
+    """`polygon_flux` summed over each cell's local faces (M, n, 3) -> out (M,); local (F, 4), -1 padded."""
+    p = np.empty((4, 3))
+    for m in range(corners.shape[0]):
+        v = 0.0
+        for f in range(local.shape[0]):
+            n = 4 if local[f, 3] >= 0 else 3
+            for i in range(n):
+                for c in range(3):
+                    p[i, c] = corners[m, local[f, i], c] - centre[c]
+            v += _triple(p[0], p[1], p[2]) / 6.0 if n == 3 else (
+                _triple(p[0], p[1], p[2]) + _triple(p[0], p[2], p[3]) + _triple(p[1], p[2], p[3])
+                + _triple(p[1], p[3], p[0])) / 12.0
+        out[m] = v
+
+
+@njit(cache=True, inline="always")
+def _triple(a, b, c):
+    return a[0] * (b[1] * c[2] - b[2] * c[1]) + a[1] * (b[2] * c[0] - b[0] * c[2]) + a[2] * (b[0] * c[1] - b[1] * c[0])
+
+
+def cell_volumes_by_faces(grid, faces) -> tuple[np.ndarray, float]:
+    """((n_cells,) signed cell volumes, each in its own node order; the volume the boundary faces enclose).
+
+    Both are sums of `polygon_flux` over faces (relative to the bounding-box centre): the cells' own
+    faces (VTK's local face order) and the table's boundary faces, oriented outward by their normals.
+    """
+    centre = 0.5 * (faces.nodes.min(axis=0) + faces.nodes.max(axis=0))
+    volumes = []
+    for ctype, corners in cell_corner_blocks(grid):
+        local = np.array([f + (-1,) * (4 - len(f)) for f in VTK_FACES[ctype]], np.int64)
+        v = np.empty(len(corners))
+        _cell_flux(np.ascontiguousarray(corners), centre, local, v)
+        volumes.append(v)
+    c = faces.cells
+    boundary = np.flatnonzero(faces.valid & ((c[:, 0] < 0) ^ (c[:, 1] < 0)))
+    q = face_corners(faces.tri_nodes)[boundary]
+    p = faces.nodes[np.maximum(q, 0)] - centre
+    area = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    quad = q[:, 3] >= 0
+    area[quad] += np.cross(p[quad, 2] - p[quad, 0], p[quad, 3] - p[quad, 0])
+    outward = np.where(c[boundary, 0] >= 0, 1.0, -1.0) * np.where(
+        np.einsum("ij,ij->i", area, faces.normal[boundary]) < 0, -1.0, 1.0)
+    flux = np.zeros(len(boundary))
+    flux[~quad] = polygon_flux(p[~quad, :3])
+    flux[quad] = polygon_flux(p[quad])
+    return np.concatenate(volumes), float(np.sum(outward * flux))
+
+
+@njit(cache=True)
+def _find(parent, x):
+    while parent[x] != x:
+        parent[x] = parent[parent[x]]
+        x = parent[x]
+    return x
+
+
+@njit(cache=True)
+def _label(n_cells, pairs):
+    """Connected components of cells joined by (M, 2) cell pairs: (n_cells,) labels 0, 1, ..."""
+    parent = np.arange(n_cells)
+    for m in range(len(pairs)):
+        a, b = _find(parent, pairs[m, 0]), _find(parent, pairs[m, 1])
+        if a != b:
+            parent[max(a, b)] = min(a, b)
+    label = np.full(n_cells, -1, np.int64)
+    n = 0
+    for c in range(n_cells):
+        r = _find(parent, c)
+        if label[r] < 0:
+            label[r] = n
+            n += 1
+        label[c] = label[r]
+    return label
+
+
+@njit(cache=True)
+def _winding(points, tris, nodes, out):
+    """Generalized winding number of the closed, outward triangles (T, 3) at each point (P, 3)."""
+    for i in range(len(points)):
+        w = 0.0
+        for t in range(len(tris)):
+            ax, ay, az = nodes[tris[t, 0], 0] - points[i, 0], nodes[tris[t, 0], 1] - points[i, 1], \
+                nodes[tris[t, 0], 2] - points[i, 2]
+            bx, by, bz = nodes[tris[t, 1], 0] - points[i, 0], nodes[tris[t, 1], 1] - points[i, 1], \
+                nodes[tris[t, 1], 2] - points[i, 2]
+            cx, cy, cz = nodes[tris[t, 2], 0] - points[i, 0], nodes[tris[t, 2], 1] - points[i, 1], \
+                nodes[tris[t, 2], 2] - points[i, 2]
+            la = math.sqrt(ax * ax + ay * ay + az * az)
+            lb = math.sqrt(bx * bx + by * by + bz * bz)
+            lc = math.sqrt(cx * cx + cy * cy + cz * cz)
+            det = ax * (by * cz - bz * cy) + ay * (bz * cx - bx * cz) + az * (bx * cy - by * cx)
+            den = la * lb * lc + (ax * bx + ay * by + az * bz) * lc + (ax * cx + ay * cy + az * cz) * lb \
+                + (bx * cx + by * cy + bz * cz) * la
+            w += 2.0 * math.atan2(det, den)
+        out[i] = w / (4.0 * math.pi)
+
+
+def _pieces_overlap(grid, faces) -> tuple[int, int, int]:
+    """(pieces, ordered pairs (a, b) where b has points inside a, points found inside another piece)."""
+    c = faces.cells
+    valid = faces.valid
+    inner = valid & (c[:, 0] >= 0) & (c[:, 1] >= 0)
+    pairs = [c[inner]]
+    ptr, partner = faces.partners()
+    if len(partner):
+        face = np.repeat(np.arange(faces.n_ids), np.diff(ptr))
+        own = np.where(c[:, 0] >= 0, c[:, 0], c[:, 1])
+        pairs.append(np.column_stack([own[face], own[partner]]))
+    n_cells = len(faces.cell_active)
+    label = _label(n_cells, np.ascontiguousarray(np.concatenate(pairs).astype(np.int64)))
+    n_pieces = int(label.max()) + 1 if n_cells else 0
+    if not 2 <= n_pieces <= MAX_PIECES:
+        return n_pieces, 0, 0
+    boundary = np.flatnonzero(valid & ((c[:, 0] < 0) ^ (c[:, 1] < 0)))
+    if len(partner):
+        boundary = boundary[np.diff(ptr)[boundary] == 0]          # seam faces are inside the piece
+    q = faces.tri_nodes[boundary, 0]
+    area = np.cross(faces.nodes[q[:, 1]] - faces.nodes[q[:, 0]], faces.nodes[q[:, 2]] - faces.nodes[q[:, 0]])
+    sign = np.where(np.einsum("ij,ij->i", area, faces.normal[boundary]) < 0, -1.0, 1.0)
+    out = np.where(c[boundary, 0] >= 0, 1.0, -1.0) * sign             # > 0: the triangles wind outward
+    piece = label[np.where(c[boundary, 0] >= 0, c[boundary, 0], c[boundary, 1])]
+    tris, tri_piece = [], []
+    for k in range(2):
+        t = faces.tri_nodes[boundary, k]
+        ok = t[:, 0] >= 0
+        t = np.where((out[ok] < 0)[:, None], t[ok][:, [0, 2, 1]], t[ok])
+        tris.append(t)
+        tri_piece.append(piece[ok])
+    tris, tri_piece = np.concatenate(tris), np.concatenate(tri_piece)
+    # Sample points of each piece: its boundary nodes and the centroids of its cells on the boundary.
+    own = np.where(c[boundary, 0] >= 0, c[boundary, 0], c[boundary, 1])
+    centroids = np.concatenate([corners.mean(axis=1) for _, corners in cell_corner_blocks(grid)])
+    edge_cells = np.unique(own)
+    samples = [np.concatenate([centroids[edge_cells[label[edge_cells] == b]],
+                               faces.nodes[np.unique(tris[tri_piece == b])]]) for b in range(n_pieces)]
+    lo = np.array([faces.nodes[np.unique(tris[tri_piece == b])].min(axis=0) for b in range(n_pieces)])
+    hi = np.array([faces.nodes[np.unique(tris[tri_piece == b])].max(axis=0) for b in range(n_pieces)])
+    overlapping, inside = 0, 0
+    for a in range(n_pieces):
+        ta = np.ascontiguousarray(tris[tri_piece == a])
+        for b in range(n_pieces):
+            if a == b or np.any(lo[b] >= hi[a]) or np.any(hi[b] <= lo[a]):
+                continue
+            pts = samples[b]
+            pts = pts[np.all((pts > lo[a]) & (pts < hi[a]), axis=1)]
+            if len(pts) == 0 or len(ta) == 0:
+                continue
+            stride = max(1, math.ceil(len(pts) * len(ta) / WINDING_WORK))
+            pts = np.ascontiguousarray(pts[::stride])
+            w = np.empty(len(pts))
+            _winding(pts, ta, faces.nodes, w)
+            found = int(np.count_nonzero(np.abs(w) > 0.75))       # 1 inside, 1/2 on the surface, 0 outside
+            if found:
+                overlapping += 1
+                inside += found * stride
+    return n_pieces, overlapping, inside
+
+
+def mesh_warnings(grid, faces, where: str) -> list[str]:
+    """One-line findings for one grid's face table (its reader's notes first)."""
+    notes = list(getattr(grid, "warnings", ()))
+    volumes, enclosed = cell_volumes_by_faces(grid, faces)
+    total = float(np.abs(volumes).sum())
+    if total > 0 and total - abs(enclosed) > VOLUME_REL_TOL * total:
+        notes.append(f"{where}: cells overlap (folded or inverted cells): their volumes sum to {total:.6g} but "
+                     f"the boundary encloses {abs(enclosed):.6g} "
+                     f"({100 * (total / abs(enclosed) - 1) if enclosed else math.inf:.3g}% more); rays composite "
+                     f"the overlap twice there")
+    n_pieces, overlapping, inside = _pieces_overlap(grid, faces)
+    if overlapping:
+        notes.append(f"{where}: cells overlap: of the mesh's {n_pieces:,} separate pieces, {overlapping} pair(s) "
+                     f"overlap ({inside:,} boundary node(s) or boundary-cell centroid(s) lie inside another piece); "
+                     f"rays composite both there")
+    if faces.nonconforming_faces:
+        notes.append(f"{where}: non-conforming seam: {faces.nonconforming_faces:,} boundary faces cover each "
+                     f"other without being the same faces (split with different diagonals, or a quadrilateral against two "
+                     f"triangles); joined as one interior surface (results there are within tolerance, not exact)")
+    return notes
+
+
+def check_grids(grids, tables, wheres) -> tuple[str, ...]:
+    """`mesh_warnings` of every grid, each printed on stderr as `dzsim: warning: ...`."""
+    notes = tuple(line for g, t, w in zip(grids, tables, wheres) for line in mesh_warnings(g, t, w))
+    for line in notes:
+        print(f"dzsim: warning: {line}", file=sys.stderr)
+    return notes

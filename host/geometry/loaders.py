@@ -1,0 +1,151 @@
+"""Load the grids a scene names, check them, and give their node scalars."""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+from numba import njit, prange
+
+from host.geometry import vtkmesh
+from host.errors import DzsimError
+from host.geometry.fields import grid_scalar, node_scalar
+from host.geometry.grid import StructuredGrid
+from host.scene.scene import GridSpec
+
+
+def data_dir() -> Path:
+    """The shared data sets: $DZSIM_DATA, else shared/data beside the repository."""
+    env = os.environ.get("DZSIM_DATA")
+    return Path(env) if env else Path(__file__).resolve().parents[3] / "shared" / "data"
+
+
+def load_grid(spec: GridSpec):
+    """A GridSpec -> StructuredGrid | UnstructuredGrid (files read, generators run, cells checked)."""
+    if spec.synthetic is not None:
+        from host.geometry import synthetic
+        grid = synthetic.make(spec.synthetic, spec.keys, spec.where)
+    elif spec.file.suffix.lower() in vtkmesh.SUFFIXES:
+        if spec.q is not None:
+            raise DzsimError(f"{spec.where}: q = ... is for PLOT3D grids; {spec.file.name} is a VTK mesh")
+        grid = vtkmesh.load_vtk(spec.file)
+    else:
+        from host.geometry.plot3d import load_plot3d
+        grid = load_plot3d(spec.file, spec.q)
+    check_cells(grid, spec.where)
+    return grid
+
+
+def _tet_volumes(p0, p1, p2, p3):
+    return np.einsum("ij,ij->i", np.cross(p1 - p0, p2 - p0), p3 - p0) / 6.0
+
+
+HEX_TETS = ((0, 1, 2, 6), (0, 2, 3, 6), (0, 3, 7, 6), (0, 7, 4, 6), (0, 4, 5, 6), (0, 5, 1, 6))
+
+
+def _hex_volumes(corners):
+    """(M, 8, 3) VTK-ordered hexahedra -> (M,) signed volumes (sum of the 6 tets around diagonal 0-6)."""
+    return sum(_tet_volumes(*(corners[:, n] for n in tet)) for tet in HEX_TETS)
+
+
+HEX_CORNERS = ((0, 0, 0), (0, 0, 1), (0, 1, 1), (0, 1, 0), (1, 0, 0), (1, 0, 1), (1, 1, 1), (1, 1, 0))  # dk, dj, di
+
+
+def cell_corner_blocks(grid):
+    """Yield (VTK cell type, (M, n, 3) corner coordinates in VTK node order) per block, in global cell order."""
+    if isinstance(grid, StructuredGrid):
+        for b in grid.blocks:
+            ni, nj, nk = b.dims
+            x = b.xyz.reshape(nk, nj, ni, 3)
+            c = [x[dk:nk - 1 + dk, dj:nj - 1 + dj, di:ni - 1 + di].reshape(-1, 3) for dk, dj, di in HEX_CORNERS]
+            yield "hexahedron", np.stack(c, axis=1)
+    else:
+        for ctype, conn in grid.cells:
+            yield ctype, grid.points[conn]
+
+
+@njit(cache=True, parallel=True)
+def _block_volumes(x, vol):
+    """`_hex_volumes` of every cell of a block x (nk, nj, ni, 3), cells in i-fastest order, into vol."""
+    nk, nj, ni = x.shape[0], x.shape[1], x.shape[2]
+    corner = np.array(HEX_CORNERS)
+    tets = np.array(HEX_TETS)
+    for k in prange(nk - 1):
+        p = np.empty((8, 3))
+        for j in range(nj - 1):
+            for i in range(ni - 1):
+                for c in range(8):
+                    for a in range(3):
+                        p[c, a] = x[k + corner[c, 0], j + corner[c, 1], i + corner[c, 2], a]
+                total = 0.0
+                for t in range(6):
+                    p0, p1, p2, p3 = p[tets[t, 0]], p[tets[t, 1]], p[tets[t, 2]], p[tets[t, 3]]
+                    ux, uy, uz = p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]
+                    vx, vy, vz = p2[0] - p0[0], p2[1] - p0[1], p2[2] - p0[2]
+                    wx, wy, wz = p3[0] - p0[0], p3[1] - p0[1], p3[2] - p0[2]
+                    total += ((uy * vz - uz * vy) * wx + (uz * vx - ux * vz) * wy + (ux * vy - uy * vx) * wz) / 6.0
+                vol[i + (ni - 1) * (j + (nj - 1) * k)] = total
+
+
+def cell_volumes(grid) -> np.ndarray:
+    """Signed volume of every cell (world units^3), in global cell order."""
+    if isinstance(grid, StructuredGrid):
+        out = []
+        for b in grid.blocks:
+            ni, nj, nk = b.dims
+            vol = np.empty((nk - 1) * (nj - 1) * (ni - 1))
+            _block_volumes(np.ascontiguousarray(b.xyz, np.float64).reshape(nk, nj, ni, 3), vol)
+            out.append(vol)
+        return np.concatenate(out)
+    out = []
+    for ctype, p in cell_corner_blocks(grid):
+        if ctype == "tetra":
+            out.append(_tet_volumes(p[:, 0], p[:, 1], p[:, 2], p[:, 3]))
+        elif ctype == "hexahedron":
+            out.append(_hex_volumes(p))
+        else:
+            out.append(np.full(len(p), np.nan))
+    return np.concatenate(out)
+
+
+def check_cells(grid, where: str) -> None:
+    """Error on inverted cells of a structured grid: signed volume opposite to the grid's majority.
+
+    Zero-volume (degenerate) cells are allowed: they are drawn and enclose no segment.  Unstructured
+    cells carry no orientation the method depends on (the shared tetraMesh.vtk mixes both), so
+    only their face sharing is checked (host.faces.table).
+    """
+    if not isinstance(grid, StructuredGrid):
+        return
+    vol = cell_volumes(grid)
+    vol = vol[np.isfinite(vol)]
+    if len(vol) == 0:
+        return
+    scale = np.abs(vol).max()
+    tol = 1e-9 * scale
+    pos, neg = np.sum(vol > tol), np.sum(vol < -tol)
+    if pos and neg:
+        bad_sign = -1 if pos >= neg else 1
+        bad = int(np.flatnonzero(np.sign(vol) == bad_sign)[0])
+        raise DzsimError(f"{where}: {min(pos, neg)} inverted cell(s) (signed volume opposite to the other "
+                         f"{max(pos, neg)}), first at cell {_cell_name(grid, bad)}; expected consistently "
+                         f"oriented cells")
+
+
+def _cell_name(grid, n: int) -> str:
+    if isinstance(grid, StructuredGrid):
+        for bi, b in enumerate(grid.blocks):
+            ni, nj, nk = b.dims
+            m = (ni - 1) * (nj - 1) * (nk - 1)
+            if n < m:
+                i, j, k = n % (ni - 1), (n // (ni - 1)) % (nj - 1), n // ((ni - 1) * (nj - 1))
+                return f"(i, j, k) = ({i}, {j}, {k})" + (f" of block {bi + 1}" if len(grid.blocks) > 1 else "")
+            n -= m
+    return f"#{n} (file order)"
+
+
+def scene_scalars(grids, specs) -> tuple[np.ndarray, np.ndarray | None]:
+    """(node values of all grids, cell values or None): a cell array (host.geometry.fields.grid_scalar) only for one grid."""
+    if len(grids) == 1:
+        return grid_scalar(grids[0], specs[0].scalar, specs[0].where)
+    return np.concatenate([node_scalar(g, s.scalar, s.where) for g, s in zip(grids, specs)]), None

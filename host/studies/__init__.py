@@ -1,0 +1,1 @@
+"""Studies built on rendering: sweeps, reports, ordering, stability, the additional-uses report, benchmarks."""
