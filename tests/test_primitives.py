@@ -5,7 +5,8 @@ import pytest
 from conftest import psnr
 from uses_helpers import assert_clean_failure, check_against_reference, cli, render, scene, warped
 
-from host.geometry.primitives import PrimitiveSpec, primitive_mesh
+from host.geometry.primitives import primitive_mesh
+from host.scene.items import PrimitiveSpec
 
 BEAM = ('[[primitives]]\nshape = "{shape}"\nstart = [-0.1, 0.2, 0.15]\nend = [1.1, 0.75, 0.9]\n{size}\n'
         'segments = 24\n')

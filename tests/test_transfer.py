@@ -156,7 +156,7 @@ def test_bad_transfer_tables_are_one_line_errors(case, tmp_path, capsys):
 
 def test_a_region_primitive_takes_a_colormap_but_not_a_percentile_range():
     from host.errors import DzsimError
-    from host.geometry.primitives import parse_transfer_table
+    from host.scene.items import parse_transfer_table
     rng, points = parse_transfer_table({"range": [0.0, 2.0], "colormap": "cividis"}, "p [primitives.transfer]")
     assert rng == (0.0, 2.0) and points == expand_colormap("cividis")
     with pytest.raises(DzsimError, match=r"p \[primitives.transfer\]: range = \"percentile\" is for the scene"):

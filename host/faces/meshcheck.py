@@ -22,9 +22,8 @@ import sys
 import numpy as np
 from numba import njit
 
-from host.faces.table import VTK_FACES
+from host.faces.table import VTK_FACES, face_corners
 from host.geometry.loaders import cell_corner_blocks
-from host.reference.raycast import face_corners
 
 VOLUME_REL_TOL = 1e-6     # volumes agree to rounding (~1e-12 relative) in a valid mesh
 WINDING_WORK = 2e8        # point x triangle evaluations at most per pair of pieces (points are strided past it)

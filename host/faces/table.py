@@ -14,6 +14,7 @@ from numba import njit, prange
 
 from host.errors import DzsimError
 from host.geometry.grid import StructuredGrid, UnstructuredGrid
+from host.scene.values import MAX_FACE_IDS
 from hwsim.memory import decode_rgb, encode_rgb  # noqa: F401  (the id buffer's word layout)
 
 # VTK's local face order per cell type (vtkTetra::Faces, vtkHexahedron::Faces, ...).
@@ -25,7 +26,6 @@ VTK_FACES = {
 }
 
 
-MAX_FACE_IDS = 1 << 21        # the host's tables are indexed by face id: ~750 bytes per id at peak (1.1 GB for 80^3 nodes)
 
 
 def check_table_size(n_ids: int, where: str) -> None:
@@ -418,3 +418,11 @@ def merge_tables(tables: list[FaceTable]) -> FaceTable:
     return FaceTable(np.concatenate(valid), np.concatenate(tri), np.concatenate(cells), np.concatenate(normal),
                      np.concatenate([t.nodes for t in tables]), np.concatenate(active),
                      sum(t.seam_faces for t in tables), ptr, partner)
+
+
+def face_corners(tri_nodes: np.ndarray) -> np.ndarray:
+    """(n_ids, 4) corner node indices a, b, c, d of each face (d = -1 for a triangle, all -1 for no face)."""
+    q = np.full((len(tri_nodes), 4), -1, np.int64)
+    q[:, :3] = tri_nodes[:, 0]
+    q[:, 3] = tri_nodes[:, 1, 2]
+    return q

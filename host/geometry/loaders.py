@@ -2,15 +2,17 @@
 from __future__ import annotations
 
 import os
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 from numba import njit, prange
 
-from host.geometry import vtkmesh
 from host.errors import DzsimError
+from host.geometry import synthetic, vtkmesh
 from host.geometry.fields import grid_scalar, node_scalar
 from host.geometry.grid import StructuredGrid
+from host.geometry.plot3d import load_plot3d
 from host.scene.scene import GridSpec
 
 
@@ -23,14 +25,12 @@ def data_dir() -> Path:
 def load_grid(spec: GridSpec):
     """A GridSpec -> StructuredGrid | UnstructuredGrid (files read, generators run, cells checked)."""
     if spec.synthetic is not None:
-        from host.geometry import synthetic
         grid = synthetic.make(spec.synthetic, spec.keys, spec.where)
     elif spec.file.suffix.lower() in vtkmesh.SUFFIXES:
         if spec.q is not None:
             raise DzsimError(f"{spec.where}: q = ... is for PLOT3D grids; {spec.file.name} is a VTK mesh")
         grid = vtkmesh.load_vtk(spec.file)
     else:
-        from host.geometry.plot3d import load_plot3d
         grid = load_plot3d(spec.file, spec.q)
     check_cells(grid, spec.where)
     return grid
@@ -149,3 +149,47 @@ def scene_scalars(grids, specs) -> tuple[np.ndarray, np.ndarray | None]:
     if len(grids) == 1:
         return grid_scalar(grids[0], specs[0].scalar, specs[0].where)
     return np.concatenate([node_scalar(g, s.scalar, s.where) for g, s in zip(grids, specs)]), None
+
+
+def load_iblank(path: Path, where: str) -> np.ndarray:
+    try:
+        arr = np.load(path) if path.suffix.lower() == ".npy" else np.loadtxt(path, dtype=np.float64, ndmin=1)
+    except Exception as e:     # numpy raises ValueError, OSError, pickle errors...
+        raise DzsimError(f"{where}: iblank = {path.name!r}: cannot read it ({e})") from None
+    arr = np.asarray(arr).ravel()
+    if arr.dtype.kind == "f" and not np.all(arr == np.round(arr)):
+        raise DzsimError(f"{where}: iblank = {path.name!r} should hold integers")
+    return arr.astype(np.int32)
+
+
+def load_grid_uses(spec):
+    """A grid with its placement and IBLANK file applied: (grid, node iblank or None for unstructured)."""
+    grid = load_grid(spec)
+    if spec.scale is None and spec.translate is None and spec.iblank is None:
+        return grid, None
+    s = spec.scale if spec.scale is not None else 1.0
+    t = np.asarray(spec.translate if spec.translate is not None else (0.0, 0.0, 0.0))
+    moved = spec.scale is not None or spec.translate is not None
+    ib = load_iblank(spec.iblank, spec.where) if spec.iblank is not None else None
+    if isinstance(grid, StructuredGrid):
+        n = sum(b.n_nodes for b in grid.blocks)
+        if ib is not None and len(ib) != n:
+            raise DzsimError(f"{spec.where}: iblank = {spec.iblank.name!r} has {len(ib):,} values but the grid has "
+                             f"{n:,} nodes; expected one IBLANK value per node")
+        blocks, off = [], 0
+        for b in grid.blocks:
+            xyz = b.xyz * s + t if moved else b.xyz
+            iblank = b.iblank
+            if ib is not None:
+                own = ib[off:off + b.n_nodes]
+                iblank = own if iblank is None else np.where(own == 0, 0, iblank).astype(np.int32)
+            blocks.append(replace(b, xyz=xyz, iblank=iblank))
+            off += b.n_nodes
+        return StructuredGrid(tuple(blocks), grid.source), None
+    n = len(grid.points)
+    if ib is not None and len(ib) != n:
+        raise DzsimError(f"{spec.where}: iblank = {spec.iblank.name!r} has {len(ib):,} values but the grid has "
+                         f"{n:,} nodes; expected one IBLANK value per node")
+    if moved:
+        grid = replace(grid, points=grid.points * s + t)
+    return grid, ib

@@ -25,8 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from host.errors import DzsimError
-from host.faces.table import MAX_FACE_IDS
 from host.geometry.grid import StructuredBlock, StructuredGrid
+from host.scene.values import MAX_FACE_IDS
 from microcode.textfile import regular_file_size
 
 Dims = tuple[int, int, int]

@@ -53,7 +53,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from host.render.composite import face_hit, far_cell, far_cell_of_triangle, ray_triangle, seam_partner, segment
+from host.faces.rays import face_hit, far_cell, far_cell_of_triangle, ray_triangle, seam_partner, segment
+from host.faces.table import face_corners
 
 TOL = 1e-9          # barycentric tolerance of the bounded ray-face test (dimensionless)
 LOOSE_TOL = 1e-3    # rescue tolerance when no face of a cell passes the strict test
@@ -71,13 +72,6 @@ COUNTERS = ("rays", "rays_hit", "cells_stepped", "exit_tests", "reentry_searches
 
 
 # ---------------------------------------------------------------- tables (numpy, once per grid / image)
-
-def face_corners(tri_nodes: np.ndarray) -> np.ndarray:
-    """(n_ids, 4) corner node indices a, b, c, d of each face (d = -1 for a triangle, all -1 for no face)."""
-    q = np.full((len(tri_nodes), 4), -1, np.int64)
-    q[:, :3] = tri_nodes[:, 0]
-    q[:, 3] = tri_nodes[:, 1, 2]
-    return q
 
 
 def seam_twins(faces) -> np.ndarray:

@@ -15,8 +15,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from host.render.composite import transfer
 from host.faces.ids import KIND_COLOUR, KIND_GRID, KIND_REGION, region_arrays
+from host.scene.transfer import transfer
 
 
 @njit(cache=True)

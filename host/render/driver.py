@@ -15,15 +15,17 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
-from host.render.camera import Camera, make_camera
-from host.render.composite import Compositor, LayerDepth
 from host.errors import DzsimError
+from host.faces.ids import IdTable, id_table, relevant_ids
+from host.faces.overset import apply_priority
 from host.faces.table import FaceTable, check_id_capacity, decode_rgb
 from host.geometry.fields import node_scalar
-from host.geometry.loaders import scene_scalars
-from host.faces.ids import IdTable, LayerStack, apply_priority, id_table, load_grid_uses, relevant_ids
-from host.scene.scene import Scene
+from host.geometry.loaders import load_grid_uses, scene_scalars
 from host.geometry.synthetic import make_triangle_soup
+from host.render.camera import Camera, make_camera
+from host.render.composite import Compositor, LayerDepth
+from host.render.mixed import LayerStack
+from host.scene.scene import Scene
 from host.scene.transfer import data_range
 from hwsim.config import HardwareConfig, load_config
 from hwsim.setup import MAX_IMAGE_SIDE, TRIANGLE_DTYPE

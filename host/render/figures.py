@@ -9,9 +9,9 @@ from pathlib import Path
 
 import numpy as np
 
-from host.render.composite import transfer
 from host.errors import DzsimError
 from host.render.output import DEFAULT_BACKGROUND, over_background, read_exr
+from host.scene.transfer import transfer
 
 # Units of the scalars dzsim names (SPEC §1); PLOT3D Q variables are nondimensional.
 SCALAR_UNITS = {

@@ -10,8 +10,21 @@ from __future__ import annotations
 
 import os
 
-from host.errors import DzsimError
-from host.studies.sweep import MAX_JOBS, _Dask
+from host.errors import DzsimError, one_line
+
+MAX_JOBS = 1024
+
+
+def connect_cluster(address: str):
+    """A dask distributed client of the scheduler at `address` (`--scheduler`)."""
+    try:
+        from distributed import Client
+    except ImportError:
+        raise DzsimError("--scheduler needs the dask distributed package: pip install 'dzsim[cluster]'") from None
+    try:
+        return Client(address, timeout="20s", set_as_default=False)
+    except Exception as e:     # noqa: BLE001 - OSError, TimeoutError, ValueError (bad address)
+        raise DzsimError(f"--scheduler {address}: cannot connect ({one_line(e)})") from None
 
 
 def check_jobs(jobs: int | None) -> None:
@@ -45,7 +58,7 @@ class DaskPool:
     shares_memory = False
 
     def __init__(self, address: str):
-        self.client = _Dask(address).client
+        self.client = connect_cluster(address)
         self.workers = max(1, sum(self.client.nthreads().values()))
 
     def share(self, frame):

@@ -2,17 +2,27 @@
 from __future__ import annotations
 
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 
+from host.errors import DzsimError
+from host.faces.table import decode_rgb
+from host.reference.raycast import raycast
+from host.reference.sorted_reference import reference_image
 from host.render import output
 from host.render.driver import (Progress, build_unit, compositor_for, prepare, resolve_config, resolve_program,
-                         run_peel, run_sorted)
-from host.errors import DzsimError
+                                run_peel, run_sorted)
+from host.render.figures import image_figure
+from host.render.passes import open_pool
 from host.render.records import peel_stats, scene_record, uses_record
+from host.render.traces import check_machine
+from host.render.transparency import run_optimized
 from host.scene.scene import Scene
+from hwsim.layers import supports
 from hwsim.unit import choose_fidelity
+from microcode.assembler import builtin_program
 
 
 class LayerWriter:
@@ -50,16 +60,12 @@ def run_scene(scene: Scene, *, method: str = "peel", fidelity: str = "functional
         fidelity = choose_fidelity(timed, str(config.values.get("unit", "hardwired")), tolerance)
     body = _render
     if trace is not None:
-        from functools import partial
-        from host.render.traces import check_machine
         if fidelity != "cycle" or method != "peel" or scene.is_mixed:
             raise DzsimError(f"{scene.path}: --trace needs the cycle level (--fidelity cycle) and a scene of one grid")
         check_machine(trace, config)
         body = partial(_render, trace=trace)
     pool = None
     if fidelity == "cycle" and method == "peel" and trace is None and not scene.is_mixed:
-        from functools import partial
-        from host.render.passes import open_pool
         pool = open_pool(jobs, scheduler)
         body = partial(_render, pool=pool)
     elif scheduler:
@@ -84,7 +90,6 @@ def exact_fidelity(program, method: str = "peel") -> str:
     """The cheapest level whose image is bit-identical to the literal peel: the layers level (one sort,
     `host.render.driver.run_sorted`) for the double-Z programs, else functional (the classic program of
     --method raycast, user programs: the layers level does not model them)."""
-    from hwsim.layers import supports
     return "layers" if method == "peel" and supports(program) else "functional"
 
 
@@ -97,7 +102,6 @@ def _render(scene, config, program, method, fidelity, writer, bar, trace=None, p
     if method == "raycast":
         image, stats = _reference(prepared, config, fidelity, bar)
     elif scene.transparency == "optimized":
-        from host.render.transparency import run_optimized
         image, stats = run_optimized(prepared, config, fidelity, writer, bar)
     else:
         unit = build_unit(prepared, config, program, fidelity)
@@ -128,16 +132,12 @@ def _render(scene, config, program, method, fidelity, writer, bar, trace=None, p
 def _reference(prepared, config, fidelity, bar) -> tuple[np.ndarray, dict]:
     """--method raycast: the ray caster for a scene of one grid, the sorted reference for a mixed scene."""
     if prepared.scene.is_mixed:
-        from host.reference.sorted_reference import reference_image
         return reference_image(prepared), {"method": "sorted_reference", "faces": prepared.total_faces}
     return _raycast(prepared, config, fidelity, bar)
 
 
 def _raycast(prepared, config, fidelity, bar) -> tuple[np.ndarray, dict]:
     """Garrity-style reference: one classic item-buffer pass for the first faces, then cell stepping."""
-    from host.reference.raycast import raycast
-    from host.faces.table import decode_rgb
-    from microcode.assembler import builtin_program
     if prepared.faces is None:
         raise DzsimError(f"{prepared.scene.path}: --method raycast needs a grid; the triangle soup has no cells")
     unit = build_unit(prepared, config, builtin_program("classic"), fidelity)
@@ -160,7 +160,6 @@ def write_outputs(image, stats, out=None, stats_path=None, png=None, background=
     if png is not None:
         output.write_png(png, image, background)
     if figure is not None:
-        from host.render.figures import image_figure
         output.save_figure(figure, image_figure(image, stats, background))
     if stats_path is not None:
         output.write_json(stats_path, stats)

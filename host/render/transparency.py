@@ -21,9 +21,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from host.render.driver import build_unit, run_peel
-from host.faces.table import decode_rgb
 from host.faces.ids import KIND_COLOUR
+from host.faces.table import decode_rgb
+from host.render.driver import build_unit, run_peel
 from host.render.records import peel_stats
 from microcode.assembler import builtin_program
 

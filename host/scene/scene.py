@@ -6,13 +6,13 @@ scene the README's first command renders.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from host.errors import DzsimError
-from host.geometry.surfaces import existing_file
-from host.scene.transfer import finite_number as _finite
+from host.scene.items import check_mixed_scene, parse_grid_uses_keys, parse_primitives, parse_surfaces
+from host.scene.transfer import parse_transfer
+from host.scene.values import choice, existing_file, get, short, unknown
 from hwsim.setup import MAX_IMAGE_SIDE
 from microcode.textfile import parse_toml, read_text
 
@@ -51,7 +51,6 @@ CAMERA_DEFAULTS = dict(projection="orthographic", azimuth=30.0, elevation=20.0, 
                        zoom=1.0)
 RENDER_DEFAULTS = dict(order="front_to_back", z_bits=24, thickness="zbuffer", depth_margin=0.0,
                        program="double_z", subpixel_bits=16)
-DEFAULT_POINTS = ((0.0, 0.0, 0.0, 0.0, 0.0), (1.0, 1.0, 0.8, 0.6, 8.0))
 GRID_KEYS = {"file", "q", "scalar", "synthetic", "dims"}
 SOUP_KEYS = {"synthetic", "count", "pixels", "seed"}
 USES_GRID_KEYS = ("priority", "iblank", "translate", "scale")     # README "Additional uses"
@@ -59,10 +58,6 @@ USES_RENDER_KEYS = {"transparency": "full", "discard_irrelevant": True}
 # Limits, checked before anything is allocated.
 BYTES_PER_PIXEL = 250               # measured peak memory per image pixel (unit buffers, fragment stream, compositor)
 MAX_PIXELS = 1 << 22                # width x height: 2048 x 2048, about 1 GB
-MAX_SCALAR = 1e150                  # |transfer range| (hi - lo stays finite)
-MAX_COLOUR = 1e4                    # transfer r, g, b (HDR allowed, an EXR half holds 65504)
-MAX_SIGMA = 1e6                     # transfer sigma (extinction per bounding-box diagonal)
-MAX_TRANSFER_POINTS = 1 << 16
 MAX_GRIDS = 4096                    # [[grids]] tables
 
 
@@ -97,8 +92,8 @@ class Scene:
     transfer_points: tuple[tuple[float, float, float, float, float], ...]
     render: dict
     hardware: str | None
-    surfaces: tuple = ()            # host.geometry.surfaces.SurfaceSpec, [[surfaces]] (README "Additional uses")
-    primitives: tuple = ()          # host.geometry.primitives.PrimitiveSpec, [[primitives]]
+    surfaces: tuple = ()            # host.scene.items.SurfaceSpec, [[surfaces]] (README "Additional uses")
+    primitives: tuple = ()          # host.scene.items.PrimitiveSpec, [[primitives]]
     transfer_percentiles: tuple[float, float] | None = None   # range = "percentile" (host.scene.transfer)
     transfer_colormap: str | None = None    # the colormap the points were expanded from, if any
 
@@ -126,117 +121,29 @@ class Scene:
         return replace(self, render={**self.render, **changes})
 
 
-def _type_name(t):
-    return {bool: "a boolean", int: "an integer", float: "a number", str: "a string", list: "a list"}[t]
-
-
-def _get(table: dict, key: str, kind, default, where: str):
-    if key not in table:
-        return default
-    v = table[key]
-    if kind is float and isinstance(v, int) and not isinstance(v, bool):
-        v = float(v)
-    if not isinstance(v, kind) or (kind is not bool and isinstance(v, bool)):
-        raise DzsimError(f"{where}: {key} = {v!r} should be {_type_name(kind)}")
-    if kind is float and not math.isfinite(v):
-        raise DzsimError(f"{where}: {key} = {v!r} should be a finite number")
-    return v
-
-
-def _choice(value, options, key, where):
-    if value not in options:
-        raise DzsimError(f"{where}: {key} = {value!r}; expected one of {', '.join(map(repr, options))}")
-    return value
-
-
-def _unknown(table: dict, allowed, where: str):
-    for k in table:
-        if k not in allowed:
-            raise DzsimError(f"{where}: unknown key {k!r}; expected one of {', '.join(sorted(allowed))}")
-
-
 def _grid(table: dict, where: str, base: Path) -> GridSpec:
     if not isinstance(table, dict):
         raise DzsimError(f"{where}: should be a table")
     if table.get("synthetic") != "triangle_soup" and any(k in table for k in USES_GRID_KEYS):
-        from host.faces.ids import parse_grid_uses_keys
         extra = parse_grid_uses_keys({k: table[k] for k in USES_GRID_KEYS if k in table}, where, base)
         spec = _grid({k: v for k, v in table.items() if k not in USES_GRID_KEYS}, where, base)
         return replace(spec, **extra)
-    synthetic = _get(table, "synthetic", str, None, where)
+    synthetic = get(table, "synthetic", str, None, where)
     if synthetic == "triangle_soup":
-        _unknown(table, SOUP_KEYS, where)
+        unknown(table, SOUP_KEYS, where)
         keys = {k: v for k, v in table.items() if k != "synthetic"}
         return GridSpec(where, synthetic=synthetic, keys=keys)
     if synthetic is not None:
         keys = {k: v for k, v in table.items() if k not in ("synthetic", "scalar")}
         if "file" in table or "q" in table:
             raise DzsimError(f"{where}: give either file or synthetic, not both")
-        return GridSpec(where, scalar=_get(table, "scalar", str, None, where), synthetic=synthetic, keys=keys)
-    _unknown(table, GRID_KEYS - {"synthetic", "dims"}, where)
+        return GridSpec(where, scalar=get(table, "scalar", str, None, where), synthetic=synthetic, keys=keys)
+    unknown(table, GRID_KEYS - {"synthetic", "dims"}, where)
     path = existing_file(table, "file", where, base)
     if path is None:
         raise DzsimError(f"{where}: needs file = \"...\" (PLOT3D or VTK) or synthetic = \"NAME\"")
     return GridSpec(where, file=path, q=existing_file(table, "q", where, base),
-                    scalar=_get(table, "scalar", str, None, where))
-
-
-def _transfer(tr: dict, w: str):
-    """[transfer] -> (range or None, percentiles or None, points, colormap name or None); host.scene.transfer."""
-    from host.scene.transfer import DEFAULT_OPACITY, DEFAULT_PERCENTILES, expand_colormap
-    if not isinstance(tr, dict):
-        raise DzsimError(f"{w}: should be a table")
-    _unknown(tr, {"range", "percentiles", "points", "colormap", "opacity"}, w)
-    rng = percentiles = None
-    r = tr.get("range", "minmax")
-    if r == "percentile":
-        percentiles = DEFAULT_PERCENTILES
-        if "percentiles" in tr:
-            p = tr["percentiles"]
-            if (not isinstance(p, list) or len(p) != 2 or not all(_finite(x) for x in p)
-                    or not 0 <= p[0] < p[1] <= 100):
-                raise DzsimError(f"{w}: percentiles = {p!r} should be [low, high] with 0 <= low < high <= 100")
-            percentiles = (float(p[0]), float(p[1]))
-    elif "percentiles" in tr:
-        raise DzsimError(f"{w}: percentiles is for range = \"percentile\"")
-    elif r != "minmax":
-        if (not isinstance(r, list) or len(r) != 2 or not all(_finite(x) and abs(x) <= MAX_SCALAR for x in r)
-                or r[1] < r[0]):
-            raise DzsimError(f"{w}: range = {_short(r)} should be [lo, hi] with lo <= hi, both finite and at most "
-                             f"{MAX_SCALAR:g} in magnitude, \"minmax\" or \"percentile\"")
-        rng = (float(r[0]), float(r[1]))
-    if "colormap" in tr:
-        if "points" in tr:
-            raise DzsimError(f"{w}: give points or colormap (with opacity), not both")
-        points = expand_colormap(tr["colormap"], tr.get("opacity", [list(x) for x in DEFAULT_OPACITY]), w)
-        _check_points_bounds(points, w)
-        return rng, percentiles, points, tr["colormap"]
-    if "opacity" in tr:
-        raise DzsimError(f"{w}: opacity goes with colormap = \"NAME\"; the points form has sigma as its 5th column")
-    points = DEFAULT_POINTS
-    if "points" in tr:
-        p = tr["points"]
-        ok = isinstance(p, list) and len(p) >= 1 and all(
-            isinstance(row, list) and len(row) == 5 and all(_finite(x) for x in row) for row in p)
-        if not ok:
-            raise DzsimError(f"{w}: points should be a list of [t, r, g, b, sigma] rows of 5 finite numbers")
-        if len(p) > MAX_TRANSFER_POINTS:
-            raise DzsimError(f"{w}: points has {len(p):,} rows; at most {MAX_TRANSFER_POINTS:,}")
-        points = tuple(tuple(float(x) for x in row) for row in p)
-        ts = [row[0] for row in points]
-        if any(b < a for a, b in zip(ts, ts[1:])) or ts[0] < 0 or ts[-1] > 1:
-            raise DzsimError(f"{w}: points' t values should rise from 0 to 1, got {ts}")
-        _check_points_bounds(points, w)
-    return rng, percentiles, points, None
-
-
-def _check_points_bounds(points, w: str) -> None:
-    """Colours in [0, MAX_COLOUR], sigma in [0, MAX_SIGMA]: an image stays finite."""
-    for row in points:
-        if not all(0.0 <= c <= MAX_COLOUR for c in row[1:4]):
-            raise DzsimError(f"{w}: points row {list(row)}: r, g, b should be between 0 and {MAX_COLOUR:g}")
-        if not 0.0 <= row[4] <= MAX_SIGMA:
-            raise DzsimError(f"{w}: points row {list(row)}: sigma (5th column) should be between 0 and {MAX_SIGMA:g}")
+                    scalar=get(table, "scalar", str, None, where))
 
 
 def parse_scene(text: str, path: str = "<built-in default scene>", base_dir: Path | None = None) -> Scene:
@@ -246,8 +153,8 @@ def parse_scene(text: str, path: str = "<built-in default scene>", base_dir: Pat
     doc = parse_toml(text, str(path), DzsimError)
     for t in ("grid", "camera", "transfer", "render", "hardware"):
         if t in doc and not isinstance(doc[t], dict):
-            raise DzsimError(f"{name}: {t} = {_short(doc[t])} should be a table [{t}]")
-    _unknown(doc, {"grid", "grids", "camera", "transfer", "render", "hardware", "surfaces", "primitives"}, name)
+            raise DzsimError(f"{name}: {t} = {short(doc[t])} should be a table [{t}]")
+    unknown(doc, {"grid", "grids", "camera", "transfer", "render", "hardware", "surfaces", "primitives"}, name)
     if "grid" in doc and "grids" in doc:
         raise DzsimError(f"{name}: give [grid] or [[grids]], not both")
     if "grid" in doc:
@@ -267,9 +174,9 @@ def parse_scene(text: str, path: str = "<built-in default scene>", base_dir: Pat
 
     cam_t = doc.get("camera", {})
     w = f"{name} [camera]"
-    _unknown(cam_t, CAMERA_DEFAULTS, w)
-    camera = {k: _get(cam_t, k, type(v), v, w) for k, v in CAMERA_DEFAULTS.items()}
-    _choice(camera["projection"], ("orthographic", "perspective"), "projection", w)
+    unknown(cam_t, CAMERA_DEFAULTS, w)
+    camera = {k: get(cam_t, k, type(v), v, w) for k, v in CAMERA_DEFAULTS.items()}
+    choice(camera["projection"], ("orthographic", "perspective"), "projection", w)
     for k in ("width", "height"):
         if not 1 <= camera[k] <= MAX_IMAGE_SIDE:
             raise DzsimError(f"{w}: {k} = {camera[k]} should be between 1 and {MAX_IMAGE_SIDE} pixels")
@@ -286,52 +193,49 @@ def parse_scene(text: str, path: str = "<built-in default scene>", base_dir: Pat
     if not 0.1 <= camera["zoom"] <= 100.0:
         raise DzsimError(f"{w}: zoom = {camera['zoom']} should be between 0.1 and 100")
 
-    rng, percentiles, points, cmap = _transfer(doc.get("transfer", {}), f"{name} [transfer]")
+    rng, percentiles, points, cmap = parse_transfer(doc.get("transfer", {}), f"{name} [transfer]")
 
     ren = doc.get("render", {})
     w = f"{name} [render]"
-    _unknown(ren, RENDER_DEFAULTS | USES_RENDER_KEYS, w)
+    unknown(ren, RENDER_DEFAULTS | USES_RENDER_KEYS, w)
     render = {}
     for k, v in RENDER_DEFAULTS.items():
         render[k] = ren.get(k, v)
-    _choice(render["order"], ("front_to_back", "back_to_front"), "order", w)
+    choice(render["order"], ("front_to_back", "back_to_front"), "order", w)
     if render["z_bits"] not in (16, 24, 32, "float") or type(render["z_bits"]) not in (int, str):
         raise DzsimError(f"{w}: z_bits = {render['z_bits']!r}; expected 16, 24, 32 or \"float\"")
-    _choice(render["thickness"], ("zbuffer", "exact"), "thickness", w)
-    render["depth_margin"] = _get(ren, "depth_margin", float, 0.0, w)
+    choice(render["thickness"], ("zbuffer", "exact"), "thickness", w)
+    render["depth_margin"] = get(ren, "depth_margin", float, 0.0, w)
     if not 0 <= render["depth_margin"] <= 1000.0:
         raise DzsimError(f"{w}: depth_margin = {render['depth_margin']} should be between 0 and 1000 "
                          f"(a fraction of the grid's depth extent)")
-    render["program"] = _get(ren, "program", str, "double_z", w)
+    render["program"] = get(ren, "program", str, "double_z", w)
     if render["program"] not in ("double_z", "classic"):
         prog = base / render["program"]
         if not prog.is_file():
             raise DzsimError(f"{w}: program = {render['program']!r}: expected double_z, classic or the path of a "
                              f".mc program ({prog} does not exist)")
         render["program"] = str(prog)
-    render["subpixel_bits"] = _get(ren, "subpixel_bits", int, 16, w)
+    render["subpixel_bits"] = get(ren, "subpixel_bits", int, 16, w)
     if not 4 <= render["subpixel_bits"] <= 16:
         raise DzsimError(f"{w}: subpixel_bits = {render['subpixel_bits']} should be between 4 and 16")
 
     if "transparency" in ren:
-        render["transparency"] = _choice(ren["transparency"], ("full", "optimized"), "transparency", w)
+        render["transparency"] = choice(ren["transparency"], ("full", "optimized"), "transparency", w)
     if "discard_irrelevant" in ren:
-        render["discard_irrelevant"] = _get(ren, "discard_irrelevant", bool, USES_RENDER_KEYS["discard_irrelevant"], w)
+        render["discard_irrelevant"] = get(ren, "discard_irrelevant", bool, USES_RENDER_KEYS["discard_irrelevant"], w)
 
     hw = doc.get("hardware", {})
     w = f"{name} [hardware]"
-    _unknown(hw, {"config"}, w)
-    hardware = _get(hw, "config", str, None, w)
+    unknown(hw, {"config"}, w)
+    hardware = get(hw, "config", str, None, w)
     surfaces = primitives = ()
     if "surfaces" in doc or "primitives" in doc:
-        from host.geometry.primitives import parse_primitives
-        from host.geometry.surfaces import parse_surfaces
         surfaces = parse_surfaces(doc.get("surfaces"), name, base)
         primitives = parse_primitives(doc.get("primitives"), name, base)
     scene = Scene(str(path), base, grids, camera, rng, points, render, hardware, surfaces, primitives,
                   percentiles, cmap)
     if scene.is_mixed or scene.transparency == "optimized":
-        from host.faces.ids import check_mixed_scene
         check_mixed_scene(scene)
     return scene
 
@@ -357,7 +261,3 @@ def scene_inputs(scene: Scene) -> list[Path]:
     return files
 
 
-def _short(v) -> str:
-    """A value for a message: its repr, cut to 60 characters."""
-    r = repr(v)
-    return r if len(r) <= 60 else r[:57] + "..."

@@ -25,8 +25,10 @@ import difflib
 import math
 
 import numpy as np
+from numba import njit
 
 from host.errors import DzsimError
+from host.scene.values import short, unknown
 
 COLORMAP_SAMPLES = 65
 COLORMAP_TOLERANCE = 0.03   # max |colour - colormap(t)| over t (tested); matplotlib's own 256-entry tables step
@@ -34,6 +36,13 @@ COLORMAP_TOLERANCE = 0.03   # max |colour - colormap(t)| over t (tested); matplo
 DEFAULT_OPACITY = ((0.0, 0.0), (1.0, 8.0))      # the sigma ramp of SPEC's default points
 DEFAULT_PERCENTILES = (1.0, 99.0)
 MAX_OPACITY_ROWS = 1024
+DEFAULT_POINTS = ((0.0, 0.0, 0.0, 0.0, 0.0), (1.0, 1.0, 0.8, 0.6, 8.0))
+# Limits, checked when a [transfer] table is parsed.
+MAX_SCALAR = 1e150                  # |transfer range| (hi - lo stays finite)
+MAX_COLOUR = 1e4                    # transfer r, g, b (HDR allowed, an EXR half holds 65504)
+MAX_SIGMA = 1e6                     # transfer sigma (extinction per bounding-box diagonal)
+MAX_TRANSFER_POINTS = 1 << 16
+
 EXAMPLE_COLORMAPS = ("viridis", "cividis", "plasma", "inferno", "magma", "coolwarm", "turbo")
 
 
@@ -104,3 +113,78 @@ def data_range(scene, scalar: np.ndarray) -> tuple[float, float, str]:
         lo, hi = np.percentile(scalar, [p_lo, p_hi])
         return float(lo), float(hi), f"percentile {p_lo:g}-{p_hi:g}"
     return float(scalar.min()), float(scalar.max()), "minmax"
+
+
+def parse_transfer(tr: dict, w: str):
+    """[transfer] -> (range or None, percentiles or None, points, colormap name or None); the colormap form expanded here."""
+    if not isinstance(tr, dict):
+        raise DzsimError(f"{w}: should be a table")
+    unknown(tr, {"range", "percentiles", "points", "colormap", "opacity"}, w)
+    rng = percentiles = None
+    r = tr.get("range", "minmax")
+    if r == "percentile":
+        percentiles = DEFAULT_PERCENTILES
+        if "percentiles" in tr:
+            p = tr["percentiles"]
+            if (not isinstance(p, list) or len(p) != 2 or not all(finite_number(x) for x in p)
+                    or not 0 <= p[0] < p[1] <= 100):
+                raise DzsimError(f"{w}: percentiles = {p!r} should be [low, high] with 0 <= low < high <= 100")
+            percentiles = (float(p[0]), float(p[1]))
+    elif "percentiles" in tr:
+        raise DzsimError(f"{w}: percentiles is for range = \"percentile\"")
+    elif r != "minmax":
+        if (not isinstance(r, list) or len(r) != 2 or not all(finite_number(x) and abs(x) <= MAX_SCALAR for x in r)
+                or r[1] < r[0]):
+            raise DzsimError(f"{w}: range = {short(r)} should be [lo, hi] with lo <= hi, both finite and at most "
+                             f"{MAX_SCALAR:g} in magnitude, \"minmax\" or \"percentile\"")
+        rng = (float(r[0]), float(r[1]))
+    if "colormap" in tr:
+        if "points" in tr:
+            raise DzsimError(f"{w}: give points or colormap (with opacity), not both")
+        points = expand_colormap(tr["colormap"], tr.get("opacity", [list(x) for x in DEFAULT_OPACITY]), w)
+        check_points_bounds(points, w)
+        return rng, percentiles, points, tr["colormap"]
+    if "opacity" in tr:
+        raise DzsimError(f"{w}: opacity goes with colormap = \"NAME\"; the points form has sigma as its 5th column")
+    points = DEFAULT_POINTS
+    if "points" in tr:
+        p = tr["points"]
+        ok = isinstance(p, list) and len(p) >= 1 and all(
+            isinstance(row, list) and len(row) == 5 and all(finite_number(x) for x in row) for row in p)
+        if not ok:
+            raise DzsimError(f"{w}: points should be a list of [t, r, g, b, sigma] rows of 5 finite numbers")
+        if len(p) > MAX_TRANSFER_POINTS:
+            raise DzsimError(f"{w}: points has {len(p):,} rows; at most {MAX_TRANSFER_POINTS:,}")
+        points = tuple(tuple(float(x) for x in row) for row in p)
+        ts = [row[0] for row in points]
+        if any(b < a for a, b in zip(ts, ts[1:])) or ts[0] < 0 or ts[-1] > 1:
+            raise DzsimError(f"{w}: points' t values should rise from 0 to 1, got {ts}")
+        check_points_bounds(points, w)
+    return rng, percentiles, points, None
+
+
+def check_points_bounds(points, w: str) -> None:
+    """Colours in [0, MAX_COLOUR], sigma in [0, MAX_SIGMA]: an image stays finite."""
+    for row in points:
+        if not all(0.0 <= c <= MAX_COLOUR for c in row[1:4]):
+            raise DzsimError(f"{w}: points row {list(row)}: r, g, b should be between 0 and {MAX_COLOUR:g}")
+        if not 0.0 <= row[4] <= MAX_SIGMA:
+            raise DzsimError(f"{w}: points row {list(row)}: sigma (5th column) should be between 0 and {MAX_SIGMA:g}")
+
+
+@njit(cache=True, inline="always")
+def transfer(s, lo, hi, points):
+    """Piecewise-linear transfer function: s -> (r, g, b, sigma); points (P, 5) rows t, r, g, b, sigma."""
+    t = 0.0 if hi == lo else min(max((s - lo) / (hi - lo), 0.0), 1.0)
+    n = points.shape[0]
+    if t <= points[0, 0]:
+        return points[0, 1], points[0, 2], points[0, 3], points[0, 4]
+    for k in range(1, n):
+        if t <= points[k, 0]:
+            t0, t1 = points[k - 1, 0], points[k, 0]
+            w = 0.0 if t1 == t0 else (t - t0) / (t1 - t0)
+            return (points[k - 1, 1] + w * (points[k, 1] - points[k - 1, 1]),
+                    points[k - 1, 2] + w * (points[k, 2] - points[k - 1, 2]),
+                    points[k - 1, 3] + w * (points[k, 3] - points[k - 1, 3]),
+                    points[k - 1, 4] + w * (points[k, 4] - points[k - 1, 4]))
+    return points[n - 1, 1], points[n - 1, 2], points[n - 1, 3], points[n - 1, 4]

@@ -21,9 +21,9 @@ import math
 from pathlib import Path
 
 from host.errors import DzsimError
-from microcode.textfile import load_toml
 from host.render.run import run_scene
 from host.scene.scene import Scene
+from microcode.textfile import load_toml
 
 CPU_DIR = Path(__file__).resolve().parent / "presets"
 

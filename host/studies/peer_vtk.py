@@ -72,7 +72,7 @@ def _vtk_grid(vtk, grid, scalar: np.ndarray):
 
 
 def _volume_property(vtk, prepared):
-    from host.render.composite import transfer
+    from host.scene.transfer import transfer
     lo, hi, points = prepared.transfer_lo, prepared.transfer_hi, prepared.transfer_points
     diagonal = 2.0 * prepared.camera.radius
     unit = diagonal / 100.0

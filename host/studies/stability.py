@@ -14,11 +14,11 @@ import numpy as np
 
 from host.errors import DzsimError
 from host.geometry.loaders import data_dir as shared_data_dir
-from host.render.output import psnr
 from host.geometry.plot3d import write_plot3d
+from host.geometry.synthetic import box_nodes
+from host.render.output import psnr
 from host.render.run import run_scene
 from host.scene.scene import parse_scene
-from host.geometry.synthetic import box_nodes
 
 TRANSFER = '[transfer]\npoints = [[0.0, 0.2, 0.4, 0.9, 2.0], [1.0, 1.0, 0.6, 0.2, 6.0]]\n'
 

@@ -79,7 +79,9 @@ from pathlib import Path
 import numpy as np
 
 from host.errors import DzsimError
+from host.errors import one_line as _one_line
 from host.render.output import OutputSet
+from host.render.passes import MAX_JOBS, connect_cluster
 from host.scene.scene import CAMERA_DEFAULTS, DEFAULT_SCENE, RENDER_DEFAULTS, parse_scene
 from hwsim.config import flatten
 from microcode.textfile import parse_toml, read_text
@@ -99,7 +101,6 @@ METRIC_COLUMNS = ("error", "reference_error", "rmse", "psnr")
 # this, and the per-pass counters (a table per pass), live in the side file NAME.per_pass.jsonl.
 CSV_CELL_LIMIT = 100_000
 SIDE_ONLY_COLUMNS = ("counters_per_pass",)
-MAX_JOBS = 1024
 
 
 # ---------------------------------------------------------------- a tiny TOML writer
@@ -425,12 +426,6 @@ def _check_grids(scene, checked: set, where: str, label: str, desc: str) -> None
 
 # ---------------------------------------------------------------- one task (runs in a worker)
 
-def _one_line(e: BaseException) -> str:
-    from microcode.errors import UserError
-    text = str(e) if isinstance(e, UserError) else f"{type(e).__name__}: {e}"
-    return " ".join(text.split()) or type(e).__name__
-
-
 def flatten_stats(stats: dict) -> dict:
     """run_scene's stats as {dotted: scalar}; lists JSON-encoded; scene/hardware inputs dropped."""
     out = {}
@@ -580,14 +575,7 @@ class _Local:
 
 class _Dask:
     def __init__(self, address: str):
-        try:
-            from distributed import Client
-        except ImportError:
-            raise DzsimError("--scheduler needs the dask distributed package: pip install 'dzsim[cluster]'") from None
-        try:
-            self.client = Client(address, timeout="20s", set_as_default=False)
-        except Exception as e:     # noqa: BLE001 - OSError, TimeoutError, ValueError (bad address)
-            raise DzsimError(f"--scheduler {address}: cannot connect ({_one_line(e)})") from None
+        self.client = connect_cluster(address)
 
     def submit(self, task):
         return self.client.submit(execute_task, task, pure=False)

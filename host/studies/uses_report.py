@@ -16,6 +16,7 @@ from dataclasses import replace
 from pathlib import Path
 
 
+from host.render.driver import resolve_config
 from host.render.output import OutputSet, psnr
 from host.render.run import run_scene
 from host.scene.scene import load_scene
@@ -68,7 +69,6 @@ def _measure(size: int, fidelities) -> dict:
                 _, b = run_scene(s.with_render(discard_irrelevant=False), fidelity=fid, progress=False)
                 rec[f"discard_{fid}"], rec[f"no_discard_{fid}"] = _row(a), _row(b)
         result["scenes"][path.stem] = rec
-    from host.render.driver import resolve_config
     cfg = resolve_config(load_scene(ROOT / "scenes" / "uses_transparency.toml"))
     result["hardware"] = {"name": cfg.name, "values": cfg.values}
     return result
