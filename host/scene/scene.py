@@ -155,6 +155,25 @@ def parse_scene(text: str, path: str = "<built-in default scene>", base_dir: Pat
         if t in doc and not isinstance(doc[t], dict):
             raise DzsimError(f"{name}: {t} = {short(doc[t])} should be a table [{t}]")
     unknown(doc, {"grid", "grids", "camera", "transfer", "render", "hardware", "surfaces", "primitives"}, name)
+    grids = _grids(doc, name, base)
+    camera = _camera(doc.get("camera", {}), f"{name} [camera]")
+    rng, percentiles, points, cmap = parse_transfer(doc.get("transfer", {}), f"{name} [transfer]")
+    render = _render(doc.get("render", {}), f"{name} [render]", base)
+    hw = doc.get("hardware", {})
+    w = f"{name} [hardware]"
+    unknown(hw, {"config"}, w)
+    hardware = get(hw, "config", str, None, w)
+    surfaces = parse_surfaces(doc.get("surfaces"), name, base)
+    primitives = parse_primitives(doc.get("primitives"), name, base)
+    scene = Scene(str(path), base, grids, camera, rng, points, render, hardware, surfaces, primitives,
+                  percentiles, cmap)
+    if scene.is_mixed or scene.transparency == "optimized":
+        check_mixed_scene(scene)
+    return scene
+
+
+def _grids(doc: dict, name: str, base: Path) -> tuple[GridSpec, ...]:
+    """[grid] or [[grids]] (none for a polygon scene of surfaces and primitives)."""
     if "grid" in doc and "grids" in doc:
         raise DzsimError(f"{name}: give [grid] or [[grids]], not both")
     if "grid" in doc:
@@ -171,9 +190,11 @@ def parse_scene(text: str, path: str = "<built-in default scene>", base_dir: Pat
         raise DzsimError(f"{name}: no [grid] table; a scene needs a grid")
     if any(g.synthetic == "triangle_soup" for g in grids) and len(grids) > 1:
         raise DzsimError(f"{name}: synthetic = \"triangle_soup\" cannot be combined with other grids")
+    return grids
 
-    cam_t = doc.get("camera", {})
-    w = f"{name} [camera]"
+
+def _camera(cam_t: dict, w: str) -> dict:
+    """[camera]: every key of CAMERA_DEFAULTS, checked."""
     unknown(cam_t, CAMERA_DEFAULTS, w)
     camera = {k: get(cam_t, k, type(v), v, w) for k, v in CAMERA_DEFAULTS.items()}
     choice(camera["projection"], ("orthographic", "perspective"), "projection", w)
@@ -192,11 +213,11 @@ def parse_scene(text: str, path: str = "<built-in default scene>", base_dir: Pat
         raise DzsimError(f"{w}: elevation = {camera['elevation']} should be between -90 and 90 degrees")
     if not 0.1 <= camera["zoom"] <= 100.0:
         raise DzsimError(f"{w}: zoom = {camera['zoom']} should be between 0.1 and 100")
+    return camera
 
-    rng, percentiles, points, cmap = parse_transfer(doc.get("transfer", {}), f"{name} [transfer]")
 
-    ren = doc.get("render", {})
-    w = f"{name} [render]"
+def _render(ren: dict, w: str, base: Path) -> dict:
+    """[render]: every key of RENDER_DEFAULTS, checked, and the additional uses' keys when given."""
     unknown(ren, RENDER_DEFAULTS | USES_RENDER_KEYS, w)
     render = {}
     for k, v in RENDER_DEFAULTS.items():
@@ -205,39 +226,25 @@ def parse_scene(text: str, path: str = "<built-in default scene>", base_dir: Pat
     if render["z_bits"] not in (16, 24, 32, "float") or type(render["z_bits"]) not in (int, str):
         raise DzsimError(f"{w}: z_bits = {render['z_bits']!r}; expected 16, 24, 32 or \"float\"")
     choice(render["thickness"], ("zbuffer", "exact"), "thickness", w)
-    render["depth_margin"] = get(ren, "depth_margin", float, 0.0, w)
+    render["depth_margin"] = get(ren, "depth_margin", float, RENDER_DEFAULTS["depth_margin"], w)
     if not 0 <= render["depth_margin"] <= 1000.0:
         raise DzsimError(f"{w}: depth_margin = {render['depth_margin']} should be between 0 and 1000 "
                          f"(a fraction of the grid's depth extent)")
-    render["program"] = get(ren, "program", str, "double_z", w)
+    render["program"] = get(ren, "program", str, RENDER_DEFAULTS["program"], w)
     if render["program"] not in ("double_z", "classic"):
         prog = base / render["program"]
         if not prog.is_file():
             raise DzsimError(f"{w}: program = {render['program']!r}: expected double_z, classic or the path of a "
                              f".mc program ({prog} does not exist)")
         render["program"] = str(prog)
-    render["subpixel_bits"] = get(ren, "subpixel_bits", int, 16, w)
+    render["subpixel_bits"] = get(ren, "subpixel_bits", int, RENDER_DEFAULTS["subpixel_bits"], w)
     if not 4 <= render["subpixel_bits"] <= 16:
         raise DzsimError(f"{w}: subpixel_bits = {render['subpixel_bits']} should be between 4 and 16")
-
     if "transparency" in ren:
         render["transparency"] = choice(ren["transparency"], ("full", "optimized"), "transparency", w)
     if "discard_irrelevant" in ren:
         render["discard_irrelevant"] = get(ren, "discard_irrelevant", bool, USES_RENDER_KEYS["discard_irrelevant"], w)
-
-    hw = doc.get("hardware", {})
-    w = f"{name} [hardware]"
-    unknown(hw, {"config"}, w)
-    hardware = get(hw, "config", str, None, w)
-    surfaces = primitives = ()
-    if "surfaces" in doc or "primitives" in doc:
-        surfaces = parse_surfaces(doc.get("surfaces"), name, base)
-        primitives = parse_primitives(doc.get("primitives"), name, base)
-    scene = Scene(str(path), base, grids, camera, rng, points, render, hardware, surfaces, primitives,
-                  percentiles, cmap)
-    if scene.is_mixed or scene.transparency == "optimized":
-        check_mixed_scene(scene)
-    return scene
+    return render
 
 
 def load_scene(path: str | Path | None) -> Scene:
