@@ -201,9 +201,10 @@ class Progress:
 
 @dataclass
 class PassClock:
-    """Wall time a peel spends: inside start_pass (the pass), start_pass + read_back (the unit), and in
-    decoding and compositing the layers (`dzsim bench`)."""
+    """Wall time a peel spends: loading the faces, inside start_pass (the pass), start_pass + read_back
+    (the unit), and in decoding and compositing the layers (`dzsim bench`)."""
 
+    load_seconds: float = 0.0
     pass_seconds: float = 0.0
     unit_seconds: float = 0.0
     composite_seconds: float = 0.0
@@ -219,13 +220,15 @@ def run_peel(unit: Unit, triangles: np.ndarray, compositor=None, on_layer=None, 
     empty pass included.  `previous_z` (stored depths) replaces the first pass's previous_Z (a host
     depth write: the optimized transparency's bound).  `stop_after`: at most that many passes.
     """
+    clock = clock if clock is not None else PassClock()
+    t0 = time.perf_counter()
     unit.load_faces(triangles)
     if previous_z is not None:
         unit.previous_z[...] = previous_z
+    clock.load_seconds += time.perf_counter() - t0
     peels = unit.program.reads_previous_z
     max_passes = len(triangles) + 2
     passes: list[PassResult] = []
-    clock = clock if clock is not None else PassClock()
     while True:
         t0 = time.perf_counter()
         result = unit.start_pass()

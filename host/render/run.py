@@ -21,6 +21,7 @@ from host.render.traces import check_machine
 from host.render.transparency import run_optimized
 from host.scene.scene import Scene
 from hwsim.layers import supports
+from hwsim.parallel import ParallelCycleUnit
 from hwsim.unit import choose_fidelity
 from microcode.assembler import builtin_program
 
@@ -106,7 +107,6 @@ def _render(scene, config, program, method, fidelity, writer, bar, trace=None, p
     else:
         unit = build_unit(prepared, config, program, fidelity)
         if pool is not None:
-            from hwsim.parallel import ParallelCycleUnit
             r = scene.render
             unit = ParallelCycleUnit(config, program, prepared.width, prepared.height, r["z_bits"],
                                      r["subpixel_bits"], pool=pool)

@@ -55,7 +55,7 @@ def _timed_render(scene, fidelity: str) -> dict:
     clock = PassClock()
     t0 = time.perf_counter()
     results = run_peel(unit, prepared.triangles, comp, clock=clock)
-    total = time.perf_counter() - t0
+    total = time.perf_counter() - t0 - clock.load_seconds
     passes, fragments = len(results), sum(r.fragments for r in results)
     t_unit, t_replay, t_comp = clock.unit_seconds, clock.pass_seconds, clock.composite_seconds
     return {"fidelity": fidelity, "passes": passes, "fragments": fragments, "unit_seconds": t_unit,
