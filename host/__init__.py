@@ -1,4 +1,14 @@
-"""Host side of dzsim: grids, face ids, camera, the driver, compositing, outputs, CLI."""
+"""Host side of dzsim, in layers (each imports only those below it; tests/test_layering.py):
+
+  errors, threads   the user-error type, numba's core count
+  scene/            scene records, parsing and every validator
+  geometry/         grids, PLOT3D and VTK readers, synthetic grids, fields, surface and primitive meshes
+  faces/            face tables, the scene's one id table, overset priority, seams, mesh checks, ray-face kernels
+  reference/        the reference ray caster and the per-pixel sorted reference
+  render/           camera, the driver (prepare, run_peel), compositors, stats records, outputs
+  studies/          sweep, report, ordering, stability, bench, the additional-uses report
+  cli, rtl_cmd      the `dzsim` command line
+"""
 import os
 
 # numba's omp threading layer (GNU OpenMP) spins between parallel loops by default; on a machine

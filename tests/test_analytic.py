@@ -32,7 +32,7 @@ def both(preset, program, tris, w, h, sets=(), passes=None):
     out = {}
     for fid in ("analytic", "cycle"):
         u = make_unit(fid, cfg, program, w, h, 24)
-        run_peel(u, tris, stop_after=passes)
+        run_peel(u, tris, stop_after=passes, repeat=True)
         out[fid] = u
     return out["analytic"], out["cycle"]
 

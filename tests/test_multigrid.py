@@ -35,16 +35,16 @@ def test_disjoint_grids_equal_the_single_grid_compositor():
     body = warped(5) + warped(4, "translate = [1.6, 0.2, 0.1]\n")
     s = scene(body, w=56, h=40)
     img, stats = render(s)
-    # old path: the same two grids (moved by editing nodes) through the single-grid Compositor
-    from host.render.composite import Compositor, LayerDepth
+    # old path: the same two grids (moved by editing nodes) through the single-grid compositor
+    from host.render.composite import GridCompositor, LayerDepth
     from host.render.driver import prepare
     from hwsim.zunit import DepthFormat
     config = resolve_config(s)
     prep = prepare(s, config)
     origin, direction = prep.camera.rays()
     f = prep.ids.table
-    comp = Compositor(f, prep.scalar, prep.transfer_points, prep.transfer_lo, prep.transfer_hi, prep.diagonal, origin,
-                      direction, False, True, LayerDepth(DepthFormat.parse(s.render["z_bits"]), prep.camera))
+    comp = GridCompositor(f, prep.scalar, prep.transfer_points, prep.transfer_lo, prep.transfer_hi, prep.diagonal,
+                          origin, direction, False, True, LayerDepth(DepthFormat.parse(s.render["z_bits"]), prep.camera))
     run_peel(build_unit(prep, config, resolve_program(s), "functional"), prep.triangles, comp)
     assert img[..., 3].max() > 0.05
     assert psnr(img, comp.rgba) >= 60.0

@@ -43,7 +43,7 @@ def random_triangles(n, w, h, seed, max_size=14.0, layers=None):
 def peel(unit, tris, max_passes=200):
     """Every pass's read-back buffers: (item buffer RGB, stored depths)."""
     images = []
-    run_peel(unit, tris, on_layer=lambda k, ids, z: images.append(unit.read_back()), stop_after=max_passes)
+    run_peel(unit, tris, on_layer=lambda k, ids, z: images.append(unit.read_back()), stop_after=max_passes, repeat=True)
     return images
 
 

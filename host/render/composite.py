@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 from numba import njit, prange
@@ -123,13 +124,23 @@ class LayerDepth:
         return self.camera.denormalize(self.depth_format.decode(stored))
 
 
-@dataclass
-class Compositor:
-    """The single-grid compositor (SPEC §5): per-pixel compositing state for one image.
+class Compositor(Protocol):
+    """What `host.render.driver.run_peel` hands the layers to: `GridCompositor` (a scene of one grid,
+    SPEC §5) and `host.render.mixed.MixedCompositor` (mixed scenes, README "Additional uses")."""
 
-    The compositor protocol, which `host.faces.ids.LayerStack` (mixed scenes) implements too:
-    `add_layer(ids, stored)` once per written layer, in peel order; `finish()` -> RGBA (H, W, 4),
-    premultiplied; `stats()` -> its counters."""
+    def add_layer(self, ids: np.ndarray, stored: np.ndarray) -> None:
+        """One written layer, in peel order: ids (H, W) uint32 (0 = none), stored (H, W) read-back z_buffer."""
+
+    def finish(self) -> np.ndarray:
+        """The image: premultiplied RGBA (H, W, 4)."""
+
+    def stats(self) -> dict:
+        """The compositing counters (the stats' `composite`)."""
+
+
+@dataclass
+class GridCompositor:
+    """The single-grid compositor (SPEC §5, a `Compositor`): per-pixel compositing state for one image."""
 
     faces: object            # host.faces.table.FaceTable
     scalar: np.ndarray       # (N,) node values

@@ -23,8 +23,8 @@ from host.geometry.fields import node_scalar
 from host.geometry.loaders import load_grid_uses, scene_scalars
 from host.geometry.synthetic import make_triangle_soup
 from host.render.camera import Camera, make_camera
-from host.render.composite import Compositor, LayerDepth
-from host.render.mixed import LayerStack
+from host.render.composite import Compositor, GridCompositor, LayerDepth
+from host.render.mixed import MixedCompositor
 from host.scene.scene import Scene
 from host.scene.transfer import data_range
 from hwsim.config import HardwareConfig, load_config
@@ -166,20 +166,19 @@ def build_unit(prepared: Prepared, config: HardwareConfig, program: Program, fid
     return make_unit(fidelity, config, program, prepared.width, prepared.height, r["z_bits"], r["subpixel_bits"])
 
 
-def compositor_for(prepared: Prepared) -> Compositor | LayerStack | None:
-    """The scene's compositor: the single-grid one (SPEC §5), the mixed-scene one (README "Additional
-    uses"), or None for the triangle soup.  Both take `add_layer(ids, stored)` once per layer, in peel
-    order, then `finish()` -> RGBA and `stats()`."""
+def compositor_for(prepared: Prepared) -> Compositor | None:
+    """The scene's `Compositor`: the single-grid one (SPEC §5), the mixed-scene one (README "Additional
+    uses"), or None for the triangle soup."""
     if prepared.faces is None:
         return None
     r = prepared.scene.render
     depth = LayerDepth(DepthFormat.parse(r["z_bits"]), prepared.camera)
     if prepared.scene.is_mixed:
-        return LayerStack(prepared, depth, r["order"] == "back_to_front")
+        return MixedCompositor(prepared, depth, r["order"] == "back_to_front")
     origin, direction = prepared.camera.rays()
-    return Compositor(prepared.faces, prepared.scalar, prepared.transfer_points, prepared.transfer_lo,
-                      prepared.transfer_hi, 2.0 * prepared.camera.radius, origin, direction,
-                      r["thickness"] == "exact", r["order"] == "front_to_back", depth, prepared.cell_scalar)
+    return GridCompositor(prepared.faces, prepared.scalar, prepared.transfer_points, prepared.transfer_lo,
+                          prepared.transfer_hi, 2.0 * prepared.camera.radius, origin, direction,
+                          r["thickness"] == "exact", r["order"] == "front_to_back", depth, prepared.cell_scalar)
 
 
 class Progress:
@@ -212,13 +211,15 @@ class PassClock:
 
 def run_peel(unit: Unit, triangles: np.ndarray, compositor=None, on_layer=None, progress: Progress | None = None,
              previous_z: np.ndarray | None = None, clock: PassClock | None = None,
-             stop_after: int | None = None) -> list[PassResult]:
+             stop_after: int | None = None, repeat: bool = False) -> list[PassResult]:
     """The seed's while loop, the only pass loop: passes until one writes nothing (or one pass for a
     non-peeling program), each written layer to `compositor.add_layer(ids, stored)`.
 
     `on_layer(k, ids, z)` receives every pass's decoded ids and normalized z (1 where none), the last,
     empty pass included.  `previous_z` (stored depths) replaces the first pass's previous_Z (a host
     depth write: the optimized transparency's bound).  `stop_after`: at most that many passes.
+    `repeat`: a non-peeling program's pass is drawn again (the frame redrawn, as timing studies of the
+    display list do) until `stop_after` passes or one that writes nothing.
     """
     clock = clock if clock is not None else PassClock()
     t0 = time.perf_counter()
@@ -243,7 +244,7 @@ def run_peel(unit: Unit, triangles: np.ndarray, compositor=None, on_layer=None, 
             on_layer(result.index, ids, np.where(ids > 0, unit.depth.decode(stored), 1.0))
         if progress is not None:
             progress.update(f"pass {result.index + 1}, {result.fragments:,} fragments, {result.z_writes:,} written")
-        if not result.modified or not peels or len(passes) == stop_after:
+        if not result.modified or not (peels or repeat) or len(passes) == stop_after:
             clock.composite_seconds += time.perf_counter() - t2
             break
         if compositor is not None:
@@ -255,10 +256,10 @@ def run_peel(unit: Unit, triangles: np.ndarray, compositor=None, on_layer=None, 
     return passes
 
 
-def run_sorted(unit, triangles: np.ndarray, compositor: Compositor | None = None, on_layer=None,
+def run_sorted(unit, triangles: np.ndarray, compositor: GridCompositor | None = None, on_layer=None,
                progress: Progress | None = None) -> list[PassResult]:
     """The exact fast path on a `hwsim.layers.LayersUnit`: rasterize once, sort every pixel's fragments,
-    composite each pixel's whole list in one kernel (`Compositor.add_lists`), no per-pass work.
+    composite each pixel's whole list in one kernel (`GridCompositor.add_lists`), no per-pass work.
 
     Same passes, layers and image as `run_peel` on the unit, bit for bit: the layers are the peel's
     and the compositor folds them per pixel in the same order with the same arithmetic.  Only with

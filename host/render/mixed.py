@@ -133,9 +133,9 @@ def composite_stack(ids, depth, reverse, origin, direction, kind, owner, tri_nod
 
 
 @dataclass
-class LayerStack:
-    """The mixed-scene compositor (the compositor protocol of `host.render.composite.Compositor`): keeps every
-    layer, composites each pixel's list at the end (`finish`)."""
+class MixedCompositor:
+    """The mixed-scene compositor (a `host.render.composite.Compositor`): keeps every layer, composites each
+    pixel's list at the end (`finish`)."""
 
     prepared: object                 # host.render.driver.Prepared of a mixed scene
     depth: object                    # host.render.composite.LayerDepth

@@ -42,7 +42,7 @@ def split_opaque(prepared) -> tuple[np.ndarray, np.ndarray]:
 
 
 class OverCompositor:
-    """The optimized way's compositor (the compositor protocol): the opaque layer (`add_opaque`), then
+    """The optimized way's compositor (a `host.render.composite.Compositor`): the opaque layer (`add_opaque`), then
     each transparent layer over it, back to front: C = a rgb + (1 - a) C, A = a + (1 - a) A."""
 
     def __init__(self, prepared):
