@@ -159,3 +159,22 @@ def test_mixed_scenes_through_render_and_simulate(tmp_path, capsys):
     assert code == 0, err
     stats = json.loads((tmp_path / "o.json").read_text())
     assert stats["cycles"] > 0 and stats["uses"]["faces_discarded"] > 0
+
+
+def test_one_grid_is_the_id_tables_simplest_case():
+    """prepare() builds one id table for every scene: a scene of one grid is its grid faces only (kind
+    KIND_GRID, nothing discarded) and gets the single-grid compositor; a mixed scene the mixed one."""
+    from host.faces.ids import KIND_GRID
+    from host.render.composite import GridCompositor
+    from host.render.driver import compositor_for, prepare
+    from host.render.mixed import MixedCompositor
+    one = scene(warped(5).replace("[[grids]]", "[grid]"))
+    assert not one.is_mixed
+    p = prepare(one, resolve_config(one))
+    assert p.faces is p.ids.table and p.discarded == 0 and p.total_faces == p.faces.n_faces
+    assert set(p.ids.kind[p.faces.valid]) == {KIND_GRID} and not p.ids.kind[~p.faces.valid].any()
+    assert isinstance(compositor_for(p), GridCompositor)
+    two = scene(OVERLAP)
+    q = prepare(two, resolve_config(two))
+    assert isinstance(compositor_for(q), MixedCompositor)
+    assert q.total_faces == q.ids.table.n_faces >= q.faces.n_faces == q.total_faces - q.discarded
