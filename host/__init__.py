@@ -1,4 +1,5 @@
-"""Host side of dzsim: grids, face ids, camera, the driver, compositing, outputs, CLI."""
+"""Host side of dzsim: grids, face ids, camera, the driver, compositing, outputs, CLI, the Python API
+(README.md, docs/)."""
 import os
 
 # numba's omp threading layer (GNU OpenMP) spins between parallel loops by default; on a machine

@@ -1,4 +1,4 @@
-"""The `dzsim` command line (SPEC §6)."""
+"""The `dzsim` command line (SPEC §6; README, "Commands and reference")."""
 from __future__ import annotations
 
 import argparse
@@ -93,7 +93,7 @@ def _parser() -> argparse.ArgumentParser:
                    "(the optional extra .[peers]) and write the time ratio")
 
     w = sub.add_parser("sweep", help="run a sweep file's points in parallel into one CSV (resumable)")
-    w.add_argument("sweep", help="sweep TOML (see README, Sweeps)")
+    w.add_argument("sweep", help="sweep TOML (see docs/sweeps.md)")
     w.add_argument("--jobs", type=int, help="local worker processes (default: all cores; 1 = in this process)")
     w.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster (distributed scheduler address)")
     w.add_argument("--out", help="CSV path (default: NAME.csv beside the sweep file); journal: OUT with .jsonl")

@@ -1,4 +1,5 @@
-"""Captioned figures with matplotlib (Agg, no pyplot): `dzsim render --figure` and `dzsim layers --figure`.
+"""Captioned figures with matplotlib (Agg, no pyplot): `dzsim render --figure` and `dzsim layers --figure`
+(docs/transfer.md).
 
 Each builder returns a `matplotlib.figure.Figure`, so tests can inspect it before
 `host.output.save_figure` writes it.

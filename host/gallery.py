@@ -1,10 +1,5 @@
-"""`dzsim gallery DIR`: the built-in default scene and the shared data sets' example scenes as small PNGs.
-
-The README shows the committed output of `dzsim gallery docs/gallery`.  Each image is the scene
-of `scenes/` (or the built-in default) with its longer side SIZE pixels (the scene's aspect kept),
-written as `dzsim render --png` writes it.  For the FIGURES scenes it also writes NAME_figure.png
-(`render --figure`, without the wall time, so that the committed files change only with the image)
-and NAME_layers.png (`dzsim layers --figure` of the same render's layers).
+"""`dzsim gallery DIR`: the README's images, from the built-in default scene and the example scenes of
+the shared data sets (docs/transfer.md, "Gallery"; `docs/gallery/` is its committed output).
 """
 from __future__ import annotations
 

@@ -1,16 +1,11 @@
-"""Mesh checks (README "Mesh checks"), run once per grid on its face table: each finding is one line
-for stderr and for the stats' `mesh_warnings`.  They warn; they do not change the image.
+"""Mesh checks (docs/meshes.md, "Mesh checks"), run once per grid on its face table: each finding is one
+line for stderr and for the stats' `mesh_warnings`.  They warn; they do not change the image.
 
-- Overlapping or folded cells.  Each cell's volume (by the divergence theorem over its own faces) and
-  the volume the boundary faces enclose are sums of the same per-face terms, so in a valid mesh the
-  cells' absolute volumes add up, to rounding, to the enclosed volume; a folded cell counts negative in
-  the enclosed volume, and its absolute volume makes the sum exceed it.
-- Overlapping pieces.  Cells in separate pieces (no face in common) may overlap each other, which the
-  divergence sum cannot see (the enclosed volume then counts the overlap twice too): the generalized
-  winding number of each piece's boundary (1 inside, 1/2 on it, 0 outside) is evaluated at the other
-  pieces' boundary nodes and the centroids of their cells on the boundary, inside its bounding box.
-- Non-conforming seams: boundary faces that cover each other without being the same faces; host.faces joins
-  them (the ray goes on into the cell on the other side), the warning says how many.
+A folded cell counts negative in the enclosed volume, so its absolute volume makes the sum of the
+cells' volumes exceed it.  Overlapping pieces make the enclosed volume count the overlap twice too,
+which the divergence sum cannot see: hence the winding-number test between pieces.  host.faces
+joins the non-conforming seams (the ray goes on into the cell on the other side); the warning says
+how many.
 
 Units: volumes in world units^3; `VOLUME_REL_TOL` is relative to the sum of the cells' volumes.
 """

@@ -1,4 +1,5 @@
-"""The paper's ordering argument, measured: Double Z ordering time against ray-casting stepping.
+"""The paper's ordering argument, measured: Double Z ordering time against ray-casting stepping
+(`dzsim ordering`, docs/studies.md).
 
 Uselton 1991: "Assume that the work in a ray casting implementation like [Garr90] is roughly
 evenly split between the ray stepping from cell to cell and the data interpolation and shading

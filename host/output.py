@@ -1,4 +1,4 @@
-"""Outputs (SPEC §6): EXR images and layer dumps, PNG previews, stats JSON, CSV, report folders.
+"""Outputs (SPEC §6; docs/outputs.md): EXR images and layer dumps, PNG previews, stats JSON, CSV, report folders.
 
 Every command writes every output through one `OutputSet`, so the outputs of a command appear
 together or not at all: each is written to a temporary name in its destination folder, checked

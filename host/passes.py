@@ -1,4 +1,5 @@
-"""Where `dzsim simulate --jobs N / --scheduler ADDRESS` runs the cycle level's passes (hwsim.parallel).
+"""Where `dzsim simulate --jobs N / --scheduler ADDRESS` runs the cycle level's passes (hwsim.parallel;
+docs/simulating.md).
 
 Local: N threads in this process.  The cycle kernel releases the GIL (numba `nogil`), so the
 threads run on N cores at once with no process start-up and no copies of the triangles (the

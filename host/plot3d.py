@@ -1,8 +1,5 @@
-"""PLOT3D grid (xyz) and solution (q) readers with automatic layout detection.
-
-We read PLOT3D ourselves because NASA's `plot3d` package (PyPI, 1.13.0) pulls in
-pandas, scipy, networkx and metis and misreads whole-file grids, taking the first
-dimension for a block count.
+"""PLOT3D grid (xyz) and solution (q) readers with automatic layout detection (why not NASA's
+`plot3d` package: README, "Dependencies").
 
 A file's layout is never declared, so every candidate is tried and the one whose
 computed size equals the file size exactly is taken:

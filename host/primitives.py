@@ -1,20 +1,10 @@
-"""Primitives other than grids ([[primitives]], README "Additional uses"): cylinders and cones.
+"""Primitives other than grids, `[[primitives]]` (docs/additional-uses.md): cylinders and cones.
 
 The paper: "Primitives other than grids, for example radiation beam boundaries, can also be
 included by simply assigning identification numbers to them."  A primitive is a closed,
-tessellated surface of revolution about the axis `start` -> `end`:
-
-  cylinder  radius
-  cone      radii = [r_start, r_end] (one of them may be 0: an apex)
-
-with `segments` facets around and flat caps (`caps = false` leaves the ends open; only a
-boundary may be open).  Its triangles get face ids after the grids' and surfaces'.  Modes:
-
-  boundary  (default) composited as a coloured surface: `color`, `opacity`
-  region    the volume inside is composited with the primitive's own `[primitives.transfer]`
-            (range, points as in [transfer]) instead of the scene's; the scalar is the grid's
-            (segments inside no grid contribute nothing) or, with `value = s`, the constant s
-            everywhere inside the region (grid or not).
+tessellated surface of revolution about the axis `start` -> `end`, composited as a coloured
+`boundary` or, as a `region`, a volume with its own transfer function.  Its triangles get face ids
+after the grids' and surfaces'.
 """
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""Reference ray caster in the style of Garrity 1990 ("Raytracing Irregular Volume Data").
+"""Reference ray caster in the style of Garrity 1990 ("Raytracing Irregular Volume Data"):
+`dzsim render --method raycast` (docs/conventions.md: how closely it agrees with the peel).
 
 This is the baseline the Double Z Item Buffer is measured against (the paper's Background
 section): per pixel, the first face comes from ONE classic item-buffer pass (`first_ids`);

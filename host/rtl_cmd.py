@@ -1,15 +1,4 @@
-"""`dzsim rtl`: the RTL level's commands (hwsim/rtl).
-
-  dzsim rtl synth [--seeds 1,2,3,4,5] [--quick] [--families ice40] [--out perf_reports] [--no-preset]
-      synthesizes every variant at z_bits 16, 24 and 32 and writes perf_reports/rtl/ (rtl.md,
-      synth.csv, synth.png) and, from the 24-bit ice40 results, the synthesized preset's results
-      file hwsim/presets/synth/ice40_hx8k.toml (read by hwsim/presets/ice40_synth.toml)
-  dzsim rtl bench [--out perf_reports]
-      the rtl level's simulation speed (clocks simulated per second) on tiny scenes, against the
-      cycle level; writes perf_reports/rtl_bench/ (bench.md, bench.csv)
-  dzsim rtl emit DIR
-      writes the Verilog of each variant into DIR (each file through a temporary name)
-"""
+"""`dzsim rtl synth|bench|emit`: the RTL level's commands (hwsim/rtl; docs/rtl.md)."""
 from __future__ import annotations
 
 import statistics

@@ -1,4 +1,5 @@
-"""Scene files (SPEC §1): parse and check a TOML scene into plain frozen dataclasses.
+"""Scene files (SPEC §1; the extensions in docs/transfer.md, docs/meshes.md and docs/additional-uses.md):
+parse and check a TOML scene into plain frozen dataclasses.
 
 Every mistake is a `DzsimError` naming the file, the table and key, and what was expected.
 Relative paths are relative to the scene file's folder.  `DEFAULT_SCENE` is the built-in

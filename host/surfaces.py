@@ -1,13 +1,7 @@
-"""Polygon surfaces in a scene ([[surfaces]], README "Additional uses"): meshes with a colour and opacity.
-
-A surface is a triangle mesh, read from a .vtk / .vtu file (its triangle and quad cells; a
-quad a, b, c, d is split (a, b, c), (a, c, d) like SPEC §3) or built by a generator:
-
-  sphere  centre = [x, y, z], radius, segments (around; segments / 2 rings)
-  box     centre, size = [sx, sy, sz] (axis-aligned, 12 triangles)
-  plane   centre, normal = [nx, ny, nz], size (side of the square, 2 triangles)
-
-Every triangle gets its own face id (the item buffer's polygon id), numbered after the grids'.
+"""Polygon surfaces in a scene, `[[surfaces]]` (docs/additional-uses.md): triangle meshes with a colour
+and an opacity, read from a .vtk / .vtu file or built by a generator (sphere; box: 12 triangles;
+plane: 2 triangles).  Every triangle gets its own face id (the item buffer's polygon id), numbered
+after the grids'.
 """
 from __future__ import annotations
 

@@ -1,67 +1,11 @@
-"""`dzsim sweep`: run a grid of render/simulate points in parallel into one tidy CSV.
+"""`dzsim sweep`: run a grid of render/simulate points in parallel into one tidy CSV (docs/sweeps.md:
+the sweep file, the knobs, the CSV's columns, resuming and where the points run).
 
-Sweep file (TOML; relative paths are relative to the sweep file's folder)::
-
-    name = "zbits_vs_and_delay"                  # optional; default: the sweep file's stem
-    scenes = ["../bluntfin.toml", "default"]     # scene files, or "default" = the built-in scene
-    fidelity = ["functional"]                    # hwsim.unit.FIDELITIES: functional | layers | analytic | cycle
-    hardware = "ws1991"                          # optional base preset or hardware TOML for all points
-
-    [vary]                                       # the cartesian product of these lists
-    "render.z_bits" = [16, 24, "float"]          # any [render] key: order z_bits thickness depth_margin
-    "render.depth_margin" = [0.0, 0.1]           #   program subpixel_bits
-    "camera.azimuth" = [30.0, 60.0]              # any [camera] key: projection azimuth elevation fov
-    "camera.width" = [64]                        #   width height
-    "grid.dims" = [[9, 9, 9], [17, 17, 17]]      # a key of the scene's [grid] (every [[grids]] table):
-                                                 #   a synthetic generator's keys, or scalar
-    "hardware.zunit.and_delay_ns" = [0.0, 2.0]   # any hardware key, as --set zunit.and_delay_ns=2.0
-
-    [[points]]                                   # and/or explicit points, each a table knob = value
-    "render.z_bits" = 32
-
-A knob is `render.KEY`, `camera.KEY`, `grid.KEY`, `hardware.BLOCK.KEY`, or one of `scene`,
-`fidelity` and `hardware` (the base preset or TOML of the point).  `scenes` / `fidelity` at the
-top are the same as `vary.scene` / `vary.fidelity` (give each in one place only).  The points are
-scene x fidelity x the product of [vary], plus every [[points]] table; a [[points]] table without
-`scene` or `fidelity` runs on every scene and fidelity.  Points with the same knob values run once.
-
-Every point is checked before anything runs: the scene with the point's knobs applied is
-re-parsed by the scene parser (`host.scene.parse_scene`, through a small TOML writer), each
-distinct grid is loaded, and hardware knobs must be keys of the `ws1991` schema with its types.
-Any mistake is one `DzsimError` naming the sweep file and the key; nothing is written.  Errors
-that only show when a point runs (a hardware value out of range, a perspective hither behind
-the eye, a fidelity level not built yet) are recorded in that point's `error` column instead.
-
-Output: one CSV row per point (default `<name>.csv` beside the sweep file), in sweep order.
-Columns: `key`; the knobs (`scene` as written in the sweep file, `fidelity`, `hardware` when
-used, then every varied key; a point that does not set a knob shows the value it ran with);
-`error`, `reference_error`, `rmse`, `psnr`; then every stat of `run_scene` flattened with dots
-(`composite.layers`, ...).  Lists (`fragments_per_pass`, `cycles_per_pass`, ...) are stored
-JSON-encoded; list-valued knobs (`grid.dims`) too.  Every point's per-pass lists also go to the
-side file NAME.per_pass.jsonl; `counters_per_pass`, and any list over CSV_CELL_LIMIT characters,
-only there, so the standard csv reader reads the CSV.  The CSV and side file are one `OutputSet`.  Of `stats["scene"]` and `stats["hardware"]`
-only their scalars are kept (`scene.hither`, `scene.yon`, `hardware.name`, ...): their tables
-are the inputs, already in the knob columns.  `rmse` and `psnr` (dB, peak 1, `inf` when equal)
-compare the point's RGBA image with its reference: the same scene, grid knobs and camera with
-z_bits = "float", thickness = "exact", depth_margin = 0, rendered at the functional level with
-the point's base hardware and only its `memory.id_bits` override.  Each distinct reference
-renders once per run.
-
-Resumable: a point's `key` is the SHA-256 (16 hex digits) of its knob values as canonical
-JSON (scene as written, fidelity, base hardware, each knob it sets).  Each finished point is
-appended as one JSON line `{"key": ..., "row": {...}}` to the journal (the CSV's path with
-`.jsonl`), flushed before the next one; a rerun skips the keys found there (error rows too,
-unless `retry_errors`), and the CSV is rewritten from the journal at the end (temporary file +
-os.replace).  A kill loses only the points in flight; a torn last journal line is dropped.
-Ctrl-C stops the workers (they ignore SIGINT; the sweep process terminates them) and writes no CSV.
-The key does not cover the scene files' contents: delete the journal after editing a scene.
-An advisory lock (flock) on the journal keeps a second sweep from writing it at the same time.
-
-Execution: local processes (`concurrent.futures.ProcessPoolExecutor`, spawn, `jobs` workers;
-`jobs=1` runs in this process) or a Dask cluster (`scheduler="tcp://..."`, through
-`distributed.Client`; the workers need dzsim installed and the scene and data files at the
-same paths).  References are submitted first; a point is journaled once it and its reference
-are both done.  A tqdm bar on stderr shows progress when stderr is a terminal and not `quiet`.
+`load_sweep` checks every point before anything runs: the scene with the point's knobs applied
+is written by the small TOML writer below and re-parsed by `host.scene.parse_scene`.
+`run_sweep` writes the CSV and its side file through one `OutputSet`, journals each point once it
+and its reference are done (references are submitted first), and holds an advisory lock (flock)
+on the journal.  Local workers ignore SIGINT; on Ctrl-C the sweep process stops them.
 """
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""How many cores the numba kernels use: `--threads N`, else DZSIM_THREADS, else all of them.
+"""How many cores the numba kernels use: `--threads N`, else DZSIM_THREADS, else all of them
+(docs/simulating.md, "Threads").
 
 The parallel kernels (rasterizing and sorting the layers, compositing, the ray caster) split the
 image by rows and keep each pixel's arithmetic sequential, so results do not depend on the count.

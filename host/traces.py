@@ -1,12 +1,9 @@
-"""`dzsim simulate --trace`: a window of one pass as a VCD waveform or a Chrome / Perfetto trace.
+"""`dzsim simulate --trace`: a window of one pass as a VCD waveform or a Chrome / Perfetto trace
+(docs/simulating.md, "Pipeline traces").
 
 The unit records the window (hwsim.trace); this module checks the request and writes the files:
-  .vcd   IEEE 1364 value change dump (pyvcd), time in ps, a `clk` line, one scope per block;
-         block states are GTKWave string variables.  Open with GTKWave or Surfer.
-  .json  Chrome trace-event format ({"traceEvents": [...]}), time in us of simulated time: one
-         track per block with a slice per state run, a slice per triangle in setup and in the span
-         generator, counters for FIFO depths and busy banks.  Open in https://ui.perfetto.dev or
-         chrome://tracing.
+the VCD with pyvcd (IEEE 1364, block states as GTKWave string variables), the trace-event JSON
+({"traceEvents": [...]}) with times in microseconds of simulated time.
 """
 from __future__ import annotations
 

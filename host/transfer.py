@@ -1,23 +1,11 @@
-"""Transfer functions (SPEC §1 [transfer], README "Transfer functions"): the colormap form and data ranges.
+"""Transfer functions (SPEC §1 [transfer]; the extensions in docs/transfer.md): the colormap form and
+data ranges.
 
-SPEC's form is `points`, rows (t, r, g, b, sigma), piecewise-linear in t.  The extension
-`colormap = NAME` + `opacity = [[t, sigma], ...]` takes colours from matplotlib's colormap
-registry and expands to the points form, so the compositor and the ray caster see only points:
-
-- t values: the COLORMAP_SAMPLES fixed values i / (COLORMAP_SAMPLES - 1), together with every
-  opacity t (a fixed value equal to an opacity t is given once, by the opacity row);
-- colour at a fixed t: matplotlib's `colormaps[NAME](t)[:3]`; at an opacity t between two fixed
-  values: the straight line between the colours of those two;
-- sigma: the opacity table's own value at its t values, else its piecewise-linear interpolation,
-  clamped to its first and last sigma beyond its ends (like the points form).
-
-So sigma is the opacity table exactly, and the colour is the colormap's piecewise-linear
-interpolation through COLORMAP_SAMPLES samples: within COLORMAP_TOLERANCE of the colormap itself for
-EXAMPLE_COLORMAPS (tested); a qualitative map such as "tab10" is smoothed between its samples.
-
-Data ranges: `range = [lo, hi]`; omitted or "minmax": the field's min and max over all nodes
-(SPEC); "percentile": the `percentiles` (default 1 and 99) of the node values, robust to a
-few extreme nodes.
+A `colormap` with its `opacity` table expands to SPEC's points form (COLORMAP_SAMPLES fixed t
+values and every opacity t), so the compositor and the ray caster see only points.  The colour is
+within COLORMAP_TOLERANCE of the colormap for EXAMPLE_COLORMAPS (tested); a qualitative map such
+as "tab10" is smoothed between its samples.  Beyond the opacity table's ends sigma is its first
+and last sigma, like the points form.
 """
 from __future__ import annotations
 

@@ -1,21 +1,12 @@
 """Order-independent transparency for polygon scenes, the paper's optimized way
-(README "Additional uses" §transparency).
+(`transparency = "optimized"`, docs/additional-uses.md, "Transparency: the paper's two ways").
 
 "first rendering all opaque polygons and removing them from the list of polygons.  Then a
 back-to-front ordered rendering of transparent polygons can generate the correct shade."
-
-1. One pass of the classic item-buffer program over the opaque polygons only (opacity 1):
-   the opaque id and stored depth per pixel, and the opaque colour.
-2. The host writes that depth image into the unit's `previous_Z` (a host depth-buffer write, like
-   glDrawPixels into a depth buffer: W x H words, counted in the stats) and peels the transparent
-   polygons only with the back-to-front double-Z program: the first pass finds the farthest
-   transparent polygon in front of the opaque one, each later pass the next nearer one.
-   (At the `layers` fidelity, which sorts fragments instead of reading previous_Z, the host
-   drops the layers at or behind the opaque depth instead; same image, more passes.)
-3. Each layer is composited over the opaque colour: C = a rgb + (1 - a) C, A = a + (1 - a) A.
-
-The full ordering (`transparency = "full"`, host.multigrid) peels every polygon front to back
-instead.  The unit and its programs are unchanged in both.
+One classic item-buffer pass over the opaque polygons, the host's write of their depth into the
+unit's `previous_Z`, then the back-to-front double-Z peel of the transparent polygons, each layer
+composited over the opaque colour: C = a rgb + (1 - a) C, A = a + (1 - a) A.  The full ordering
+(`transparency = "full"`) is host.multigrid's.  The unit and its programs are unchanged in both.
 """
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""The throughput report's section on the paper's additional uses: perf_reports/uses/.
+"""The throughput report's section on the paper's additional uses: perf_reports/uses/
+(docs/additional-uses.md).
 
     python -m host.uses_report [--size 128] [--out perf_reports/uses]
 

@@ -1,4 +1,4 @@
-"""Meshes people have (README "Unstructured meshes", "Mesh checks"): legacy VTK 5.1 and XML files, decoded
+"""Meshes people have (docs/meshes.md): legacy VTK 5.1 and XML files, decoded
 array names, cell data, ignored non-volume cells, overlap and non-conforming-seam checks, and the peel
 and the ray caster agreeing on them."""
 from __future__ import annotations

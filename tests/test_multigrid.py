@@ -1,4 +1,4 @@
-"""Multiple intersecting grids and I-blanking priority (README "Additional uses"), against the per-pixel
+"""Multiple intersecting grids and I-blanking priority (docs/additional-uses.md), against the per-pixel
 sorted reference (host.sorted_reference) and the single-grid compositor."""
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""Primitives other than grids (README "Additional uses"): beam boundaries as coloured surfaces and as
+"""Primitives other than grids (docs/additional-uses.md): beam boundaries as coloured surfaces and as
 regions with their own transfer function, rendered with a grid, against the per-pixel sorted reference."""
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""Order-independent transparency for polygon surfaces (README "Additional uses"): the full front-to-back
+"""Order-independent transparency for polygon surfaces (docs/additional-uses.md): the full front-to-back
 ordering and the paper's optimized one (opaque first, then back to front bounded by the opaque depth),
 both against the per-pixel sorted reference."""
 import numpy as np
