@@ -49,6 +49,3 @@ class UnstructuredGrid:
     source: str = ""
     cell_data: dict[str, np.ndarray] = field(default_factory=dict)    # name -> (n_cells,) float64, cell order
     warnings: tuple[str, ...] = ()                                    # reader notes (ignored cells), one line each
-
-
-Grid = StructuredGrid | UnstructuredGrid

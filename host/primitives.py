@@ -8,7 +8,6 @@ after the grids' and surfaces'.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -106,45 +105,17 @@ def _primitive(t: dict, where: str) -> PrimitiveSpec:
 
 
 def parse_transfer_table(t, where):
-    """(range or None, points) of a transfer table, with the scene's [transfer] rules and messages."""
-    from host.scene import parse_scene
+    """(range or None, points) of a transfer table, by the scene's [transfer] parser (its rules and messages)."""
+    from host.scene import parse_transfer
     if not isinstance(t, dict):
         raise DzsimError(f"{where}: should be a table")
     if "points" not in t and "colormap" not in t:
         raise DzsimError(f"{where}: needs points = [[t, r, g, b, sigma], ...] or colormap = \"NAME\"")
-    # Reuse the scene parser's checks on a one-table document, then rename its messages.
-    doc = {"transfer": t}
-    try:
-        s = parse_scene(_dump({"grid": {"synthetic": "warped_box"}, **doc}), "x.toml")
-    except DzsimError as e:
-        raise DzsimError(str(e).replace("x.toml [transfer]", where)) from None
-    if s.transfer_percentiles is not None:
+    rng, percentiles, points, _ = parse_transfer(t, where)
+    if percentiles is not None:
         raise DzsimError(f"{where}: range = \"percentile\" is for the scene's [transfer]; give [lo, hi] or leave it "
                          f"out for the scene's range")
-    return s.transfer_range, s.transfer_points
-
-
-def _dump(doc) -> str:
-    out = []
-    for table, body in doc.items():
-        out.append(f"[{table}]")
-        for k, v in body.items():
-            out.append(f"{k} = {_toml(v)}")
-    return "\n".join(out) + "\n"
-
-
-def _toml(v):
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(v, list):
-        return "[" + ", ".join(_toml(x) for x in v) + "]"
-    if isinstance(v, float):
-        return repr(v) if math.isfinite(v) else ("nan" if v != v else ("inf" if v > 0 else "-inf"))
-    if isinstance(v, dict):
-        return "{" + ", ".join(f"{k} = {_toml(x)}" for k, x in v.items()) + "}"
-    return str(v)
+    return rng, points
 
 
 def primitive_mesh(p: PrimitiveSpec) -> Mesh:

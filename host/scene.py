@@ -172,7 +172,7 @@ def _grid(table: dict, where: str, base: Path) -> GridSpec:
                     scalar=_get(table, "scalar", str, None, where))
 
 
-def _transfer(tr: dict, w: str):
+def parse_transfer(tr: dict, w: str):
     """[transfer] -> (range or None, percentiles or None, points, colormap name or None); host.transfer."""
     from host.transfer import DEFAULT_OPACITY, DEFAULT_PERCENTILES, expand_colormap
     if not isinstance(tr, dict):
@@ -277,7 +277,7 @@ def parse_scene(text: str, path: str = "<built-in default scene>", base_dir: Pat
     if not 0.1 <= camera["zoom"] <= 100.0:
         raise DzsimError(f"{w}: zoom = {camera['zoom']} should be between 0.1 and 100")
 
-    rng, percentiles, points, cmap = _transfer(doc.get("transfer", {}), f"{name} [transfer]")
+    rng, percentiles, points, cmap = parse_transfer(doc.get("transfer", {}), f"{name} [transfer]")
 
     ren = doc.get("render", {})
     w = f"{name} [render]"

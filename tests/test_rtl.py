@@ -147,7 +147,7 @@ def test_synthesized_stages_compute_the_programs_flags(program, pipelined):
     want = [int(execute(prog.code, float(z), float(zb), float(pz))) for z, zb, pz in vectors]
     stage = CompareStage(prog, 16, pipelined)
     seq = MicroSequencer(prog, 16, (1, 2) + (1,) * (len(prog.words) - 2))   # a 2-cycle word too
-    latency = 1 + 1 + (1 if pipelined and prog.ops("and") else 0)
+    latency = 1 + 1 + (1 if pipelined and any(op.name == "and" for word in prog.words for op in word) else 0)
     got = {"stage": [], "seq": []}
 
     async def drive_stage(ctx):
