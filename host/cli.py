@@ -22,9 +22,26 @@ def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="dzsim", description="Double Z Item Buffer simulator (Uselton 1991): "
                                 "volume rendering of curvilinear and unstructured grids by depth peeling.")
     sub = p.add_subparsers(dest="command", required=True)
+    for add in (_render_parser, _simulate_parser, _ordering_parser, _report_parser, _bench_parser, _sweep_parser,
+                _layers_parser, _gallery_parser):
+        add(sub)
+    from host.rtl_cmd import add_parser as add_rtl
+    add_rtl(sub)
+    return p
 
+
+def _scene_arg(p) -> None:
+    p.add_argument("scene", nargs="?", help="scene TOML (omit for the built-in default scene)")
+
+
+def _hardware_args(p, hw_help="hardware preset or TOML (default: the scene's [hardware] or ws1991)") -> None:
+    p.add_argument("--hw", help=hw_help)
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="hardware override")
+
+
+def _render_parser(sub) -> None:
     r = sub.add_parser("render", help="render a scene to an EXR image (the exact fast path unless --fidelity)")
-    r.add_argument("scene", nargs="?", help="scene TOML (omit for the built-in default scene)")
+    _scene_arg(r)
     r.add_argument("-o", "--output", required=True, help="output image, .exr")
     r.add_argument("--stats", help="write stats JSON here")
     r.add_argument("--layers", help="write one EXR per pass (id, z) into this new folder")
@@ -40,15 +57,15 @@ def _parser() -> argparse.ArgumentParser:
                    help="exact (default): the cheapest level whose image is the literal peel's bit for bit (layers: "
                         "one sort per pixel, for the double-Z programs; else functional); functional: the literal "
                         "pass-by-pass peel; layers, analytic, cycle, rtl (small scenes); or auto")
-    r.add_argument("--hw", help="hardware preset or TOML (default: the scene's [hardware] or ws1991)")
-    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="hardware override")
+    _hardware_args(r)
     r.add_argument("--quiet", action="store_true", help="no progress line")
     r.add_argument("--threads", help=THREADS_HELP)
 
+
+def _simulate_parser(sub) -> None:
     s = sub.add_parser("simulate", help="cycle-level simulation of a scene: passes, cycles, polys/s, stalls")
-    s.add_argument("scene", nargs="?", help="scene TOML (omit for the built-in default scene)")
-    s.add_argument("--hw", help="hardware preset or TOML (default: the scene's [hardware] or ws1991)")
-    s.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="hardware override")
+    _scene_arg(s)
+    _hardware_args(s)
     s.add_argument("--stats", required=True, help="write stats JSON here")
     s.add_argument("-o", "--output", help="also write the image, .exr")
     s.add_argument("--fidelity", choices=("analytic", "cycle", "rtl", "auto"), default="cycle",
@@ -67,14 +84,18 @@ def _parser() -> argparse.ArgumentParser:
                    "(distributed scheduler address)")
     s.add_argument("--quiet", action="store_true", help="no progress line")
     s.add_argument("--threads", help=THREADS_HELP)
+
+
+def _ordering_parser(sub) -> None:
     o = sub.add_parser("ordering", help="the paper's claim: Double Z ordering time vs ray-casting cell stepping")
-    o.add_argument("scene", nargs="?", help="scene TOML (omit for the built-in default scene)")
-    o.add_argument("--hw", help="hardware preset or TOML")
-    o.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="hardware override")
+    _scene_arg(o)
+    _hardware_args(o, "hardware preset or TOML")
     o.add_argument("--cpu", help="CPU cost model preset or TOML (default cpu1991)")
     o.add_argument("--fidelity", choices=("analytic", "cycle"), default="analytic")
     o.add_argument("--json", help="write the comparison here")
 
+
+def _report_parser(sub) -> None:
     rp = sub.add_parser("report", help="write a throughput report to perf_reports/NAME/ (Markdown, PNG, CSV)")
     rp.add_argument("--name", default="report", help="report folder name under --out (default: report)")
     rp.add_argument("--out", default="perf_reports", help="parent folder (default: perf_reports)")
@@ -82,6 +103,8 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--quick", action="store_true", help="fewer points per section (a smoke run)")
     rp.add_argument("--sections", default="", help="comma-separated section numbers to run (default: all)")
 
+
+def _bench_parser(sub) -> None:
     b = sub.add_parser("bench", help="time the simulator on Blunt Fin; writes perf_reports/bench/")
     b.add_argument("--sizes", default="256,512", help="image sizes, comma separated (default 256,512)")
     b.add_argument("--fidelity", default="functional", help="comma separated: functional,analytic,cycle")
@@ -92,6 +115,8 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--peer", choices=("vtk",), help="also render the scene with VTK's unstructured-grid ray caster "
                    "(the optional extra .[peers]) and write the time ratio")
 
+
+def _sweep_parser(sub) -> None:
     w = sub.add_parser("sweep", help="run a sweep file's points in parallel into one CSV (resumable)")
     w.add_argument("sweep", help="sweep TOML (see docs/sweeps.md)")
     w.add_argument("--jobs", type=int, help="local worker processes (default: all cores; 1 = in this process)")
@@ -100,19 +125,19 @@ def _parser() -> argparse.ArgumentParser:
     w.add_argument("--retry-errors", action="store_true", help="run again the journal's points that failed")
     w.add_argument("--quiet", action="store_true", help="no progress bar")
 
+
+def _layers_parser(sub) -> None:
     lay = sub.add_parser("layers", help="pictures of a render --layers DIR: depth images, depth complexity")
     lay.add_argument("dir", help="a folder written by dzsim render --layers DIR")
     lay.add_argument("--figure", required=True, help="write the figure here, .png")
     lay.add_argument("--first", type=int, default=8, help="layers in the mosaic (default 8)")
 
+
+def _gallery_parser(sub) -> None:
     g = sub.add_parser("gallery", help="render the example scenes of the shared data sets to small PNGs")
     g.add_argument("dir", help="output folder (created, with its parents, if absent)")
     g.add_argument("--size", type=int, default=256, help="longer image side in pixels, aspect kept (default 256)")
     g.add_argument("--background", default="0.32,0.34,0.43", metavar="COLOUR", help="as for render")
-
-    from host.rtl_cmd import add_parser as add_rtl
-    add_rtl(sub)
-    return p
 
 
 def _sweep(args) -> int:

@@ -176,9 +176,34 @@ def results_toml(rows, seeds) -> str:
 def _synth(args) -> int:
     import matplotlib
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from host.output import OutputSet
     from host.report import Report
+    seeds, families, out_root = _synth_options(args)
+    write_preset = not args.no_preset and not args.quick and "ice40" in families
+    with OutputSet() as outs:           # the report folder and the preset's results file appear together
+        rep = Report(args.name, outs.folder(out_root / args.name, "report folder", replace=True), 0, args.quick)
+        results_tmp = outs.file(RESULTS, ".toml", "synthesized preset results") if write_preset else None
+        rows = synth_rows(seeds, families, args.quick, rep.log)
+        rep.table_csv("synth.csv", rows)
+        pd = preset_delays()
+        fam0 = families[0]
+        _levels_section(rep, rows, seeds)
+        _and_cost_section(rep, rows, families)
+        rep.section("3. Against the paper and the ws1991 preset", *[t for t in _paper_text(rows, fam0, pd) if t])
+        rep.figure("synth.png", _synth_figure(rows, fam0),
+                   "logic levels and Fmax of each variant against the depth word width")
+        if results_tmp is not None:
+            results_tmp.write_text(results_toml(rows, seeds))
+            rep.section("4. Synthesized preset",
+                        f"`{RESULTS.relative_to(RESULTS.parents[3])}` was rewritten from these results; "
+                        "`hwsim/presets/ice40_synth.toml` reads it (`dzsim simulate --hw ice40_synth`).")
+        _commit(rep, "RTL synthesis report", "dzsim rtl synth" + (" --quick" if args.quick else ""))
+    print(f"dzsim: {out_root / args.name / 'rtl.md'}", file=sys.stderr)
+    return 0
+
+
+def _synth_options(args) -> tuple[tuple, tuple, Path]:
+    """`dzsim rtl synth`'s checked seeds (the first only with --quick), families and --out folder."""
     seeds = _ints(args.seeds, "--seeds")
     seeds = seeds[:1] if args.quick else seeds
     families = tuple(f.strip() for f in args.families.split(",") if f.strip())
@@ -189,123 +214,124 @@ def _synth(args) -> int:
     out_root = Path(args.out)
     if not out_root.is_dir():
         raise DzsimError(f"--out {out_root}: not an existing folder")
-    write_preset = not args.no_preset and not args.quick and "ice40" in families
-    with OutputSet() as outs:           # the report folder and the preset's results file appear together
-        rep = Report(args.name, outs.folder(out_root / args.name, "report folder", replace=True), 0, args.quick)
-        results_tmp = outs.file(RESULTS, ".toml", "synthesized preset results") if write_preset else None
-        rows = synth_rows(seeds, families, args.quick, rep.log)
-        rep.table_csv("synth.csv", rows)
-        pd = preset_delays()
-        fam0 = families[0]
-        rep.section("1. Logic levels, cells and Fmax",
-                    "Every variant of the fragment unit's decision logic (hwsim/rtl/synth.py) at each depth word "
-                    "width. *Levels*: Yosys `synth -noabc; ltp -noff`, the longest register-to-register path in "
-                    "generic 2-input gates and inverters (the compare-to-write-enable path of the compare stages). "
-                    "In the WebAssembly Yosys used here, `abc` ends silently without output, so this flow avoids it; "
-                    "`synth_ice40` / `synth_ecp5` map with `abc9`, which works. *Fmax*: nextpnr's achieved clock "
-                    f"after routing, per placer seed ({', '.join(str(s) for s in seeds)}); median [min, max].")
-        rep.markdown_table(
-            ["family", "variant", "z_bits", "levels", "gates", "flops", "LUTs", "carries", "Fmax median MHz",
-             "Fmax min..max", "spread"],
-            [[r["family"], r["variant"], r["z_bits"], r["levels"], r["generic_gates"], r["generic_flops"],
-              r["fabric_luts"], r["fabric_carries"], f"{r['fmax_median_mhz']:.1f}",
-              f"{r['fmax_min_mhz']:.1f}..{r['fmax_max_mhz']:.1f}",
-              f"{(r['fmax_max_mhz'] - r['fmax_min_mhz']) / r['fmax_median_mhz'] * 100:.1f} %"] for r in rows])
-        cost_rows = []
-        micro_rows = []
-        for fam in families:
-            for zb in sorted({r["z_bits"] for r in rows}):
-                for v in ("double_z", "pipelined_and"):
-                    c = and_cost(rows, fam, zb, v)
-                    if c:
-                        cost_rows.append([fam, zb, v, f"{c['levels'][0]} -> {c['levels'][1]}",
-                                          f"{(1 - c['levels'][0] / c['levels'][1]) * 100:.1f} %",
-                                          f"{c['median'] * 100:.1f} % [{c['min'] * 100:.1f}, {c['max'] * 100:.1f}]",
-                                          f"{c['rate_ratio']:.3f}"])
-                mc = micro_cost(rows, fam, zb)
-                if mc:
-                    micro_rows.append([fam, zb, f"{mc['f_classic']:.1f}", f"{mc['f_double_z']:.1f}",
-                                       f"{mc['words'][0]} -> {mc['words'][1]}", f"{mc['rate_ratio']:.3f}"])
-        pre_ratio = pd["classic"] / pd["double_z"]
-        rep.section("2. The AND's cost",
-                    "Hardwired: the fill-bound unit draws one fragment per clock, so its polygon rate is proportional "
-                    "to the clock: the double-Z rate against classic is Fmax(double Z) / Fmax(classic), and the AND "
-                    "costs 1 - that ratio (per seed, the same seed for both; median [min, max] over seeds). *Levels "
-                    "model*: the same at one gate delay per level with the register overhead neglected, "
-                    "1 - levels(classic) / levels(variant). For `pipelined_and` the longest path is no longer the "
-                    "AND but the second comparator.")
-        rep.markdown_table(["family", "z_bits", "variant vs classic", "levels", "cost at one delay per level",
-                            "measured cost (rate lost)", "rate ratio"], cost_rows)
-        if micro_rows:
-            rep.md.append("Microcoded: a fragment takes one micro-cycle per word (ws1991_microcoded's word costs), "
-                          "so the rate is Fmax / words; the sequencers of the two programs are synthesized separately "
-                          "(median Fmax), and the AND costs a word.\n")
-            rep.markdown_table(["family", "z_bits", "Fmax classic program MHz", "Fmax double-Z program MHz", "words",
-                                "double-Z rate / classic"], micro_rows)
-        c24 = and_cost(rows, fam0, 24)
-        p24 = and_cost(rows, fam0, 24, "pipelined_and")
-        m24 = micro_cost(rows, fam0, 24)
-        lv = {r["variant"]: r["levels"] for r in rows if r["family"] == fam0 and r["z_bits"] == 24}
-        and_levels = lv["double_z"] - lv["pipelined_and"] if "pipelined_and" in lv else None
-        gate = (pd["compare_ns"]) / 5
-        text = [
-            f"The paper: \"{PAPER}\" (about 700,000 of 1 M polygons/s), the extra time being \"only the additional "
-            f"single gate delay for the And\".",
-            f"The ws1991 preset's hand-chosen delays: register {pd['register_ns']} ns + compare {pd['compare_ns']} ns "
-            f"+ write enable {pd['write_enable_ns']} ns = {pd['classic']:.1f} ns classic; the AND adds "
-            f"{pd['and_ns']} ns: {pd['double_z']:.1f} ns, a double-Z rate of {pre_ratio:.3f} of classic "
-            f"({(1 - pre_ratio) * 100:.1f} % lost).",
-            f"Measured ({fam0}, 24 bits): the AND costs {c24['median'] * 100:.1f} % of the rate "
-            f"(seeds {c24['min'] * 100:.1f} to {c24['max'] * 100:.1f} %), a double-Z rate of {c24['rate_ratio']:.3f} "
-            f"of classic; with the AND pipelined, {p24['rate_ratio']:.3f} of classic." if c24 and p24 else "",
-            (f"Microcoded ({fam0}, 24 bits): the AND is a fourth word, so the double-Z program runs at "
-             f"{m24['rate_ratio']:.3f} of the classic one ({(1 - m24['rate_ratio']) * 100:.1f} % lost), the "
-             f"paper's 25 % for an inner loop of {m24['words'][0]} micro-instructions growing by one; the two "
-             f"sequencers' clocks differ by {abs(m24['f_double_z'] / m24['f_classic'] - 1) * 100:.1f} %."
-             if m24 else ""),
-            f"Logic levels (24 bits): classic {lv.get('classic')}, double Z {lv.get('double_z')}"
-            + (f", pipelined AND {lv['pipelined_and']} (its longest path is the second comparator, `z > previous_Z`, "
-               f"which Yosys builds {lv['pipelined_and'] - lv['classic']} levels deeper than `z < Z_buffer`): the AND "
-               f"itself is {and_levels} level(s), the paper's single gate delay; the other "
-               f"{lv['double_z'] - lv['classic'] - and_levels} level(s) of the double-Z path come from the second "
-               f"comparator." if and_levels is not None else ".")
-            ,
-            (f"Consistency of the preset: at one gate delay per level the preset's compare (12.5 ns, which its "
-             f"comment counts as 5 levels of {gate:.1f} ns: 4-bit group compares and a lookahead combine) is not the "
-             f"{lv.get('classic')} generic levels Yosys finds (that would be {lv.get('classic', 0) * gate:.1f} ns); "
-             f"the preset's AND ({pd['and_ns']} ns = {pd['and_ns'] / gate:.1f} levels) is {pd['and_ns'] / gate:.1f} "
-             f"times the {and_levels} level the netlist gives it, so on that measure the preset overstates the "
-             f"AND's share: it puts {pd['and_ns'] / (pd['compare_ns'] + pd['write_enable_ns']) * 100:.0f} % on the "
-             f"compare stage's logic, the levels {(lv['double_z'] - lv['classic']) / lv['classic'] * 100:.0f} % "
-             f"(with the deeper second comparator) or {and_levels / lv['pipelined_and'] * 100:.0f} % (the AND "
-             f"alone). Its double-Z rate ({pre_ratio:.3f}) is close to the paper's 25 % but lower than the "
-             f"measured FPGA ratio ({c24['rate_ratio']:.3f})." if and_levels is not None and c24 else ""),
-        ]
-        rep.section("3. Against the paper and the ws1991 preset", *[t for t in text if t])
-        fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-        for v, marker in zip(("classic", "double_z", "pipelined_and", "microcoded", "microcoded_classic"), "osD^v"):
-            sel = [r for r in rows if r["variant"] == v and r["family"] == fam0]
-            if not sel:
-                continue
-            x = [r["z_bits"] for r in sel]
-            axes[0].plot(x, [r["levels"] for r in sel], marker=marker, label=v)
-            med = [r["fmax_median_mhz"] for r in sel]
-            err = [[m - r["fmax_min_mhz"] for m, r in zip(med, sel)], [r["fmax_max_mhz"] - m for m, r in zip(med, sel)]]
-            axes[1].errorbar(x, med, yerr=err, marker=marker, capsize=3, label=v)
-        axes[0].set(xlabel="z_bits", ylabel="logic levels (generic gates)", title="compare -> write enable")
-        axes[1].set(xlabel="z_bits", ylabel="Fmax (MHz), median and seed range", title=f"nextpnr {fam0}")
-        for a in axes:
-            a.legend()
-            a.grid(alpha=0.3)
-        rep.figure("synth.png", fig, "logic levels and Fmax of each variant against the depth word width")
-        if results_tmp is not None:
-            results_tmp.write_text(results_toml(rows, seeds))
-            rep.section("4. Synthesized preset",
-                        f"`{RESULTS.relative_to(RESULTS.parents[3])}` was rewritten from these results; "
-                        "`hwsim/presets/ice40_synth.toml` reads it (`dzsim simulate --hw ice40_synth`).")
-        _commit(rep, "RTL synthesis report", "dzsim rtl synth" + (" --quick" if args.quick else ""))
-    print(f"dzsim: {out_root / args.name / 'rtl.md'}", file=sys.stderr)
-    return 0
+    return seeds, families, out_root
+
+
+def _levels_section(rep, rows, seeds) -> None:
+    """Section 1: every variant's logic levels, cells and Fmax."""
+    rep.section("1. Logic levels, cells and Fmax",
+                "Every variant of the fragment unit's decision logic (hwsim/rtl/synth.py) at each depth word "
+                "width. *Levels*: Yosys `synth -noabc; ltp -noff`, the longest register-to-register path in "
+                "generic 2-input gates and inverters (the compare-to-write-enable path of the compare stages). "
+                "In the WebAssembly Yosys used here, `abc` ends silently without output, so this flow avoids it; "
+                "`synth_ice40` / `synth_ecp5` map with `abc9`, which works. *Fmax*: nextpnr's achieved clock "
+                f"after routing, per placer seed ({', '.join(str(s) for s in seeds)}); median [min, max].")
+    rep.markdown_table(
+        ["family", "variant", "z_bits", "levels", "gates", "flops", "LUTs", "carries", "Fmax median MHz",
+         "Fmax min..max", "spread"],
+        [[r["family"], r["variant"], r["z_bits"], r["levels"], r["generic_gates"], r["generic_flops"],
+          r["fabric_luts"], r["fabric_carries"], f"{r['fmax_median_mhz']:.1f}",
+          f"{r['fmax_min_mhz']:.1f}..{r['fmax_max_mhz']:.1f}",
+          f"{(r['fmax_max_mhz'] - r['fmax_min_mhz']) / r['fmax_median_mhz'] * 100:.1f} %"] for r in rows])
+
+
+def _and_cost_section(rep, rows, families) -> None:
+    """Section 2: the AND's cost, hardwired (Fmax ratio) and microcoded (Fmax / words)."""
+    cost_rows = []
+    micro_rows = []
+    for fam in families:
+        for zb in sorted({r["z_bits"] for r in rows}):
+            for v in ("double_z", "pipelined_and"):
+                c = and_cost(rows, fam, zb, v)
+                if c:
+                    cost_rows.append([fam, zb, v, f"{c['levels'][0]} -> {c['levels'][1]}",
+                                      f"{(1 - c['levels'][0] / c['levels'][1]) * 100:.1f} %",
+                                      f"{c['median'] * 100:.1f} % [{c['min'] * 100:.1f}, {c['max'] * 100:.1f}]",
+                                      f"{c['rate_ratio']:.3f}"])
+            mc = micro_cost(rows, fam, zb)
+            if mc:
+                micro_rows.append([fam, zb, f"{mc['f_classic']:.1f}", f"{mc['f_double_z']:.1f}",
+                                   f"{mc['words'][0]} -> {mc['words'][1]}", f"{mc['rate_ratio']:.3f}"])
+    rep.section("2. The AND's cost",
+                "Hardwired: the fill-bound unit draws one fragment per clock, so its polygon rate is proportional "
+                "to the clock: the double-Z rate against classic is Fmax(double Z) / Fmax(classic), and the AND "
+                "costs 1 - that ratio (per seed, the same seed for both; median [min, max] over seeds). *Levels "
+                "model*: the same at one gate delay per level with the register overhead neglected, "
+                "1 - levels(classic) / levels(variant). For `pipelined_and` the longest path is no longer the "
+                "AND but the second comparator.")
+    rep.markdown_table(["family", "z_bits", "variant vs classic", "levels", "cost at one delay per level",
+                        "measured cost (rate lost)", "rate ratio"], cost_rows)
+    if micro_rows:
+        rep.md.append("Microcoded: a fragment takes one micro-cycle per word (ws1991_microcoded's word costs), "
+                      "so the rate is Fmax / words; the sequencers of the two programs are synthesized separately "
+                      "(median Fmax), and the AND costs a word.\n")
+        rep.markdown_table(["family", "z_bits", "Fmax classic program MHz", "Fmax double-Z program MHz", "words",
+                            "double-Z rate / classic"], micro_rows)
+
+
+def _paper_text(rows, fam0: str, pd: dict) -> list[str]:
+    """Section 3's paragraphs (empty where a variant was not synthesized): the paper, the preset, the measure."""
+    pre_ratio = pd["classic"] / pd["double_z"]
+    c24 = and_cost(rows, fam0, 24)
+    p24 = and_cost(rows, fam0, 24, "pipelined_and")
+    m24 = micro_cost(rows, fam0, 24)
+    lv = {r["variant"]: r["levels"] for r in rows if r["family"] == fam0 and r["z_bits"] == 24}
+    and_levels = lv["double_z"] - lv["pipelined_and"] if "pipelined_and" in lv else None
+    gate = (pd["compare_ns"]) / 5
+    return [
+        f"The paper: \"{PAPER}\" (about 700,000 of 1 M polygons/s), the extra time being \"only the additional "
+        f"single gate delay for the And\".",
+        f"The ws1991 preset's hand-chosen delays: register {pd['register_ns']} ns + compare {pd['compare_ns']} ns "
+        f"+ write enable {pd['write_enable_ns']} ns = {pd['classic']:.1f} ns classic; the AND adds "
+        f"{pd['and_ns']} ns: {pd['double_z']:.1f} ns, a double-Z rate of {pre_ratio:.3f} of classic "
+        f"({(1 - pre_ratio) * 100:.1f} % lost).",
+        f"Measured ({fam0}, 24 bits): the AND costs {c24['median'] * 100:.1f} % of the rate "
+        f"(seeds {c24['min'] * 100:.1f} to {c24['max'] * 100:.1f} %), a double-Z rate of {c24['rate_ratio']:.3f} "
+        f"of classic; with the AND pipelined, {p24['rate_ratio']:.3f} of classic." if c24 and p24 else "",
+        (f"Microcoded ({fam0}, 24 bits): the AND is a fourth word, so the double-Z program runs at "
+         f"{m24['rate_ratio']:.3f} of the classic one ({(1 - m24['rate_ratio']) * 100:.1f} % lost), the "
+         f"paper's 25 % for an inner loop of {m24['words'][0]} micro-instructions growing by one; the two "
+         f"sequencers' clocks differ by {abs(m24['f_double_z'] / m24['f_classic'] - 1) * 100:.1f} %."
+         if m24 else ""),
+        f"Logic levels (24 bits): classic {lv.get('classic')}, double Z {lv.get('double_z')}"
+        + (f", pipelined AND {lv['pipelined_and']} (its longest path is the second comparator, `z > previous_Z`, "
+           f"which Yosys builds {lv['pipelined_and'] - lv['classic']} levels deeper than `z < Z_buffer`): the AND "
+           f"itself is {and_levels} level(s), the paper's single gate delay; the other "
+           f"{lv['double_z'] - lv['classic'] - and_levels} level(s) of the double-Z path come from the second "
+           f"comparator." if and_levels is not None else ".")
+        ,
+        (f"Consistency of the preset: at one gate delay per level the preset's compare (12.5 ns, which its "
+         f"comment counts as 5 levels of {gate:.1f} ns: 4-bit group compares and a lookahead combine) is not the "
+         f"{lv.get('classic')} generic levels Yosys finds (that would be {lv.get('classic', 0) * gate:.1f} ns); "
+         f"the preset's AND ({pd['and_ns']} ns = {pd['and_ns'] / gate:.1f} levels) is {pd['and_ns'] / gate:.1f} "
+         f"times the {and_levels} level the netlist gives it, so on that measure the preset overstates the "
+         f"AND's share: it puts {pd['and_ns'] / (pd['compare_ns'] + pd['write_enable_ns']) * 100:.0f} % on the "
+         f"compare stage's logic, the levels {(lv['double_z'] - lv['classic']) / lv['classic'] * 100:.0f} % "
+         f"(with the deeper second comparator) or {and_levels / lv['pipelined_and'] * 100:.0f} % (the AND "
+         f"alone). Its double-Z rate ({pre_ratio:.3f}) is close to the paper's 25 % but lower than the "
+         f"measured FPGA ratio ({c24['rate_ratio']:.3f})." if and_levels is not None and c24 else ""),
+    ]
+
+
+def _synth_figure(rows, fam0: str):
+    """Logic levels and Fmax (median, seed range) of each variant against the depth word width."""
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for v, marker in zip(("classic", "double_z", "pipelined_and", "microcoded", "microcoded_classic"), "osD^v"):
+        sel = [r for r in rows if r["variant"] == v and r["family"] == fam0]
+        if not sel:
+            continue
+        x = [r["z_bits"] for r in sel]
+        axes[0].plot(x, [r["levels"] for r in sel], marker=marker, label=v)
+        med = [r["fmax_median_mhz"] for r in sel]
+        err = [[m - r["fmax_min_mhz"] for m, r in zip(med, sel)], [r["fmax_max_mhz"] - m for m, r in zip(med, sel)]]
+        axes[1].errorbar(x, med, yerr=err, marker=marker, capsize=3, label=v)
+    axes[0].set(xlabel="z_bits", ylabel="logic levels (generic gates)", title="compare -> write enable")
+    axes[1].set(xlabel="z_bits", ylabel="Fmax (MHz), median and seed range", title=f"nextpnr {fam0}")
+    for a in axes:
+        a.legend()
+        a.grid(alpha=0.3)
+    return fig
 
 
 def _commit(rep, title: str, command: str) -> Path:

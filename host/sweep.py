@@ -240,6 +240,28 @@ def load_sweep(path: str | Path) -> Sweep:
     if not isinstance(name, str) or not name or "/" in name or name.startswith("."):
         raise DzsimError(f"{where}: name = {name!r} should be a file name (no '/')")
     schema = _schema()
+    vary, explicit = _knob_tables(doc, where, schema)
+    scenes, fids, base_hw = _axes(doc, vary, explicit, where, schema)
+    rest = {k: v for k, v in vary.items() if k not in ("scene", "fidelity")}
+    combos = [{"scene": s, "fidelity": f, **dict(zip(rest, values))}
+              for s, f, values in itertools.product(scenes, fids, itertools.product(*rest.values()))]
+    for t in explicit:
+        for s in ([t["scene"]] if "scene" in t else scenes):
+            for f in ([t["fidelity"]] if "fidelity" in t else fids):
+                combos.append({**t, "scene": s, "fidelity": f})
+    columns = ["scene", "fidelity"]
+    if base_hw is not None or "hardware" in vary or any("hardware" in t for t in explicit):
+        columns.append("hardware")
+    for knobs in [rest] + explicit:
+        columns += [k for k in knobs if k not in columns]
+    points = _points(path, where, combos, columns, base_hw, schema)
+    if not points:
+        raise DzsimError(f"{where}: the sweep has no points")
+    return Sweep(name, path, tuple(points), tuple(columns))
+
+
+def _knob_tables(doc: dict, where: str, schema: dict) -> tuple[dict, list]:
+    """[vary] and [[points]], every knob and value checked (`_check_knob`)."""
     vary = doc.get("vary", {})
     if not isinstance(vary, dict):
         raise DzsimError(f"{where}: vary should be a table of knob = [values]")
@@ -257,7 +279,11 @@ def load_sweep(path: str | Path) -> Sweep:
     for n, t in enumerate(explicit):
         for knob, v in t.items():
             _check_knob(f"{where} [[points]] #{n + 1}", knob, v, schema)
+    return vary, explicit
 
+
+def _axes(doc: dict, vary: dict, explicit: list, where: str, schema: dict) -> tuple[list, list, str | None]:
+    """The scenes and fidelity levels every point runs on, and the base hardware (None: the scene's)."""
     for top, knob in (("scenes", "scene"), ("fidelity", "fidelity")):
         if top in doc and knob in vary:
             raise DzsimError(f"{where}: give {top} = [...] or vary.{knob}, not both")
@@ -274,22 +300,11 @@ def load_sweep(path: str | Path) -> Sweep:
     base_hw = doc.get("hardware")
     if base_hw is not None and not isinstance(base_hw, str):
         raise DzsimError(f"{where}: hardware = {base_hw!r} should be a preset name or a .toml path")
+    return scenes, fids, base_hw
 
-    rest = {k: v for k, v in vary.items() if k not in ("scene", "fidelity")}
-    combos = []
-    for s, f, values in itertools.product(scenes, fids, itertools.product(*rest.values())):
-        combos.append({"scene": s, "fidelity": f, **dict(zip(rest, values))})
-    for t in explicit:
-        for s in ([t["scene"]] if "scene" in t else scenes):
-            for f in ([t["fidelity"]] if "fidelity" in t else fids):
-                combos.append({**t, "scene": s, "fidelity": f})
 
-    columns = ["scene", "fidelity"]
-    if base_hw is not None or "hardware" in vary or any("hardware" in t for t in explicit):
-        columns.append("hardware")
-    for knobs in [rest] + explicit:
-        columns += [k for k in knobs if k not in columns]
-
+def _points(path: Path, where: str, combos: list, columns: list, base_hw, schema: dict) -> list[Point]:
+    """One checked `Point` per distinct combination of knob values, in sweep order."""
     sources: dict[str, _SceneSource] = {}
     hw_checked: dict[str, str | None] = {}
     grids_checked: set[str] = set()
@@ -321,21 +336,24 @@ def load_sweep(path: str | Path) -> Sweep:
             hw_checked[hw_label] = _resolve_hardware(hw_label, path.parent, where)
         hw = hw_checked.get(hw_label) if hw_label is not None else None
         overrides = tuple(f"{k[9:]}={toml_value(v)}" for k, v in knobs.items() if k.startswith("hardware."))
-        effective = {}
-        for c in columns:
-            prefix, _, rest_key = c.partition(".")
-            if prefix == "render":
-                effective[c] = scene.render.get(rest_key)
-            elif prefix == "camera":
-                effective[c] = scene.camera.get(rest_key)
-            elif prefix == "grid" and scene.grids:
-                g = scene.grids[0]
-                effective[c] = g.scalar if rest_key == "scalar" else g.keys.get(rest_key)
-        points[key] = Point(key, knobs, src.path, str(src.base_dir), text,
-                            src.apply(scene_knobs, REFERENCE_RENDER), knobs["fidelity"], hw, overrides, effective)
-    if not points:
-        raise DzsimError(f"{where}: the sweep has no points")
-    return Sweep(name, path, tuple(points.values()), tuple(columns))
+        points[key] = Point(key, knobs, src.path, str(src.base_dir), text, src.apply(scene_knobs, REFERENCE_RENDER),
+                            knobs["fidelity"], hw, overrides, _effective(scene, columns))
+    return list(points.values())
+
+
+def _effective(scene, columns) -> dict:
+    """The render., camera. and grid. knob values a point's scene runs with."""
+    effective = {}
+    for c in columns:
+        prefix, _, rest_key = c.partition(".")
+        if prefix == "render":
+            effective[c] = scene.render.get(rest_key)
+        elif prefix == "camera":
+            effective[c] = scene.camera.get(rest_key)
+        elif prefix == "grid" and scene.grids:
+            g = scene.grids[0]
+            effective[c] = g.scalar if rest_key == "scalar" else g.keys.get(rest_key)
+    return effective
 
 
 def _resolve_hardware(label: str, sweep_dir: Path, where: str) -> str:
