@@ -8,6 +8,9 @@
   render/           camera, the driver (prepare, run_peel), compositors, stats records, outputs
   studies/          sweep, report, ordering, stability, bench, the additional-uses report
   cli, rtl_cmd      the `dzsim` command line
+  api               the Python API (docs/api.md)
+
+User documentation: README.md and docs/.
 """
 import os
 

@@ -1,4 +1,4 @@
-"""The scene tables of the additional uses (README "Additional uses"): [[surfaces]], [[primitives]] and
+"""The scene tables of the additional uses (docs/additional-uses.md): [[surfaces]], [[primitives]] and
 the overset keys of [[grids]], parsed and checked into frozen records."""
 from __future__ import annotations
 

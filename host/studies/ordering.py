@@ -1,4 +1,5 @@
-"""The paper's ordering argument, measured: Double Z ordering time against ray-casting stepping.
+"""The paper's ordering argument, measured: Double Z ordering time against ray-casting stepping
+(`dzsim ordering`, docs/studies.md).
 
 Uselton 1991: "Assume that the work in a ray casting implementation like [Garr90] is roughly
 evenly split between the ray stepping from cell to cell and the data interpolation and shading
@@ -12,7 +13,7 @@ For one scene this renders twice and counts:
 - the Double Z Item Buffer at a timed fidelity: the unit's simulated seconds for all passes
   including bus transfer and readback (the ordering), and the host's decodes, interpolations
   and segments (host.render.composite counters).
-Operation counts become seconds through a CPU cost model (host/presets/cpu1991.toml): the
+Operation counts become seconds through a CPU cost model (host/studies/presets/cpu1991.toml): the
 ray caster and the Double Z host run on the same era's CPU, the ordering on the simulated unit.
 """
 from __future__ import annotations
@@ -36,7 +37,7 @@ CPU_RANGES = {"flops_per_second": (1e3, 1e18), "flops_per_exit_test": (0.0, 1e9)
 
 
 def load_cpu(spec: str | None = None) -> dict:
-    """The CPU cost model: a preset in host/presets or a TOML path; every value checked finite and in range."""
+    """The CPU cost model: a preset in host/studies/presets or a TOML path; every value checked finite and in range."""
     base = load_toml(CPU_DIR / "cpu1991.toml", "CPU cost model", DzsimError)
     path = CPU_DIR / f"{spec or 'cpu1991'}.toml"
     if spec and not path.exists():

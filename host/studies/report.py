@@ -452,7 +452,7 @@ def section_ordering(rep: Report) -> None:
                 f"The reference ray caster (`host/reference/raycast.py`) counts its stepping work (ray-triangle exit and "
                 f"re-entry tests) and its interpolation and shading work; the Double Z host counts the same "
                 f"interpolations and segments plus one decode per layer pixel. Operation counts become seconds "
-                f"on a 1991 CPU through `host/presets/cpu1991.toml` ({cpu['flops_per_second'] / 1e6:.1f} MFLOPS "
+                f"on a 1991 CPU through `host/studies/presets/cpu1991.toml` ({cpu['flops_per_second'] / 1e6:.1f} MFLOPS "
                 f"sustained; {cpu['flops_per_exit_test']:.0f} flops per exit test, "
                 f"{cpu['flops_per_interpolation']:.0f} per interpolation, {cpu['flops_per_segment']:.0f} per "
                 f"segment); the ordering itself is the ws1991 unit's simulated time for all passes with readback. "
