@@ -4,11 +4,15 @@ Renders the orthographic Blunt Fin (scenes/bluntfin_ortho.toml, data from DZSIM_
 sizes and reports, per size: the exact fast path's wall time (render's default), and for the peel
 passes, fragments tested, fragments per second of wall time (time inside the unit's passes only),
 compositing time and total wall time; `exact` and `functional` with one thread and all cores (the
-speed-up).  With `--fidelity cycle` it also times the cycle-level unit on the same scene and gives
-the cycle/functional wall-time ratio; with `--peer vtk`, VTK's ray caster on the same scene.
+speed-up).  With `--fidelity cycle`, at the smallest size, the cycle level with its passes one
+after another on one thread and simulated in parallel on every core (hwsim.parallel: threads, and
+a local Dask cluster when dask distributed is installed), against the functional level that
+rasterizes every pass.  With `--peer vtk`, VTK's ray caster on the same scene, its warm renders
+alternating with dzsim's exact renders.
 """
 from __future__ import annotations
 
+import os
 import platform
 import time
 from dataclasses import replace
@@ -40,23 +44,37 @@ def _timed_exact(scene) -> dict:
     image, stats = run_scene(scene, fidelity="exact", progress=False)
     return {"fidelity": "exact", "passes": stats["passes"], "fragments": stats["fragments_total"],
             "wall_seconds": stats["wall_seconds"], "prepare_seconds": stats["prepare_seconds"],
-            "unit_seconds": stats["wall_seconds"],
-            "fragments_per_second": stats["fragments_total"] / stats["wall_seconds"],
-            "triangles": stats["triangles"], "image": image}
+            "unit_seconds": stats["wall_seconds"], "triangles": stats["triangles"], "image": image}
 
 
-def _timed_render(scene, fidelity: str) -> dict:
-    """fidelity may be 'functional-raster': the functional unit rasterizing every pass (no fragment stream)."""
+def _timed_render(scene, fidelity: str, pool=None) -> dict:
+    """One frame through a unit, timing the unit's passes apart from compositing.
+
+    fidelity 'functional-raster': the functional unit rasterizing every pass (no fragment stream).
+    fidelity 'cycle': `pool` None simulates the passes one after another (CycleUnit); with a pool
+    (host.passes) they run on its workers (hwsim.parallel.ParallelCycleUnit), so the unit time
+    includes the wait for the last pass in `timing_summary`.  The cycle level is timed without
+    compositing: the workers would go on simulating while the host composites.
+    """
     config = resolve_config(scene)
     prepared = prepare(scene, config)
-    unit = build_unit(prepared, config, resolve_program(scene), fidelity.split("-")[0])
+    program = resolve_program(scene)
+    if pool is not None:
+        from hwsim.parallel import ParallelCycleUnit
+        r = scene.render
+        unit = ParallelCycleUnit(config, program, prepared.width, prepared.height, r["z_bits"], r["subpixel_bits"],
+                                 pool=pool)
+    else:
+        unit = build_unit(prepared, config, program, fidelity.split("-")[0])
     if fidelity == "functional-raster":
         unit.fragment_cache_limit = 0
-    comp = compositor_for(prepared)
-    unit.load_faces(prepared.triangles)
+    timed = fidelity not in ("functional", "functional-raster")
+    comp = None if fidelity == "cycle" else compositor_for(prepared)
     t_unit = t_comp = t_replay = 0.0
     passes = fragments = 0
     t0 = time.perf_counter()
+    unit.load_faces(prepared.triangles)
+    t_unit += time.perf_counter() - t0
     while True:
         t = time.perf_counter()
         result = unit.start_pass()
@@ -67,26 +85,37 @@ def _timed_render(scene, fidelity: str) -> dict:
         fragments += result.fragments
         if not result.modified:
             break
+        if comp is not None:
+            t = time.perf_counter()
+            ids = decode_rgb(rgb)
+            comp.add_layer(ids, prepared.camera.denormalize(np.where(ids > 0, unit.depth.decode(stored), 1.0)))
+            t_comp += time.perf_counter() - t
+    row = {"fidelity": fidelity, "passes": passes, "fragments": fragments, "triangles": int(len(prepared.triangles))}
+    if timed:
         t = time.perf_counter()
-        ids = decode_rgb(rgb)
-        comp.add_layer(ids, prepared.camera.denormalize(np.where(ids > 0, unit.depth.decode(stored), 1.0)))
-        t_comp += time.perf_counter() - t
+        row["timing"] = unit.timing_summary()
+        t_unit += time.perf_counter() - t
+        row["cycles_per_pass"] = [p.cycles for p in unit.passes]
     total = time.perf_counter() - t0
-    return {"fidelity": fidelity, "passes": passes, "fragments": fragments, "unit_seconds": t_unit,
-            "pass_seconds": t_replay, "pass_fragments_per_second": fragments / t_replay,
-            "fragments_per_second": fragments / t_unit, "composite_seconds": t_comp, "wall_seconds": total,
-            "triangles": int(len(prepared.triangles)), **({"timing": unit.timing_summary()} if fidelity != "functional" else {})}
+    row.update(unit_seconds=t_unit, pass_seconds=t_replay, wall_seconds=total)
+    if comp is not None:
+        row["composite_seconds"] = t_comp
+    return row
 
 
 def _best_of(runs, key="unit_seconds") -> dict:
+    """The fastest run, with every run's time, the median run's rate and (pass_seconds) the fastest replay."""
     runs = sorted(runs, key=lambda r: r[key])
     best = dict(runs[0])
     best["repeats"] = len(runs)
     best[f"{key}_all"] = [r[key] for r in runs]
-    best["fragments_per_second_median"] = best["fragments"] / float(np.median(best[f"{key}_all"]))
+    best[f"{key}_median"] = float(np.median(best[f"{key}_all"]))
+    best["fragments_per_second"] = best["fragments"] / best[key]
+    best["fragments_per_second_median"] = best["fragments"] / best[f"{key}_median"]
     if "pass_seconds" in best:
         best["pass_fragments_per_second"] = best["fragments"] / min(r["pass_seconds"] for r in runs)
-    best.pop("image", None)
+    for k in ("image", "cycles_per_pass"):
+        best.pop(k, None)
     return best
 
 
@@ -96,9 +125,13 @@ def run_bench(sizes=(256, 512), fidelities=("functional", "functional-raster"), 
     unit time) with the median render's rate beside it, since a shared machine's speed varies.
 
     Rows: the exact fast path (`exact`, render's default) and the literal peel (`functional`) with one
-    thread and with all cores; the other fidelities with all cores.  With `peer="vtk"`, VTK's
-    unstructured-grid ray caster renders the same scene in this process (host.peer_vtk) and each size
-    gets the ratio of dzsim's exact wall time (all cores) to VTK's warm render.
+    thread and with all cores; the other fidelities with all cores.  With 'cycle' in `fidelities`, at
+    the smallest size: the cycle level on one thread (passes one after another), with its passes in
+    parallel on every core (threads), and on a local Dask cluster of one single-threaded worker per
+    core when dask distributed is installed; each checked to give the sequential run's cycles.
+    With `peer="vtk"`, VTK's unstructured-grid ray caster renders the same scene in this process
+    (host.peer_vtk), its warm renders alternating with dzsim's exact renders (all cores), and each
+    size gets the ratio of the fastest and of the median times.
     Writes OUT/bench.json and OUT/bench.md together (OUT is created when missing).
     """
     if peer == "vtk":
@@ -122,16 +155,17 @@ def _measure(data, sizes, fidelities, repeat, peer) -> dict:
     base = bench_scene(data)
     cores = numba.get_num_threads()
     thread_counts = tuple(dict.fromkeys((1, cores)))
+    peel = tuple(f for f in fidelities if f != "cycle")
     rows, peers = [], []
     try:
         for size in sizes:
             scene = replace(base, camera={**base.camera, "width": size, "height": size})
             small = replace(scene, camera={**scene.camera, "width": 32, "height": 32})
-            _timed_render(small, fidelities[0])     # JIT warm-up
+            _timed_render(small, peel[0])     # JIT warm-up
             _timed_exact(small)
             for threads in thread_counts:
                 numba.set_num_threads(threads)
-                for fid in ("exact",) + fidelities:
+                for fid in ("exact",) + peel:
                     if threads != cores and fid not in ("exact", "functional"):
                         continue
                     if fid == "exact":
@@ -141,58 +175,126 @@ def _measure(data, sizes, fidelities, repeat, peer) -> dict:
                     best["size"], best["threads"] = size, threads
                     rows.append(best)
             numba.set_num_threads(cores)
+            if "cycle" in fidelities and size == min(sizes):
+                rows += _cycle_rows(scene, small, repeat, thread_counts)
             if peer == "vtk":
-                peers.append(_vtk_row(scene, size, repeat, rows))
+                peers.append(_vtk_row(scene, size, repeat))
     finally:
         numba.set_num_threads(cores)
     result = {"scene": "Blunt Fin 40x32x32 (scenes/bluntfin_ortho.toml): orthographic az 30 el 20, z_bits 24, "
                        "front_to_back",
               "machine": {"python": platform.python_version(), "processor": platform.processor() or platform.machine(),
-                          "cores_used": cores, "threading_layer": threading_layer()},
+                          "cores_used": cores, "threading_layer": threading_layer(), "load_average": os.getloadavg()},
               "rows": rows, "peers": peers}
+    _ratios(rows)
+    return result
+
+
+def _ratios(rows: list) -> None:
+    """Each row's unit time against the functional level's (same size and threads) and against the
+    functional level that rasterizes every pass (all cores); the 1-thread time over each row's."""
     func = {(r["size"], r["threads"]): r for r in rows if r["fidelity"] == "functional"}
+    raster = {r["size"]: r for r in rows if r["fidelity"] == "functional-raster"}
     for r in rows:
         f = func.get((r["size"], r["threads"]))
         if r["fidelity"] not in ("functional", "exact") and f is not None:
             r["wall_ratio_to_functional"] = r["unit_seconds"] / f["unit_seconds"]
+        if r["fidelity"].startswith("cycle") and r["size"] in raster:
+            r["wall_ratio_to_functional_raster"] = r["unit_seconds"] / raster[r["size"]]["unit_seconds"]
         one = next((q for q in rows if q["size"] == r["size"] and q["fidelity"] == r["fidelity"] and q["threads"] == 1),
                    None)
         if one is not None and r["threads"] != 1:
             r["speedup_over_one_thread"] = one["unit_seconds"] / r["unit_seconds"]
-    return result
 
 
-def _vtk_row(scene, size: int, repeat: int, rows: list) -> dict:
+def _cycle_rows(scene, small, repeat: int, thread_counts) -> list[dict]:
+    """The cycle level on one thread, then with its passes on every core (threads; a Dask LocalCluster
+    when distributed is installed).  Every parallel run must give the sequential run's cycles."""
+    import numba
+    from host.passes import ThreadPool
+    cores = thread_counts[-1]
+    numba.set_num_threads(1)
+    _timed_render(small, "cycle")                                  # JIT warm-up
+    seq = [_timed_render(scene, "cycle") for _ in range(repeat)]
+    numba.set_num_threads(cores)
+    want = seq[0]["cycles_per_pass"]
+    rows = [dict(_best_of(seq), size=scene.camera["width"], threads=1, workers=1, pool="sequential")]
+
+    def pooled(pool, fidelity, name):
+        try:
+            runs = [_timed_render(scene, "cycle", pool) for _ in range(repeat)]
+        finally:
+            pool.close()
+        if any(r["cycles_per_pass"] != want for r in runs):
+            raise RuntimeError(f"bench: {name}: cycles differ from the sequential run (a bug)")
+        best = dict(_best_of(runs), size=scene.camera["width"], threads=cores, workers=pool.workers, pool=name)
+        best["fidelity"] = fidelity
+        best.pop("pass_fragments_per_second", None)       # start_pass returns before its pass is simulated
+        return best
+    if cores > 1:
+        rows.append(pooled(ThreadPool(cores), "cycle", "threads"))
+    try:
+        import distributed
+    except ImportError:
+        return rows
+    from host.passes import DaskPool
+    with distributed.LocalCluster(n_workers=cores, processes=True, threads_per_worker=1,
+                                  dashboard_address=":0") as cluster:
+        rows.append(pooled(DaskPool(cluster.scheduler_address), "cycle-dask", "Dask LocalCluster"))
+    return rows
+
+
+def _vtk_row(scene, size: int, repeat: int) -> dict:
+    """VTK's first render, then `repeat` rounds of one dzsim exact render and one VTK warm render each,
+    so both see the same machine load; the fastest and the median of each and their ratios."""
     from host.loaders import load_grid
     from host.output import psnr
-    from host.peer_vtk import vtk_render
+    from host.peer_vtk import VtkPeer
     prepared = prepare(scene, resolve_config(scene))
-    v = vtk_render(prepared, load_grid(scene.grids[0]), repeat)
-    image, _ = run_scene(scene, fidelity="exact", progress=False)
-    v["psnr_db_against_dzsim"] = float(psnr(np.clip(image[..., :3], 0.0, 1.0), v.pop("image")))
-    exact = next(r for r in rows if r["size"] == size and r["fidelity"] == "exact" and r["threads"] == max(
-        q["threads"] for q in rows))
-    v.update(size=size, peer="vtk", dzsim_exact_seconds=exact["wall_seconds"],
-             ratio_dzsim_to_vtk_warm=exact["wall_seconds"] / v["warm_seconds"])
+    vtk = VtkPeer(prepared, load_grid(scene.grids[0]))
+    try:
+        first = vtk.render()
+        image, _ = run_scene(scene, fidelity="exact", progress=False)
+        dz, warm = [], []
+        for _ in range(repeat):
+            dz.append(_timed_exact(scene)["wall_seconds"])
+            warm.append(vtk.render())
+        peer_image = vtk.image()
+        facts = vtk.facts()
+    finally:
+        vtk.close()
+    v = dict(facts, size=size, peer="vtk", first_seconds=first, warm_seconds=min(warm), warm_seconds_all=warm,
+             warm_seconds_median=float(np.median(warm)), dzsim_exact_seconds=min(dz), dzsim_exact_seconds_all=dz,
+             dzsim_exact_seconds_median=float(np.median(dz)),
+             psnr_db_against_dzsim=float(psnr(np.clip(image[..., :3], 0.0, 1.0), peer_image)))
+    v["ratio_dzsim_to_vtk_warm"] = v["dzsim_exact_seconds"] / v["warm_seconds"]
+    v["ratio_dzsim_to_vtk_warm_median"] = v["dzsim_exact_seconds_median"] / v["warm_seconds_median"]
     return v
 
 
 def _markdown(result: dict, repeat: int) -> list[str]:
     m = result["machine"]
-    lines = ["# dzsim benchmark: Blunt Fin", "", f"Generated by `dzsim bench` on {time.strftime('%Y-%m-%d')}: "
-             f"{result['scene']}; {m['cores_used']} cores, numba threading layer `{m['threading_layer']}`. "
+    lines = ["# dzsim benchmark: Blunt Fin", "", f"Generated by `dzsim bench` on {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}: "
+             f"{result['scene']}; {m['cores_used']} cores, numba threading layer `{m['threading_layer']}`, load "
+             f"average at the end {', '.join(f'{x:.2f}' for x in m['load_average'])} (a shared machine: wall times "
+             "are noisy, hence the fastest and the median of every measurement). "
              "`exact` is render's default, the exact fast path (the layers level: one rasterization, a sort per "
              "pixel, one compositing kernel; the image is the literal peel's bit for bit); its `unit s` is "
              "run_scene's whole wall time (grid loading and prepare included). For the peel levels `unit s` is the "
-             "time inside the unit's passes (rasterize, compare, write, read back), `pass frag/s` = fragments tested "
-             "/ time inside start_pass (the replay itself, no read back). `functional` rasterizes the frame once "
+             "time inside the unit (load, rasterize, compare, write, read back; for the cycle level also the wait for "
+             "the last pass's timing), `pass frag/s` = fragments tested / time inside start_pass (the replay "
+             "itself, no read back). `functional` rasterizes the frame once "
              "into a fragment stream and replays it every pass (same fragments, same order, same compares); "
-             "`functional-raster` rasterizes every pass, as the hardware does. Each row is the fastest of "
-             f"{repeat} renders; `frag/s median` is the median render's rate (this machine's speed varies with its "
-             "neighbours' load). `speed-up` is the 1-thread time over this row's.", "",
+             "`functional-raster` rasterizes every pass, as the hardware does. `cycle` with 1 thread simulates the "
+             "passes one after another; with all cores its passes run in parallel on that many threads "
+             "(hwsim/parallel.py, `simulate --jobs`), and `cycle-dask` on a local Dask cluster of one "
+             "single-threaded worker process per core (`simulate --scheduler`); both are checked to give the "
+             "sequential run's cycles, and the cycle level is timed without compositing. Each row is the fastest "
+             f"of {repeat} renders; `frag/s median` is the median render's rate. `speed-up` is the 1-thread "
+             "time over this row's.", "",
              "| size | fidelity | threads | passes | fragments | unit s | frag/s | frag/s median | pass frag/s | "
-             "composite s | wall s | unit s / functional | speed-up |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "composite s | wall s | unit s / functional | unit s / functional-raster | speed-up |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
 
     def _mega(x):
         return "" if x is None else f"{x / 1e6:.1f} M"
@@ -205,18 +307,22 @@ def _markdown(result: dict, repeat: int) -> list[str]:
                      f"{r['fragments_per_second_median'] / 1e6:.1f} M | "
                      f"{_mega(r.get('pass_fragments_per_second'))} | "
                      f"{f(r, 'composite_seconds', '.3f')} | {r['wall_seconds']:.3f} | "
-                     f"{f(r, 'wall_ratio_to_functional', '.2f')} | {f(r, 'speedup_over_one_thread', '.2f')} |")
+                     f"{f(r, 'wall_ratio_to_functional', '.2f')} | {f(r, 'wall_ratio_to_functional_raster', '.2f')} | "
+                     f"{f(r, 'speedup_over_one_thread', '.2f')} |")
     if result["peers"]:
         lines += ["", "## VTK peer (`--peer vtk`), same process", "",
                   "vtkUnstructuredGridVolumeRayCastMapper on the tetrahedralized grid, offscreen (EGL), the same "
-                  "camera and transfer function (host/peer_vtk.py). `first s` builds the mapper's structures; "
-                  f"`warm s` is the fastest of {repeat} later renders. `ratio` = dzsim exact wall s (all cores, "
-                  "loading and prepare included) / VTK warm s. PSNR: the two images, RGB (VTK's integrator is not "
-                  "SPEC's segment model).", "",
-                  "| size | tetrahedra | VTK first s | VTK warm s | dzsim exact s | ratio | PSNR dB |",
-                  "|---|---|---|---|---|---|---|"]
+                  "camera and transfer function (host/peer_vtk.py). `first s` builds the mapper's structures; then "
+                  f"{repeat} rounds each render the scene once with dzsim (exact, all cores, run_scene's whole wall "
+                  "time: loading and prepare included) and once with VTK (warm), so both see the same load. "
+                  "`best` is the fastest of each, `median` the median; `ratio` = dzsim s / VTK warm s, of the bests "
+                  "and of the medians. PSNR: the two images, RGB (VTK's integrator is not SPEC's segment model).", "",
+                  "| size | tetrahedra | VTK first s | VTK warm s best | VTK warm s median | dzsim exact s best | "
+                  "dzsim exact s median | ratio of bests | ratio of medians | PSNR dB |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
         for v in result["peers"]:
             lines.append(f"| {v['size']}x{v['size']} | {v['tetrahedra']:,} | {v['first_seconds']:.3f} | "
-                         f"{v['warm_seconds']:.3f} | {v['dzsim_exact_seconds']:.3f} | "
-                         f"{v['ratio_dzsim_to_vtk_warm']:.2f} | {v['psnr_db_against_dzsim']:.1f} |")
+                         f"{v['warm_seconds']:.3f} | {v['warm_seconds_median']:.3f} | {v['dzsim_exact_seconds']:.3f} | "
+                         f"{v['dzsim_exact_seconds_median']:.3f} | {v['ratio_dzsim_to_vtk_warm']:.2f} | "
+                         f"{v['ratio_dzsim_to_vtk_warm_median']:.2f} | {v['psnr_db_against_dzsim']:.1f} |")
     return lines

@@ -149,8 +149,10 @@ def _bench(args) -> int:
               f"{r['fragments_per_second_median'] / 1e6:.1f} M), wall {r['wall_seconds']:.3f} s"
               + (f", {r['speedup_over_one_thread']:.2f}x one thread" if "speedup_over_one_thread" in r else ""))
     for v in result["peers"]:
-        print(f"{v['size']}x{v['size']} vtk: first {v['first_seconds']:.3f} s, warm {v['warm_seconds']:.3f} s; dzsim "
-              f"exact {v['dzsim_exact_seconds']:.3f} s = {v['ratio_dzsim_to_vtk_warm']:.2f}x VTK warm")
+        print(f"{v['size']}x{v['size']} vtk: first {v['first_seconds']:.3f} s, warm {v['warm_seconds']:.3f} s "
+              f"(median {v['warm_seconds_median']:.3f}); dzsim exact {v['dzsim_exact_seconds']:.3f} s (median "
+              f"{v['dzsim_exact_seconds_median']:.3f}) = {v['ratio_dzsim_to_vtk_warm']:.2f}x VTK warm "
+              f"(medians: {v['ratio_dzsim_to_vtk_warm_median']:.2f}x)")
     return 0
 
 

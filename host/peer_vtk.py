@@ -10,7 +10,8 @@ opacity 1 - exp(-sigma u / D) per unit distance u sampled from the scene's trans
 256 points, shading off, linear interpolation (same extinction sigma / D per unit length as SPEC
 §5's segments; VTK's integrator is not SPEC's segment model, so the images agree to tens of dB,
 not bit for bit).  The first Render() builds the mapper's structures; the warm time is a later
-Render() after camera.Modified().
+Render() after camera.Modified().  `dzsim bench` alternates VTK's warm renders with dzsim's
+renders (host.bench) so that both see the same machine load.
 
 Needs the optional extra `.[peers]` (the `vtk` wheel) and Mesa's EGL libraries (see README).
 """
@@ -108,47 +109,59 @@ def _camera(vtk, cam):
     return c
 
 
-def vtk_render(prepared, grid, repeat: int = 3) -> dict:
-    """Render `prepared` (host.driver.Prepared, one grid) with VTK: {first_seconds, warm_seconds (the
-    fastest of `repeat` warm renders), warm_seconds_all, tetrahedra, threads, image (H, W, 3) in [0, 1]}."""
-    vtk = import_vtk()
-    from vtk.util import numpy_support as ns
-    ugrid = _vtk_grid(vtk, grid, prepared.scalar)
-    mapper = vtk.vtkUnstructuredGridVolumeRayCastMapper()
-    mapper.SetInputData(ugrid)
-    mapper.AutoAdjustSampleDistancesOff()
-    mapper.SetImageSampleDistance(1.0)
-    volume = vtk.vtkVolume()
-    volume.SetMapper(mapper)
-    volume.SetProperty(_volume_property(vtk, prepared))
-    ren = vtk.vtkRenderer()
-    ren.SetBackground(0.0, 0.0, 0.0)
-    ren.AddVolume(volume)
-    camera = _camera(vtk, prepared.camera)
-    ren.SetActiveCamera(camera)
-    ren.ResetCameraClippingRange()
-    rw = vtk.vtkRenderWindow()
-    rw.SetOffScreenRendering(1)
-    rw.SetMultiSamples(0)
-    rw.SetSize(prepared.width, prepared.height)
-    rw.AddRenderer(ren)
-    t0 = time.perf_counter()
-    rw.Render()
-    first = time.perf_counter() - t0
-    warm = []
-    for _ in range(repeat):
-        camera.Modified()
+class VtkPeer:
+    """One offscreen VTK renderer of `prepared` (host.driver.Prepared, one grid): `render()` times one
+    Render() (the first builds the mapper's structures; later ones follow camera.Modified(), warm),
+    `image()` reads the picture back (H, W, 3) in [0, 1], `close()` frees the window."""
+
+    def __init__(self, prepared, grid):
+        vtk = self.vtk = import_vtk()
+        self.width, self.height = prepared.width, prepared.height
+        self.ugrid = _vtk_grid(vtk, grid, prepared.scalar)
+        self.mapper = mapper = vtk.vtkUnstructuredGridVolumeRayCastMapper()
+        mapper.SetInputData(self.ugrid)
+        mapper.AutoAdjustSampleDistancesOff()
+        mapper.SetImageSampleDistance(1.0)
+        volume = vtk.vtkVolume()
+        volume.SetMapper(mapper)
+        volume.SetProperty(_volume_property(vtk, prepared))
+        ren = vtk.vtkRenderer()
+        ren.SetBackground(0.0, 0.0, 0.0)
+        ren.AddVolume(volume)
+        self.camera = _camera(vtk, prepared.camera)
+        ren.SetActiveCamera(self.camera)
+        ren.ResetCameraClippingRange()
+        self.window = rw = vtk.vtkRenderWindow()
+        rw.SetOffScreenRendering(1)
+        rw.SetMultiSamples(0)
+        rw.SetSize(self.width, self.height)
+        rw.AddRenderer(ren)
+        self.renders = 0
+
+    def render(self) -> float:
+        """Seconds of wall time for one Render()."""
+        if self.renders:
+            self.camera.Modified()
         t0 = time.perf_counter()
-        rw.Render()
-        warm.append(time.perf_counter() - t0)
-    grab = vtk.vtkWindowToImageFilter()
-    grab.SetInput(rw)
-    grab.SetInputBufferTypeToRGB()
-    grab.ReadFrontBufferOff()
-    grab.Update()
-    img = ns.vtk_to_numpy(grab.GetOutput().GetPointData().GetScalars()).reshape(prepared.height, prepared.width, 3)
-    rw.Finalize()
-    return {"first_seconds": first, "warm_seconds": min(warm), "warm_seconds_all": warm,
-            "tetrahedra": int(ugrid.GetNumberOfCells()), "threads": int(mapper.GetNumberOfThreads())
-            if hasattr(mapper, "GetNumberOfThreads") else None,
-            "vtk_version": vtk.vtkVersion.GetVTKVersion(), "image": img[::-1].astype(np.float64) / 255.0}
+        self.window.Render()
+        self.renders += 1
+        return time.perf_counter() - t0
+
+    def image(self) -> np.ndarray:
+        from vtk.util import numpy_support as ns
+        grab = self.vtk.vtkWindowToImageFilter()
+        grab.SetInput(self.window)
+        grab.SetInputBufferTypeToRGB()
+        grab.ReadFrontBufferOff()
+        grab.Update()
+        img = ns.vtk_to_numpy(grab.GetOutput().GetPointData().GetScalars()).reshape(self.height, self.width, 3)
+        return img[::-1].astype(np.float64) / 255.0
+
+    def facts(self) -> dict:
+        m = self.mapper
+        return {"tetrahedra": int(self.ugrid.GetNumberOfCells()),
+                "threads": int(m.GetNumberOfThreads()) if hasattr(m, "GetNumberOfThreads") else None,
+                "vtk_version": self.vtk.vtkVersion.GetVTKVersion()}
+
+    def close(self) -> None:
+        self.window.Finalize()

@@ -1,5 +1,6 @@
 """`dzsim bench` writes its table and data: the fastest of the repeats, the median beside it, one thread
-against all cores, and the VTK peer when the extra is installed."""
+against all cores, the cycle level's passes one after another and in parallel (threads, Dask) against
+the functional level that rasterizes every pass, and the VTK peer when the extra is installed."""
 import json
 import sys
 
@@ -17,7 +18,12 @@ def test_bench_writes_best_and_median_of_its_repeats(tmp_path, capsys):
     cores = data["machine"]["cores_used"]
     rows = {(r["fidelity"], r["threads"]): r for r in data["rows"]}
     want = {("exact", cores), ("functional", cores), ("functional-raster", cores), ("cycle", cores),
-            ("exact", 1), ("functional", 1)}
+            ("exact", 1), ("functional", 1), ("cycle", 1)}
+    try:
+        import distributed  # noqa: F401
+        want.add(("cycle-dask", cores))
+    except ImportError:
+        pass
     assert set(rows) == want
     assert data["machine"]["threading_layer"] in ("tbb", "omp", "workqueue")
     cyc = rows["cycle", cores]
@@ -25,6 +31,16 @@ def test_bench_writes_best_and_median_of_its_repeats(tmp_path, capsys):
     assert cyc["fragments_per_second"] >= cyc["fragments_per_second_median"] > 0
     assert cyc["fragments"] == rows["functional", cores]["fragments"] == rows["exact", 1]["fragments"] > 0
     assert cyc["wall_ratio_to_functional"] == cyc["unit_seconds"] / rows["functional", cores]["unit_seconds"]
+    raster = rows["functional-raster", cores]["unit_seconds"]
+    for key in [k for k in rows if k[0].startswith("cycle")]:       # sequential, threads, Dask: the same work
+        r = rows[key]
+        assert r["fragments"] == cyc["fragments"] and r["passes"] == cyc["passes"]
+        assert r["timing"]["cycles"] == rows["cycle", 1]["timing"]["cycles"] > 0
+        assert r["wall_ratio_to_functional_raster"] == r["unit_seconds"] / raster
+    assert rows["cycle", 1]["pool"] == "sequential" and "pass_fragments_per_second" in rows["cycle", 1]
+    if cores > 1:
+        assert rows["cycle", cores]["pool"] == "threads" and rows["cycle", cores]["workers"] == cores
+        assert rows["cycle", cores]["speedup_over_one_thread"] == rows["cycle", 1]["unit_seconds"] / cyc["unit_seconds"]
     func = rows["functional", 1]
     assert func["pass_fragments_per_second"] >= func["fragments_per_second"] > 0
     if cores > 1:
@@ -55,7 +71,7 @@ def test_peer_vtk_renders_the_same_picture(tmp_path, capsys):
     require_data("bluntfin/bluntfinxyz.bin")
     out = tmp_path / "bench"
     try:
-        code = main(["bench", "--sizes", "32", "--repeat", "1", "--peer", "vtk", "--out", str(out)])
+        code = main(["bench", "--sizes", "32", "--repeat", "2", "--peer", "vtk", "--out", str(out)])
     except Exception as e:          # no EGL / OpenGL on this machine
         pytest.skip(f"VTK cannot render offscreen here: {e}")
     assert code == 0
@@ -63,5 +79,7 @@ def test_peer_vtk_renders_the_same_picture(tmp_path, capsys):
     (v,) = data["peers"]
     assert v["tetrahedra"] > 100_000 and v["warm_seconds"] > 0 and v["first_seconds"] > 0
     assert v["ratio_dzsim_to_vtk_warm"] == v["dzsim_exact_seconds"] / v["warm_seconds"]
+    assert v["ratio_dzsim_to_vtk_warm_median"] == v["dzsim_exact_seconds_median"] / v["warm_seconds_median"]
+    assert len(v["warm_seconds_all"]) == len(v["dzsim_exact_seconds_all"]) == 2     # alternated, one each a round
     assert v["psnr_db_against_dzsim"] >= 25.0          # the same picture (VTK integrates differently)
     assert "VTK peer" in (out / "bench.md").read_text() and "x VTK warm" in capsys.readouterr().out
