@@ -64,7 +64,7 @@ def segment(rgba, py, px, s0, s1, length, lo, hi, points, diagonal, front_to_bac
     blend(rgba, py, px, r, g, b, alpha, front_to_back)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def ray_triangle(o, dvec, p0, p1, p2):
     """Moller-Trumbore without bounds: (t, u, v) of the ray's plane hit; t = nan if parallel.
 
@@ -89,7 +89,7 @@ def ray_triangle(o, dvec, p0, p1, p2):
     return t, u, v
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def face_hit(o, dvec, face, tri_nodes, nodes, scalar):
     """The ray's hit on a face: (depth t, scalar there, triangle 0 or 1).  Picks the face triangle the hit
     is most inside of; weights are clamped to the triangle so a ray grazing an edge never extrapolates."""
@@ -192,7 +192,7 @@ def seam_partner(o, dvec, face, partner_ptr, partner_face, cells, tri_nodes, nod
     return best_g, best_k, cells[best_g, 0] if cells[best_g, 0] >= 0 else cells[best_g, 1]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def far_cell_across(face, k, o, dvec, cells, far_normal, tri_nodes, nodes, partner_ptr, partner_face):
     """`far_cell_of_triangle` (by the `far_normals` table), continued across a non-conforming seam when the
     face leads out of the grid."""

@@ -125,7 +125,7 @@ def _insertion(depth, face, a, b, descending):
         face[j + 1] = f
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _sort_pixel(depth, face, a, b, descending, tmp_d, tmp_f, runs):
     """depth[a:b] into peel order, stably (equal depths keep draw order), face[a:b] alike.
 
@@ -184,7 +184,7 @@ def _sort_pixel(depth, face, a, b, descending, tmp_d, tmp_f, runs):
         face[a:b] = src_f
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _peel_order(depth, face, a, b, descending, tmp_d, tmp_f, runs):
     """Sort one pixel's list, then keep the first of each run of equal depths at the list's front;
     returns the distinct depths kept."""
