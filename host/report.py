@@ -295,8 +295,15 @@ def section_accuracy(rep: Report) -> None:
             rows.append({"scene": name, "level": "exact", "z_bits": bits, "depth_margin": 0.0, "thickness": "zbuffer",
                          "psnr_db": min(psnr(ref, img), 200.0), "rmse": float(np.sqrt(np.mean((ref - img) ** 2))),
                          "passes": s["passes"], "simulated_seconds": "", "wall_seconds": s["wall_seconds"]})
+            for level, jobs in (("cycle, passes in parallel", None), ("cycle, one pass after another", 1)):
+                img, s = run_scene(scene, fidelity="cycle", timed=True, jobs=jobs, progress=False)
+                rows.append({"scene": name, "level": level, "z_bits": bits, "depth_margin": 0.0,
+                             "thickness": "zbuffer", "psnr_db": min(psnr(ref, img), 200.0),
+                             "rmse": float(np.sqrt(np.mean((ref - img) ** 2))), "passes": s["passes"],
+                             "simulated_seconds": s["frame_seconds"], "wall_seconds": s["wall_seconds"]})
     rep.table_csv("accuracy.csv", rows)
     fast = [x for x in rows if x["level"] == "exact"]
+    cycle = [x for x in rows if x["level"].startswith("cycle")]
     rows = [x for x in rows if x["level"] == "analytic"]
     fig, axes = plt.subplots(len(names), 2, figsize=(11, 4.2 * len(names)), squeeze=False)
     for row, name in enumerate(names):
@@ -312,6 +319,11 @@ def section_accuracy(rep: Report) -> None:
                     front.append(x)
                     best = x["psnr_db"]
             ax.plot([x[xkey] for x in front], [x["psnr_db"] for x in front], "k-", lw=1, label="Pareto front")
+            for level, mark, colour in (("cycle, passes in parallel", "P", "darkgreen"),
+                                        ("cycle, one pass after another", "x", "grey")):
+                c = [x for x in cycle if x["scene"] == name and x["level"] == level]
+                ax.scatter([x[xkey] for x in c], [x["psnr_db"] for x in c], marker=mark, color=colour, s=40,
+                           label=f"{level}, margin 0")
             if xkey == "wall_seconds":
                 f = [x for x in fast if x["scene"] == name]
                 ax.scatter([x[xkey] for x in f], [x["psnr_db"] for x in f], marker="D", facecolors="none",
@@ -331,9 +343,19 @@ def section_accuracy(rep: Report) -> None:
                 "one (fewer passes, faster, less accurate). Exact thickness re-intersects each face on the host and "
                 "removes the thickness error but not the dropped layers. The open diamonds on the wall-time panel "
                 "are the exact fast path (`dzsim render`'s default: one sort per pixel, all cores) at each `z_bits`, "
-                "margin 0: the same images as the peel at that setting, at a fraction of the wall time (log axis).")
+                "margin 0: the same images as the peel at that setting, at a fraction of the wall time (log axis). "
+                "The crosses are the cycle level at each `z_bits`, margin 0 (`dzsim simulate`): the same images again, "
+                "with the cycle-exact simulated time (left, beside the analytic level's) and its wall time (right), "
+                "with the passes simulated in parallel on every core (`--jobs`, the default; filled) and one after "
+                "another (`--jobs 1`; grey). Wall times are one run each on a shared machine.")
     rep.figure("accuracy.png", fig, "PSNR (dB) against simulated time (left) and host wall time (right) for every "
                "z_bits / depth_margin / thickness setting, one row per data set; the line is each row's Pareto front")
+    rep.markdown_table(["scene", "z_bits", "exact fast path wall s", "cycle, passes in parallel wall s",
+                        "cycle, one pass after another wall s", "cycle simulated s", "PSNR (dB)"],
+                       [[x["scene"], x["z_bits"], f"{x['wall_seconds']:.3f}",
+                         *(f"{c['wall_seconds']:.3f}" for c in cycle if (c["scene"], c["z_bits"]) == (x["scene"], x["z_bits"])),
+                         f"{next(c['simulated_seconds'] for c in cycle if (c['scene'], c['z_bits']) == (x['scene'], x['z_bits'])):.3f}",
+                         f"{x['psnr_db']:.1f}"] for x in fast])
     worst = {}
     for x in rows:
         k = (x["scene"], x["z_bits"])
