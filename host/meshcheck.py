@@ -20,10 +20,11 @@ import math
 import sys
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from host.faces import VTK_FACES
-from host.loaders import cell_corner_blocks
+from host.grid import StructuredGrid
+from host.loaders import HEX_CORNERS, cell_corner_blocks
 from host.raycast import face_corners
 
 VOLUME_REL_TOL = 1e-6     # volumes agree to rounding (~1e-12 relative) in a valid mesh
@@ -56,15 +57,47 @@ def _cell_flux(corners, centre, local, out):
             for i in range(n):
                 for c in range(3):
                     p[i, c] = corners[m, local[f, i], c] - centre[c]
-            v += _triple(p[0], p[1], p[2]) / 6.0 if n == 3 else (
-                _triple(p[0], p[1], p[2]) + _triple(p[0], p[2], p[3]) + _triple(p[1], p[2], p[3])
-                + _triple(p[1], p[3], p[0])) / 12.0
+            v += _face_flux(p, n)
         out[m] = v
+
+
+@njit(cache=True, parallel=True)
+def _block_flux(x, corner, centre, local, out):
+    """`_cell_flux` of a structured block's hexahedra read straight from its nodes x (nk, nj, ni, 3), cell
+    corner c at x[k + corner[c, 0], j + corner[c, 1], i + corner[c, 2]] (`cell_corner_blocks`' order);
+    cells in i-fastest order, the same sums bit for bit.  Parallel over k planes."""
+    nk, nj, ni = x.shape[0], x.shape[1], x.shape[2]
+    for k in prange(nk - 1):
+        p = np.empty((4, 3))
+        for j in range(nj - 1):
+            for i in range(ni - 1):
+                v = 0.0
+                for f in range(local.shape[0]):
+                    n = 4 if local[f, 3] >= 0 else 3
+                    for q in range(n):
+                        c = local[f, q]
+                        for a in range(3):
+                            p[q, a] = x[k + corner[c, 0], j + corner[c, 1], i + corner[c, 2], a] - centre[a]
+                    v += _face_flux(p, n)
+                out[i + (ni - 1) * (j + (nj - 1) * k)] = v
+
+
+@njit(cache=True, inline="always")
+def _face_flux(p, n):
+    """`polygon_flux` of one face, corners p[:n] (n = 3 or 4)."""
+    return _triple(p[0], p[1], p[2]) / 6.0 if n == 3 else (
+        _triple(p[0], p[1], p[2]) + _triple(p[0], p[2], p[3]) + _triple(p[1], p[2], p[3])
+        + _triple(p[1], p[3], p[0])) / 12.0
 
 
 @njit(cache=True, inline="always")
 def _triple(a, b, c):
     return a[0] * (b[1] * c[2] - b[2] * c[1]) + a[1] * (b[2] * c[0] - b[0] * c[2]) + a[2] * (b[0] * c[1] - b[1] * c[0])
+
+
+def _local_faces(ctype: str) -> np.ndarray:
+    """A cell type's faces as (F, 4) local corner indices, -1 padded (VTK_FACES)."""
+    return np.array([f + (-1,) * (4 - len(f)) for f in VTK_FACES[ctype]], np.int64)
 
 
 def cell_volumes_by_faces(grid, faces) -> tuple[np.ndarray, float]:
@@ -75,14 +108,22 @@ def cell_volumes_by_faces(grid, faces) -> tuple[np.ndarray, float]:
     """
     centre = 0.5 * (faces.nodes.min(axis=0) + faces.nodes.max(axis=0))
     volumes = []
-    for ctype, corners in cell_corner_blocks(grid):
-        local = np.array([f + (-1,) * (4 - len(f)) for f in VTK_FACES[ctype]], np.int64)
-        v = np.empty(len(corners))
-        _cell_flux(np.ascontiguousarray(corners), centre, local, v)
-        volumes.append(v)
+    if isinstance(grid, StructuredGrid):        # no (M, 8, 3) corner copy: the kernel reads the nodes
+        local = _local_faces("hexahedron")
+        for b in grid.blocks:
+            ni, nj, nk = b.dims
+            v = np.empty((ni - 1) * (nj - 1) * (nk - 1))
+            _block_flux(np.ascontiguousarray(b.xyz.reshape(nk, nj, ni, 3)), np.array(HEX_CORNERS, np.int64), centre,
+                        local, v)
+            volumes.append(v)
+    else:
+        for ctype, corners in cell_corner_blocks(grid):
+            v = np.empty(len(corners))
+            _cell_flux(np.ascontiguousarray(corners), centre, _local_faces(ctype), v)
+            volumes.append(v)
     c = faces.cells
     boundary = np.flatnonzero(faces.valid & ((c[:, 0] < 0) ^ (c[:, 1] < 0)))
-    q = face_corners(faces.tri_nodes)[boundary]
+    q = face_corners(faces.tri_nodes[boundary])
     p = faces.nodes[np.maximum(q, 0)] - centre
     area = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
     quad = q[:, 3] >= 0

@@ -265,6 +265,20 @@ def test_clean_meshes_do_not_warn():
         assert mesh_warnings(g, face_table([g]), "g") == []
 
 
+def test_structured_cell_volumes_read_from_the_nodes_equal_the_corner_copy():
+    """meshcheck's structured-block kernel gives `_cell_flux`'s sums over the (M, 8, 3) corners bit for bit."""
+    from host.loaders import cell_corner_blocks
+    from host.meshcheck import _cell_flux, _local_faces, cell_volumes_by_faces
+    for g in (warped_box((6, 5, 4)), warped_box((3, 7, 5), warp=0.25)):
+        faces = face_table([g])
+        volumes, _ = cell_volumes_by_faces(g, faces)
+        centre = 0.5 * (faces.nodes.min(axis=0) + faces.nodes.max(axis=0))
+        (ctype, corners), = cell_corner_blocks(g)
+        want = np.empty(len(corners))
+        _cell_flux(np.ascontiguousarray(corners), centre, _local_faces(ctype), want)
+        assert np.array_equal(volumes, want) and np.all(volumes > 0)
+
+
 def test_overlapping_blocks_warn(tmp_path, capsys):
     """Two unit-cube blocks of hexahedra and tetrahedra overlapping by 0.0005 in x: volumes 2.0005 in a box of 2."""
     pa, ha = hex_block((3, 3, 3), spacing=(1.0005 / 2, 0.5, 0.5))
