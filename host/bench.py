@@ -53,7 +53,8 @@ def _timed_render(scene, fidelity: str, pool=None) -> dict:
     fidelity 'functional-raster': the functional unit rasterizing every pass (no fragment stream).
     fidelity 'cycle': `pool` None simulates the passes one after another (CycleUnit); with a pool
     (host.passes) they run on its workers (hwsim.parallel.ParallelCycleUnit), so the unit time
-    includes the wait for the last pass in `timing_summary`.  The cycle level is timed without
+    includes the wait for the last pass in `timing_summary` (for every timed level the unit time includes
+    `timing_summary`: the analytic level computes its cycles there).  The cycle level is timed without
     compositing: the workers would go on simulating while the host composites.
     """
     config = resolve_config(scene)
@@ -281,8 +282,8 @@ def _markdown(result: dict, repeat: int) -> list[str]:
              "`exact` is render's default, the exact fast path (the layers level: one rasterization, a sort per "
              "pixel, one compositing kernel; the image is the literal peel's bit for bit); its `unit s` is "
              "run_scene's whole wall time (grid loading and prepare included). For the peel levels `unit s` is the "
-             "time inside the unit (load, rasterize, compare, write, read back; for the cycle level also the wait for "
-             "the last pass's timing), `pass frag/s` = fragments tested / time inside start_pass (the replay "
+             "time inside the unit (load, rasterize, compare, write, read back; for the timed levels also the frame's "
+             "timing: the analytic level's recurrences, the wait for the cycle level's last pass), `pass frag/s` = fragments tested / time inside start_pass (the replay "
              "itself, no read back). `functional` rasterizes the frame once "
              "into a fragment stream and replays it every pass (same fragments, same order, same compares); "
              "`functional-raster` rasterizes every pass, as the hardware does. `cycle` with 1 thread simulates the "

@@ -272,6 +272,7 @@ def section_grid_size(rep: Report) -> None:
 
 def section_accuracy(rep: Report) -> None:
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import NullFormatter
     rep.log("4. speed against accuracy")
     rows = []
     names = ["Blunt Fin", "Combustor"] if not rep.quick else ["Blunt Fin"]
@@ -329,12 +330,14 @@ def section_accuracy(rep: Report) -> None:
                 ax.scatter([x[xkey] for x in f], [x["psnr_db"] for x in f], marker="D", facecolors="none",
                            edgecolors="crimson", s=46, label="exact fast path (render default), margin 0")
                 ax.set_xscale("log")
+                ax.xaxis.set_minor_formatter(NullFormatter())     # the decade labels only
                 ax.legend(fontsize=7)
             ax.set_title(name, fontsize=10)
             ax.set_xlabel(xlabel)
             ax.set_ylabel("PSNR vs float z, exact thickness (dB, cap 200)")
             ax.grid(alpha=0.3)
         axes[row, 0].legend(fontsize=8)
+    fig.tight_layout()
     rep.section("4. Speed against accuracy",
                 "Each point renders a data set at one setting of `z_bits` x `depth_margin` (the paper's advice: "
                 "hug the grid) x `thickness`, at the analytic level (its images are the peel's, bit for bit), "
