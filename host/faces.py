@@ -235,9 +235,12 @@ def _nonconforming_seams(nodes, quads, cells, normal) -> np.ndarray:
         second.append(i + d)
     i, j = np.concatenate(first), np.concatenate(second)
     # Two triangles make a patch when they lie flat: their outward normals within COPLANAR_COS.
-    out = normal * np.where(cells[:, 1] < 0, 1.0, -1.0)[:, None]
-    out = out / np.maximum(np.linalg.norm(out, axis=1), 1e-300)[:, None]
-    flat = np.einsum("ij,ij->i", out[owner[i]], out[owner[j]]) > COPLANAR_COS
+    sign = np.where(cells[:, 1] < 0, 1.0, -1.0)
+
+    def outward(f):
+        out = normal[f] * sign[f][:, None]
+        return out / np.maximum(np.linalg.norm(out, axis=1), 1e-300)[:, None]
+    flat = np.einsum("ij,ij->i", outward(owner[i]), outward(owner[j])) > COPLANAR_COS
     i, j = i[flat], j[flat]
     members = np.concatenate([np.stack([owner[i], owner[j]], axis=1), np.stack([quad, np.full(len(quad), -1)], 1)])
     corners = np.concatenate([np.column_stack([edges[i], opposite[i], opposite[j]]), quads[quad]])
@@ -324,7 +327,7 @@ def structured_faces(grid: StructuredGrid) -> FaceTable:
         node_off += b.n_nodes
         cell_off += (ni - 1) * (nj - 1) * (nk - 1)
         id_off += 3 * b.n_nodes
-    ids, quads, cells, normal = [np.concatenate(p) for p in zip(*parts)]
+    ids, quads, cells, normal = [p[0] if len(p) == 1 else np.concatenate(p) for p in zip(*parts)]
     seams = _join_seams(nodes, quads, cells, normal)
     ptr, partner = _partner_csr(id_off + 1, ids[_nonconforming_seams(nodes, quads, cells, normal)])
     full_cells, full_normal, tri_nodes, valid = _table(id_off + 1, ids, quads, cells, normal, nodes, None)
