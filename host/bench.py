@@ -132,7 +132,7 @@ def run_bench(sizes=(256, 512), fidelities=("functional", "functional-raster"), 
     core when dask distributed is installed; each checked to give the sequential run's cycles.
     With `peer="vtk"`, VTK's unstructured-grid ray caster renders the same scene in this process
     (host.peer_vtk), its warm renders alternating with dzsim's exact renders (all cores), and each
-    size gets the ratio of the fastest and of the median times.
+    size gets the ratio of the fastest and of the median times, and the median of the rounds' ratios.
     Writes OUT/bench.json and OUT/bench.md together (OUT is created when missing).
     """
     if peer == "vtk":
@@ -270,6 +270,8 @@ def _vtk_row(scene, size: int, repeat: int) -> dict:
              psnr_db_against_dzsim=float(psnr(np.clip(image[..., :3], 0.0, 1.0), peer_image)))
     v["ratio_dzsim_to_vtk_warm"] = v["dzsim_exact_seconds"] / v["warm_seconds"]
     v["ratio_dzsim_to_vtk_warm_median"] = v["dzsim_exact_seconds_median"] / v["warm_seconds_median"]
+    v["ratio_per_round"] = [d / w for d, w in zip(dz, warm)]         # paired: the same load in a round
+    v["ratio_per_round_median"] = float(np.median(v["ratio_per_round"]))
     return v
 
 
@@ -316,14 +318,16 @@ def _markdown(result: dict, repeat: int) -> list[str]:
                   "camera and transfer function (host/peer_vtk.py). `first s` builds the mapper's structures; then "
                   f"{repeat} rounds each render the scene once with dzsim (exact, all cores, run_scene's whole wall "
                   "time: loading and prepare included) and once with VTK (warm), so both see the same load. "
-                  "`best` is the fastest of each, `median` the median; `ratio` = dzsim s / VTK warm s, of the bests "
-                  "and of the medians. PSNR: the two images, RGB (VTK's integrator is not SPEC's segment model).", "",
+                  "`best` is the fastest of each, `median` the median; `ratio` = dzsim s / VTK warm s, of the bests, "
+                  "of the medians, and the median of the rounds' own ratios (paired: a round's two renders see "
+                  "the same load). PSNR: the two images, RGB (VTK's integrator is not SPEC's segment model).", "",
                   "| size | tetrahedra | VTK first s | VTK warm s best | VTK warm s median | dzsim exact s best | "
-                  "dzsim exact s median | ratio of bests | ratio of medians | PSNR dB |",
-                  "|---|---|---|---|---|---|---|---|---|---|"]
+                  "dzsim exact s median | ratio of bests | ratio of medians | median ratio per round | PSNR dB |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|"]
         for v in result["peers"]:
             lines.append(f"| {v['size']}x{v['size']} | {v['tetrahedra']:,} | {v['first_seconds']:.3f} | "
                          f"{v['warm_seconds']:.3f} | {v['warm_seconds_median']:.3f} | {v['dzsim_exact_seconds']:.3f} | "
                          f"{v['dzsim_exact_seconds_median']:.3f} | {v['ratio_dzsim_to_vtk_warm']:.2f} | "
-                         f"{v['ratio_dzsim_to_vtk_warm_median']:.2f} | {v['psnr_db_against_dzsim']:.1f} |")
+                         f"{v['ratio_dzsim_to_vtk_warm_median']:.2f} | {v['ratio_per_round_median']:.2f} | "
+                         f"{v['psnr_db_against_dzsim']:.1f} |")
     return lines
