@@ -69,10 +69,18 @@ class SpanSource:
 
     def clock(self, room) -> tuple | None:
         """One clock; `room(k)` says whether span row k fits every unit's FIFO.  Returns the span
-        pushed this clock as (row of `spans`, triangle) or None."""
+        pushed this clock as (row of `spans`, triangle) or None.  Blocks in the cycle level's order:
+        consumers before producers."""
+        pushed = self._span_generator(room)
+        self._setup()
+        self._bus()
+        return pushed
+
+    def _span_generator(self, room) -> tuple | None:
+        """Pushes the finished span when every unit it reaches has room, then steps the triangle
+        in hand (`row_clocks` per span row); the span pushed or None."""
         c = self.c
         pushed = None
-        # span generator
         if self.pending is not None:
             if room(self.pending[0]):
                 pushed, self.pending = self.pending, None
@@ -103,7 +111,11 @@ class SpanSource:
                     self.sg_timer = 0
                     if self.sg_target == 0:
                         self.sg_tri = -1
-        # setup
+        return pushed
+
+    def _setup(self) -> None:
+        """Takes a triangle from the command FIFO, `setup_cycles` clocks each; culls those of no rows."""
+        c = self.c
         if self.su_tri < 0:
             if self.cmd:
                 self.su_tri = self.cmd.popleft()
@@ -125,7 +137,11 @@ class SpanSource:
                     self.su_tri = -1
                 else:
                     c[C_SU_FULL] += 1
-        # host bus / display list
+
+    def _bus(self) -> None:
+        """The host bus pushing triangles into the command FIFO (`bus_pass`), or the display list
+        replaying them (passes after the first, with host.display_list)."""
+        c = self.c
         if self.bus_next < self.T:
             if self.bus_pass:
                 if self.credit < self.tri_bytes:
@@ -143,7 +159,6 @@ class SpanSource:
                 self.cmd.append(self.bus_next)
                 self.bus_next += 1
                 c[C_DL_TRIS] += 1
-        return pushed
 
 
 class RtlUnit(CycleUnit):
@@ -197,62 +212,34 @@ class RtlUnit(CycleUnit):
                                self.width, self.height, t.count, False)
         counters = np.zeros(stats.N_COUNTERS, np.int64)
         source = SpanSource(span0, rows, tail, spans, ip, fp, counters)
+        out = self._simulate(index, source, span0, spans, zs, int(ip[P_MAXCYC]))
+        if out["mismatch"]:
+            raise RuntimeError(f"rtl microsequencer flags differ from the issue stage's look-ahead (pass {index})")
+        self._add_counters(counters, out, ip, fp, bus_pass)
+        result = stats.to_dict(counters)
+        rb, rb_cycles, clear = host_pass_cycles(self.config, self.timing, self.depth, self.width, self.height)
+        result.update({"readback.bytes": rb, "readback.cycles": rb_cycles, "clear.cycles": clear})
+        units = out["units"]
+        return PassResult(index, int(units["zunit.fragments"]), int(units["zunit.z_writes"]),
+                          int(units["zunit.id_writes"]), out["modified"], t.count, int(out["cycles"]), result)
+
+    def _simulate(self, index, source, span0, spans, zs, max_cycles) -> dict:
+        """Runs one pass in the frame's simulator: loads the frame memories, clocks the span source
+        into the design until both are idle, drains, and reads the memories back into this unit's
+        arrays.  Returns the pass's clocks, the design's counters and flags."""
+        t = self.tris
         core, sim, jobs = self._simulator(zs)
-        lay, U = core.layout, self.spec.units
-        masks = _unit_masks(spans, U)
+        lay = core.layout
+        masks = _unit_masks(spans, self.spec.units)
         words = [lay.pack(id=int(t.ids[tri]), row=spans[k, S_ROW], lo=spans[k, S_LO], hi=spans[k, S_HI],
                           z0=spans[k, S_Z0]) for k, tri in _span_triangles(span0)]
         zb, pz, ib = (a.reshape(-1) for a in (self.z_buffer, self.previous_z, self.item_buffer))
-        max_cycles = int(ip[P_MAXCYC])
         out: dict = {}
 
         async def bench(ctx):
-            ctx.set(core.clear, 1)                  # registers to their reset values (not a pass clock)
-            ctx.set(core.drain, 0)
-            ctx.set(core.push, 0)
-            await ctx.tick()
-            ctx.set(core.clear, 0)
-            for table in core.bank_tables:          # memories keep their contents through the reset
-                for b in range(table.depth):
-                    ctx.set(table.data[b], 0)
-            for i in range(zb.shape[0]):
-                ctx.set(core.z_buffer.data[i], int(zb[i]))
-                ctx.set(core.previous_z.data[i], int(pz[i]))
-                ctx.set(core.item_buffer.data[i], int(ib[i]))
-            clocks = 0
-            cause = -1
-            while True:
-                c = source.cause()
-                if c != cause:
-                    ctx.set(core.up_cause, c)
-                    cause = c
-                room = ctx.get(core.room)
-                pushed = source.clock(lambda k: masks[k] & room == masks[k])
-                if pushed is not None:
-                    ctx.set(core.push, masks[pushed[0]])
-                    ctx.set(core.span_in, words[pushed[0]])
-                await ctx.tick()
-                if pushed is not None:
-                    ctx.set(core.push, 0)
-                clocks += 1
-                if source.idle() and ctx.get(core.idle):
-                    break
-                if clocks > max_cycles:
-                    raise RuntimeError(f"rtl design did not drain within {max_cycles} clocks (pass {index})")
-            # the banks' last reservations and the decisions still in the write delay line
-            drain = max(clocks, ctx.get(core.last_done))
-            ctx.set(core.drain, 1)
-            while clocks < drain:
-                await ctx.tick()
-                clocks += 1
-            out["cycles"] = drain
-            out["units"] = {name: sum(ctx.get(s) for s in sig) for name, sig in core.counters.items()}
-            out["banks"] = {name: ctx.get(s) for name, s in core.bank_counters.items()}
-            out["modified"] = bool(ctx.get(core.modified))
-            out["mismatch"] = bool(ctx.get(core.seq_mismatch))
-            for i in range(zb.shape[0]):
-                zb[i] = ctx.get(core.z_buffer.data[i])
-                ib[i] = ctx.get(core.item_buffer.data[i])
+            await _load_pass(ctx, core, zb, pz, ib)
+            clocks = await _run_pass(ctx, core, source, masks, words, max_cycles, index)
+            out.update(await _drain_and_read(ctx, core, clocks, zb, ib))
 
         jobs.append(bench)
         t0 = time.perf_counter()
@@ -260,8 +247,11 @@ class RtlUnit(CycleUnit):
             sim.advance()
         self.sim_seconds += time.perf_counter() - t0
         self.sim_cycles += out["cycles"]
-        if out["mismatch"]:
-            raise RuntimeError(f"rtl microsequencer flags differ from the issue stage's look-ahead (pass {index})")
+        return out
+
+    def _add_counters(self, counters, out, ip, fp, bus_pass: bool) -> None:
+        """Adds the design's counters to the source's, and those the cycle level derives from
+        fragment and write counts (compares, logic ops, memory words and bytes)."""
         for name, v in {**out["units"], **out["banks"]}.items():
             counters[stats.INDEX[name]] += v
         frags, zw, iw = out["units"]["zunit.fragments"], out["units"]["zunit.z_writes"], out["units"]["zunit.id_writes"]
@@ -279,16 +269,72 @@ class RtlUnit(CycleUnit):
             counters[C_MP_BREAD] += frags * ip[P_ZBYTES]
         counters[C_MI_WRITES] += iw
         counters[C_MI_BWRITE] += iw * ip[P_IDBYTES]
-        result = stats.to_dict(counters)
-        rb, rb_cycles, clear = host_pass_cycles(self.config, self.timing, self.depth, self.width, self.height)
-        result.update({"readback.bytes": rb, "readback.cycles": rb_cycles, "clear.cycles": clear})
-        return PassResult(index, int(frags), int(zw), int(iw), out["modified"], t.count, int(out["cycles"]), result)
 
     def timing_summary(self) -> dict:
         out = super().timing_summary()
         out["rtl_sim"] = {"cycles": self.sim_cycles, "seconds": self.sim_seconds,
                           "cycles_per_second": self.sim_cycles / self.sim_seconds if self.sim_seconds else 0.0}
         return out
+
+
+async def _load_pass(ctx, core, zb, pz, ib):
+    """Resets the design's registers (a clock that is not a pass clock), clears the bank tables and
+    loads the frame memories; memories keep their contents through the reset."""
+    ctx.set(core.clear, 1)
+    ctx.set(core.drain, 0)
+    ctx.set(core.push, 0)
+    await ctx.tick()
+    ctx.set(core.clear, 0)
+    for table in core.bank_tables:
+        for b in range(table.depth):
+            ctx.set(table.data[b], 0)
+    for i in range(zb.shape[0]):
+        ctx.set(core.z_buffer.data[i], int(zb[i]))
+        ctx.set(core.previous_z.data[i], int(pz[i]))
+        ctx.set(core.item_buffer.data[i], int(ib[i]))
+
+
+async def _run_pass(ctx, core, source, masks, words, max_cycles: int, index: int) -> int:
+    """Clocks the span source into the design, under its `room` back-pressure, until both are
+    idle; returns the clocks run."""
+    clocks = 0
+    cause = -1
+    while True:
+        c = source.cause()
+        if c != cause:
+            ctx.set(core.up_cause, c)
+            cause = c
+        room = ctx.get(core.room)
+        pushed = source.clock(lambda k: masks[k] & room == masks[k])
+        if pushed is not None:
+            ctx.set(core.push, masks[pushed[0]])
+            ctx.set(core.span_in, words[pushed[0]])
+        await ctx.tick()
+        if pushed is not None:
+            ctx.set(core.push, 0)
+        clocks += 1
+        if source.idle() and ctx.get(core.idle):
+            return clocks
+        if clocks > max_cycles:
+            raise RuntimeError(f"rtl design did not drain within {max_cycles} clocks (pass {index})")
+
+
+async def _drain_and_read(ctx, core, clocks: int, zb, ib) -> dict:
+    """Runs on to the banks' last reservation and the last decision in the write delay line
+    (stalls not counted), then reads the counters, flags and the written memories (into zb, ib)."""
+    drain = max(clocks, ctx.get(core.last_done))
+    ctx.set(core.drain, 1)
+    while clocks < drain:
+        await ctx.tick()
+        clocks += 1
+    out = {"cycles": drain,
+           "units": {name: sum(ctx.get(s) for s in sig) for name, sig in core.counters.items()},
+           "banks": {name: ctx.get(s) for name, s in core.bank_counters.items()},
+           "modified": bool(ctx.get(core.modified)), "mismatch": bool(ctx.get(core.seq_mismatch))}
+    for i in range(zb.shape[0]):
+        zb[i] = ctx.get(core.z_buffer.data[i])
+        ib[i] = ctx.get(core.item_buffer.data[i])
+    return out
 
 
 def _span_triangles(span0):
