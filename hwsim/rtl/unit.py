@@ -215,13 +215,27 @@ class RtlUnit(CycleUnit):
         out = self._simulate(index, source, span0, spans, zs, int(ip[P_MAXCYC]))
         if out["mismatch"]:
             raise RuntimeError(f"rtl microsequencer flags differ from the issue stage's look-ahead (pass {index})")
-        self._add_counters(counters, out, ip, fp, bus_pass)
+        for name, v in {**out["units"], **out["banks"]}.items():
+            counters[stats.INDEX[name]] += v
+        frags, zw, iw = out["units"]["zunit.fragments"], out["units"]["zunit.z_writes"], out["units"]["zunit.id_writes"]
+        counters[C_PASS_CYCLES] = out["cycles"]
+        counters[C_BUS_BYTES] += int(counters[C_BUS_TRIS] * fp[F_TRI_BYTES]) if bus_pass else 0
+        counters[C_ZU_CMP] += frags * ip[P_NCMP]
+        counters[C_ZU_LOGIC] += frags * ip[P_NLOGIC]
+        counters[C_ZU_BUSY] += frags * ip[P_ISSUE]
+        counters[C_MZ_READS] += frags
+        counters[C_MZ_BREAD] += frags * ip[P_ZBYTES]
+        counters[C_MZ_WRITES] += zw
+        counters[C_MZ_BWRITE] += zw * ip[P_ZBYTES]
+        if self.program.reads_previous_z:
+            counters[C_MP_READS] += frags
+            counters[C_MP_BREAD] += frags * ip[P_ZBYTES]
+        counters[C_MI_WRITES] += iw
+        counters[C_MI_BWRITE] += iw * ip[P_IDBYTES]
         result = stats.to_dict(counters)
         rb, rb_cycles, clear = host_pass_cycles(self.config, self.timing, self.depth, self.width, self.height)
         result.update({"readback.bytes": rb, "readback.cycles": rb_cycles, "clear.cycles": clear})
-        units = out["units"]
-        return PassResult(index, int(units["zunit.fragments"]), int(units["zunit.z_writes"]),
-                          int(units["zunit.id_writes"]), out["modified"], t.count, int(out["cycles"]), result)
+        return PassResult(index, int(frags), int(zw), int(iw), out["modified"], t.count, int(out["cycles"]), result)
 
     def _simulate(self, index, source, span0, spans, zs, max_cycles) -> dict:
         """Runs one pass in the frame's simulator: loads the frame memories, clocks the span source
@@ -248,27 +262,6 @@ class RtlUnit(CycleUnit):
         self.sim_seconds += time.perf_counter() - t0
         self.sim_cycles += out["cycles"]
         return out
-
-    def _add_counters(self, counters, out, ip, fp, bus_pass: bool) -> None:
-        """Adds the design's counters to the source's, and those the cycle level derives from
-        fragment and write counts (compares, logic ops, memory words and bytes)."""
-        for name, v in {**out["units"], **out["banks"]}.items():
-            counters[stats.INDEX[name]] += v
-        frags, zw, iw = out["units"]["zunit.fragments"], out["units"]["zunit.z_writes"], out["units"]["zunit.id_writes"]
-        counters[C_PASS_CYCLES] = out["cycles"]
-        counters[C_BUS_BYTES] += int(counters[C_BUS_TRIS] * fp[F_TRI_BYTES]) if bus_pass else 0
-        counters[C_ZU_CMP] += frags * ip[P_NCMP]
-        counters[C_ZU_LOGIC] += frags * ip[P_NLOGIC]
-        counters[C_ZU_BUSY] += frags * ip[P_ISSUE]
-        counters[C_MZ_READS] += frags
-        counters[C_MZ_BREAD] += frags * ip[P_ZBYTES]
-        counters[C_MZ_WRITES] += zw
-        counters[C_MZ_BWRITE] += zw * ip[P_ZBYTES]
-        if self.program.reads_previous_z:
-            counters[C_MP_READS] += frags
-            counters[C_MP_BREAD] += frags * ip[P_ZBYTES]
-        counters[C_MI_WRITES] += iw
-        counters[C_MI_BWRITE] += iw * ip[P_IDBYTES]
 
     def timing_summary(self) -> dict:
         out = super().timing_summary()
