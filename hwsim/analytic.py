@@ -1,6 +1,6 @@
 """Analytic level of the unit: the functional images, cycles from the pipeline's event-time recurrences.
 
-Same config, same timing (hwsim.timing.derive_timing), same spans (hwsim.pipeline.frame_spans) as
+Same config, same timing (hwsim.timing.derive_timing), same spans (hwsim.span_generator.frame_spans) as
 the cycle level, but no clock loop.  Each event of the pass gets its clock from the events it
 waits on, in draw order, as a max-plus recurrence (one evaluation per triangle, span and fragment):
 
@@ -44,13 +44,11 @@ import math
 import numpy as np
 from numba import njit
 
+from hwsim.base import PassResult, SpanUnit, register
 from hwsim.functional import replay_pass_in_order
-from hwsim.pipeline import (F_BUS_BPC, F_PPC, F_TRI_BYTES, P_BX, P_BY, P_CMD_D, P_DECIDE, P_FRAG_D, P_ISSUE,
-                            P_RD_Z, P_READS_PZ, P_SETUP, P_SETUP_D, P_SHARED, P_SPAN, P_SPAN_D, P_TURN,
-                            P_WR_ID, P_WR_Z, S_GAP, S_HI, S_LO, S_ROW, S_Z0, SpanUnit, host_pass_cycles,
-                            kernel_params)
-from hwsim.timing import triangle_bytes
-from hwsim.unit import PassResult
+from hwsim.span_generator import S_GAP, S_HI, S_LO, S_ROW, S_Z0
+from hwsim.timing import F_PPC, P_ISSUE, P_NCMP, P_SETUP, P_SPAN, kernel_params, memory_params, \
+    upstream_params
 from hwsim.zunit import WRITE_ID, WRITE_Z
 
 # The pass is out of range when fragments waited, for banks that another raster unit held, more
@@ -74,25 +72,9 @@ def pass_clocks(span0, tri_rows, tri_tail, spans, flags, ip, fp, bus_pass, units
     """
     T = tri_rows.shape[0]
     U = units
-    issue = ip[P_ISSUE]
-    decide = ip[P_DECIDE]
-    rd_z = ip[P_RD_Z]
-    wr_z = ip[P_WR_Z]
-    wr_id = ip[P_WR_ID]
-    turn = ip[P_TURN]
-    reads_pz = ip[P_READS_PZ] != 0
-    bx = ip[P_BX]
-    by = ip[P_BY]
-    shared = ip[P_SHARED] != 0
-    setup_cycles = ip[P_SETUP]
-    row_clocks = max(ip[P_SPAN], 1)
-    cmd_depth = ip[P_CMD_D]
-    set_depth = ip[P_SETUP_D]
-    span_depth = ip[P_SPAN_D]
-    frag_depth = ip[P_FRAG_D]
-    bpc = fp[F_BUS_BPC]
-    tri_bytes = fp[F_TRI_BYTES]
-    ppc = fp[F_PPC]
+    issue, decide, rd_z, wr_z, wr_id, turn, reads_pz, bx, by, shared = memory_params(ip)
+    setup_cycles, row_clocks, cmd_depth, set_depth, span_depth, frag_depth, bpc, tri_bytes, ppc = \
+        upstream_params(ip, fp)
     rd = rd_z * 2 if (shared and reads_pz) else rd_z
     hold_rmw = max(rd + turn, decide)
 
@@ -310,6 +292,7 @@ def pass_clocks(span0, tri_rows, tri_tail, spans, flags, ip, fp, bus_pass, units
     return out[O_CYCLES]
 
 
+@register("analytic")
 class AnalyticUnit(SpanUnit):
     """Functional images and counts; cycles from the recurrence over the same spans and write flags."""
 
@@ -348,7 +331,7 @@ class AnalyticUnit(SpanUnit):
                                                   self.previous_z.reshape(-1), self.item_buffer.reshape(-1), flags)
         r = PassResult(index, int(frags), int(zw), int(iw), bool(mod), t.count)
         bus_pass = index == 0 or not bool(cfg.get("host.display_list"))
-        ip, fp = kernel_params(cfg, self.program, tm, self.depth, bus_pass, True, self.width, self.height, t.count)
+        ip, fp = kernel_params(cfg, self.program, tm, bus_pass, True, self.width, self.height, t.count)
         units = int(cfg.get("zunit.raster_units"))
         out = np.zeros(N_OUT, np.int64)
         cycles = int(pass_clocks(span0, rows, tail, spans, flags, ip, fp, bus_pass, units, self.width, out))
@@ -359,16 +342,14 @@ class AnalyticUnit(SpanUnit):
                            f" with {units} raster units)")
         for why in reasons:
             self.out_of_range.append(f"pass {index}: {why}")
-        zb = self.depth.word_bytes
-        idb = (int(cfg.get("memory.id_bits")) + 7) // 8
-        ncmp = sum(op.kind == "compare" for wd in self.program.words for op in wd)
-        rb, rb_cycles, clear = host_pass_cycles(cfg, tm, self.depth, self.width, self.height)
+        zb, idb, ncmp = tm.z_bytes, tm.id_bytes, int(ip[P_NCMP])
+        rb, rb_cycles, clear = tm.host_pass_cycles(self.width, self.height)
         n_rows = int(rows.sum())
         r.cycles = cycles
         r.counters = {
             "pass.cycles": cycles,
             "bus.triangles": t.count if bus_pass else 0,
-            "bus.bytes": t.count * triangle_bytes(cfg) if bus_pass else 0,
+            "bus.bytes": t.count * tm.triangle_bytes if bus_pass else 0,
             "display_list.triangles": 0 if bus_pass else t.count,
             "setup.triangles": t.count,
             "setup.culled": int(np.count_nonzero(rows == 0)),
@@ -395,7 +376,7 @@ class AnalyticUnit(SpanUnit):
             "analytic.in_range": int(not reasons),
         }
         stages = {                           # busy clocks of each block (the throughput bounds)
-            "bus": t.count * fp[F_TRI_BYTES] / fp[F_BUS_BPC] if bus_pass else float(t.count),
+            "bus": tm.bus_clocks(t.count) if bus_pass else float(t.count),
             "setup": float(t.count * ip[P_SETUP]),
             "span_gen": float(n_rows * ip[P_SPAN]),
             "iterator": out[O_UNIT_MAX] / fp[F_PPC],

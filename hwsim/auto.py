@@ -17,11 +17,12 @@ from __future__ import annotations
 import numpy as np
 
 from hwsim.analytic import AnalyticUnit
+from hwsim.base import Unit, register
 from hwsim.pipeline import CycleUnit
 from hwsim.timing import summarize
-from hwsim.unit import Unit
 
 
+@register("auto")
 class AutoUnit(AnalyticUnit):
     """The analytic level with a sampled check against the cycle level (module docstring)."""
 

@@ -1,10 +1,9 @@
 """FIFO block: bounded first-in first-out queues between pipeline stages, in numba.
 
 A FIFO is a ring of `depth` payload rows plus a (head, count) state.  The cycle kernel
-(hwsim.pipeline) keeps a bank of them as arrays, buf (n, depth, width) and state (n, 2)
-[head, count], and moves the state with the scalar functions here: they take and return
-integers only, so numba inlines them without the reference-count traffic that passing arrays
-to a function costs in a large kernel.  `Fifo` wraps the same functions for tests and Python
+(hwsim.pipeline) keeps the rows in arrays and moves the state with the scalar functions here:
+they take and return integers only, so numba inlines them without the reference-count traffic
+that passing arrays to a function costs in a large kernel.  `Fifo` wraps the same functions for tests and Python
 use.
 
 Protocol: a stage pushes at most once and pops at most once per clock.  A full FIFO
@@ -17,8 +16,6 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
-
-HEAD, COUNT = 0, 1
 
 
 @njit(cache=True, inline="always")

@@ -132,6 +132,18 @@ def _walk(X, Y, Z, ids, area2, bias, rows, cols, one, table, scale, z_buffer, pr
 FRAGMENT_CACHE_LIMIT = 40_000_000
 
 
+@njit(cache=True, inline="always")
+def apply_fragment(table, p, z, face, z_buffer, previous_z, item_buffer):
+    """The program's write flags for fragment (pixel p, stored depth z, id face) from its order relation
+    (`table`: microcode.execute.truth_table), with its writes applied to the flat buffers."""
+    flags = table[relation_index(z, z_buffer[p], previous_z[p])]
+    if flags & WRITE_Z:
+        z_buffer[p] = z
+    if flags & WRITE_ID:
+        item_buffer[p] = face
+    return flags
+
+
 @njit(cache=True, parallel=True)
 def replay_pass(row_ptr, col, depth, face, width, table, z_buffer, previous_z, item_buffer):
     """One pass over a cached fragment stream (flat buffers); returns like `draw_pass`.
@@ -151,17 +163,10 @@ def replay_pass(row_ptr, col, depth, face, width, table, z_buffer, previous_z, i
         mod = 0
         base = r * width
         for n in range(row_ptr[r], row_ptr[r + 1]):
-            p = base + col[n]
-            z = depth[n]
-            flags = table[relation_index(z, z_buffer[p], previous_z[p])]
-            if flags & WRITE_Z:
-                z_buffer[p] = z
-                zw += 1
-            if flags & WRITE_ID:
-                item_buffer[p] = face[n]
-                iw += 1
-            if flags & SET_MODIFIED:
-                mod = 1
+            flags = apply_fragment(table, base + col[n], depth[n], face[n], z_buffer, previous_z, item_buffer)
+            zw += (flags & WRITE_Z) != 0
+            iw += (flags & WRITE_ID) != 0
+            mod |= (flags & SET_MODIFIED) != 0
         z_writes += zw
         id_writes += iw
         modified += mod
@@ -200,17 +205,10 @@ def replay_pass_in_order(pixel, depth, face, table, z_buffer, previous_z, item_b
     modified = False
     record = flags_out.shape[0] == pixel.shape[0]
     for n in range(pixel.shape[0]):
-        p = pixel[n]
-        z = depth[n]
-        flags = table[relation_index(z, z_buffer[p], previous_z[p])]
+        flags = apply_fragment(table, pixel[n], depth[n], face[n], z_buffer, previous_z, item_buffer)
         if record:
             flags_out[n] = flags
-        if flags & WRITE_Z:
-            z_buffer[p] = z
-            z_writes += 1
-        if flags & WRITE_ID:
-            item_buffer[p] = face[n]
-            id_writes += 1
-        if flags & SET_MODIFIED:
-            modified = True
+        z_writes += (flags & WRITE_Z) != 0
+        id_writes += (flags & WRITE_ID) != 0
+        modified |= (flags & SET_MODIFIED) != 0
     return pixel.shape[0], z_writes, id_writes, modified

@@ -24,9 +24,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from hwsim.base import PassResult, Unit, register
 from hwsim.functional import NARROW, edge_setup, stored_depth
 from hwsim.span_generator import row_span
-from hwsim.unit import PassResult, Unit
 from microcode.assembler import Program, builtin_program
 from microcode.errors import UserError
 from microcode.execute import truth_table
@@ -237,6 +237,7 @@ def supports(program: Program) -> bool:
     return np.array_equal(truth_table(program), truth_table(builtin_program(f"double_z_{program.order}")))
 
 
+@register("layers")
 class LayersUnit(Unit):
     """Images exact (the peel's layers), counts of fragments exact, writes counted per pixel."""
 

@@ -24,8 +24,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hwsim.pipeline import CycleUnit, SpanUnit, check_clock_budget
-from hwsim.unit import PassResult
+from hwsim.base import PassResult, SpanUnit
+from hwsim.pipeline import CycleUnit, check_clock_budget
 
 
 @dataclass(frozen=True, eq=False)

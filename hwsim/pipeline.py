@@ -52,41 +52,24 @@ clock by clock; the `if trace is not None:` blocks are compiled out of the untra
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit
 
-from hwsim.config import ConfigError
 from hwsim import fifo, stats, trace as tr
-from hwsim.span_generator import fragment_depth, row_range, row_span, span_counts
-from hwsim.timing import derive_timing, readback_bytes, summarize, triangle_bytes
-from hwsim.unit import PassResult, Unit
-from hwsim.zunit import SET_MODIFIED, WRITE_ID, WRITE_Z, quantize, relation_index
+from hwsim.base import PassResult, SpanUnit, register
+from hwsim.config import ConfigError
+from hwsim.span_generator import S_GAP, S_HI, S_LO, S_ROW, S_Z0
+from hwsim.stats import (C_BUS_BUSY, C_BUS_BYTES, C_BUS_FULL, C_BUS_TRIS, C_BY_BUS, C_BY_FILL, C_BY_ITER, C_BY_SETUP,
+                         C_BY_SPAN, C_DL_TRIS, C_IT_EMPTY, C_IT_FRAGS, C_IT_FULL, C_IT_SPANS, C_MI_BUSY, C_MI_BWRITE,
+                         C_MI_WRITES, C_MP_BREAD, C_MP_BUSY, C_MP_READS, C_MZ_BREAD, C_MZ_BUSY, C_MZ_BWRITE,
+                         C_MZ_READS, C_MZ_WRITES, C_PASS_CYCLES, C_SG_BUSY, C_SG_EMPTY, C_SG_FULL, C_SG_ROWS,
+                         C_SG_SPANS, C_SG_TRIS, C_SU_BUSY, C_SU_CULLED, C_SU_EMPTY, C_SU_FULL, C_SU_TRIS, C_ZU_BUSY,
+                         C_ZU_CMP, C_ZU_EMPTY, C_ZU_FRAGS, C_ZU_IW, C_ZU_LOGIC, C_ZU_MEM, C_ZU_RMW, C_ZU_ZW)
+from hwsim.timing import (P_BUS_PASS, P_IDBYTES, P_MAXCYC, P_MEMO, P_NCMP, P_NLOGIC, P_SKIP, P_TRACE0, P_ZBYTES,
+                          kernel_params, memory_params, upstream_params)
+from hwsim.zunit import SET_MODIFIED, WRITE_ID, WRITE_Z, relation_index
 from microcode.execute import execute_regs
 
-# Counter indices (checked against hwsim.stats.INDEX below).
-C_PASS_CYCLES = 0
-C_BUS_TRIS, C_BUS_BYTES, C_BUS_BUSY, C_BUS_FULL, C_DL_TRIS = 1, 2, 3, 4, 5
-C_SU_TRIS, C_SU_CULLED, C_SU_BUSY, C_SU_FULL, C_SU_EMPTY = 6, 7, 8, 9, 10
-C_SG_TRIS, C_SG_ROWS, C_SG_SPANS, C_SG_BUSY, C_SG_FULL, C_SG_EMPTY = 11, 12, 13, 14, 15, 16
-C_IT_SPANS, C_IT_FRAGS, C_IT_FULL, C_IT_EMPTY = 17, 18, 19, 20
-C_ZU_FRAGS, C_ZU_CMP, C_ZU_LOGIC, C_ZU_ZW, C_ZU_IW, C_ZU_BUSY = 21, 22, 23, 24, 25, 26
-C_ZU_EMPTY, C_ZU_MEM, C_ZU_RMW = 27, 28, 29
-C_BY_ITER, C_BY_SPAN, C_BY_SETUP, C_BY_BUS, C_BY_FILL = 30, 31, 32, 33, 34
-C_MZ_READS, C_MZ_BREAD, C_MZ_WRITES, C_MZ_BWRITE, C_MZ_BUSY = 35, 36, 37, 38, 39
-C_MP_READS, C_MP_BREAD, C_MP_BUSY = 40, 41, 42
-C_MI_WRITES, C_MI_BWRITE, C_MI_BUSY = 43, 44, 45
-assert stats.INDEX["zunit.stall_cycles.rmw_turnaround"] == C_ZU_RMW
-assert stats.INDEX["memory.item_buffer.busy_cycles"] == C_MI_BUSY == stats.N_COUNTERS - 1
-assert stats.INDEX["zunit.starved_by.fill_drain"] == C_BY_FILL and stats.INDEX["memory.z_buffer.reads"] == C_MZ_READS
-
-# Integer parameter slots of the kernel.
-(P_ISSUE, P_DECIDE, P_RD_Z, P_WR_Z, P_WR_ID, P_TURN, P_READS_PZ, P_BX, P_BY, P_SHARED,
- P_SETUP, P_SPAN, P_CMD_D, P_SETUP_D, P_SPAN_D, P_FRAG_D, P_BUS_PASS, P_MEMO, P_NCMP, P_NLOGIC,
- P_ZBYTES, P_IDBYTES, P_MAXCYC, P_SKIP, P_TRACE0) = range(25)
-N_IP = 25
-F_BUS_BPC, F_TRI_BYTES, F_PPC = 0, 1, 2
 NEVER = 1 << 62
 
 
@@ -95,62 +78,6 @@ NEVER = 1 << 62
 # the head fragment while it stalls or -1), span FIFO and fragment FIFO (head, count).
 (R_ACTIVE, R_T, R_PY, R_PX, R_HI, R_ZI, R_S, R_NEXT, R_FLAGS, R_SHEAD, R_SN, R_FHEAD, R_FN) = range(13)
 R_FIELDS = 13
-
-# Span records of `frame_spans` (int64 columns).
-S_ROW, S_LO, S_HI, S_Z0, S_GAP = range(5)
-
-
-@njit(cache=True, nogil=True)
-def frame_spans(X, Y, Z, area2, bias, one, width, height, scale):
-    """The span generator's and Z iterator's arithmetic for every triangle of the frame, done once
-    per frame on the host (it is the same every pass; the kernel charges its clocks per pass).
-
-    Returns (span0, rows, tail, spans, zs):
-      span0 (T + 1)  triangle t's non-empty spans are spans[span0[t]:span0[t + 1]], in row order
-      rows (T)       rows the span generator walks (centres in the clipped y extent); 0 = culled
-      tail (T)       rows after the last non-empty span (all rows when there is none)
-      spans (S, 5)   row, lo, hi, z0, gap: pixels lo..hi of the row have stored depths
-                     zs[z0 + px - lo]; gap = rows walked since the previous span (or since the
-                     triangle's first row), this one included
-      zs (F)         every fragment's stored depth (span_generator.fragment_depth, zunit.quantize)
-    Coverage and depths are exactly hwsim.span_generator's row_range / row_span / fragment_depth.
-    """
-    T = X.shape[0]
-    n_spans, n_frags = span_counts(X, Y, bias, area2, width, height, one)
-    span0 = np.zeros(T + 1, np.int64)
-    for t in range(T):
-        span0[t + 1] = span0[t] + n_spans[t]
-    spans = np.empty((span0[T], 5), np.int64)
-    zs = np.empty(n_frags.sum())
-    rows = np.zeros(T, np.int64)
-    tail = np.zeros(T, np.int64)
-    k = 0
-    m = 0
-    for t in range(T):
-        if area2[t] == 0:
-            continue
-        first, last = row_range(Y, t, one, height)
-        if first > last:
-            continue
-        rows[t] = last - first + 1
-        prev = first - 1
-        for py in range(first, last + 1):
-            lo, hi = row_span(X, Y, bias, t, py, one, width)
-            if lo > hi:
-                continue
-            spans[k, S_ROW] = py
-            spans[k, S_LO] = lo
-            spans[k, S_HI] = hi
-            spans[k, S_Z0] = m
-            spans[k, S_GAP] = py - prev
-            prev = py
-            k += 1
-            for px in range(lo, hi + 1):
-                zs[m] = quantize(fragment_depth(X, Y, Z, area2, t, px, py, one), scale)
-                m += 1
-        tail[t] = last - prev
-    return span0, rows, tail, spans, zs
-
 
 # The counter each upstream block adds to on a clock it only waits or counts down (the catch-up).
 @njit(cache=True, inline="always")
@@ -271,18 +198,9 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
     T = tri_rows.shape[0]
     height, width = z_buffer.shape
     U = 1 if units is None else units
-    issue = ip[P_ISSUE]
-    decide = ip[P_DECIDE]
-    rd_z = ip[P_RD_Z]
-    wr_z = ip[P_WR_Z]
-    wr_id = ip[P_WR_ID]
-    turn = ip[P_TURN]
-    reads_pz = ip[P_READS_PZ] != 0
-    bx = ip[P_BX]
-    by = ip[P_BY]
-    shared = ip[P_SHARED] != 0
-    setup_cycles = ip[P_SETUP]
-    span_cycles = ip[P_SPAN]
+    issue, decide, rd_z, wr_z, wr_id, turn, reads_pz, bx, by, shared = memory_params(ip)
+    setup_cycles, row_clocks, cmd_depth, set_depth, span_depth, frag_depth, bus_bpc, tri_bytes, ppc = \
+        upstream_params(ip, fp)
     bus_pass = ip[P_BUS_PASS] != 0
     memo_on = ip[P_MEMO] != 0
     ncmp = ip[P_NCMP]
@@ -292,9 +210,6 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
     max_cycles = ip[P_MAXCYC]
     skip_on = ip[P_SKIP] != 0
     t0 = ip[P_TRACE0]
-    bus_bpc = fp[F_BUS_BPC]
-    tri_bytes = fp[F_TRI_BYTES]
-    ppc = fp[F_PPC]
 
     record = cover.shape[0] == height and cover.shape[1] == width
     # lookup tables instead of integer division in the per-clock code (64-bit idiv is slow)
@@ -318,17 +233,13 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
     mp = 0 if shared else 1
     mi = 0 if shared else 2
 
-    cmd_depth = ip[P_CMD_D]
-    set_depth = ip[P_SETUP_D]
-    span_depth = ip[P_SPAN_D]
-    frag_depth = ip[P_FRAG_D]
     cmd_buf = np.zeros(cmd_depth, np.int64)          # triangle indices
     cmd_head = cmd_n = 0                             # ring head and count
     set_buf = np.zeros(set_depth, np.int64)
     set_head = set_n = 0
-    span_buf = np.zeros((U, ip[P_SPAN_D], 6), np.int64)   # triangle, row, lo, hi, z0, visible from clock
-    frag_buf = np.zeros((U, ip[P_FRAG_D], 4), np.int64)
-    frag_z = np.zeros((U, ip[P_FRAG_D]))
+    span_buf = np.zeros((U, span_depth, 6), np.int64)   # triangle, row, lo, hi, z0, visible from clock
+    frag_buf = np.zeros((U, frag_depth, 4), np.int64)
+    frag_z = np.zeros((U, frag_depth))
 
     ru = np.zeros((U, R_FIELDS), np.int64)           # per raster unit, columns R_*
     ru[:, R_FLAGS] = -1
@@ -354,7 +265,6 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
     sg_lo = 0
     sg_hi = 0
     sg_z0 = 0
-    row_clocks = max(span_cycles, 1)
     bus_next = 0
     bus_credit = 0.0
 
@@ -815,92 +725,14 @@ def check_clock_budget(config, timing, bus_pass: bool, n_triangles: int) -> None
                               f"simulates at most {MAX_CLOCKS_PER_EVENT:,} clocks per access (use --fidelity "
                               f"analytic)")
     if bus_pass:
-        bus = n_triangles * triangle_bytes(config) / (float(config.get("host.bus_bytes_per_s")) * period * 1e-9)
+        bus = timing.bus_clocks(n_triangles)
         if bus > MAX_BUS_CLOCKS:
             raise ConfigError(f"{config.source}: host.bus_bytes_per_s = {config.get('host.bus_bytes_per_s'):g}: "
                               f"the pass's {n_triangles:,} triangles take {bus:,.0f} clocks of bus transfer; the cycle "
                               f"level simulates at most {MAX_BUS_CLOCKS:,} (use --fidelity analytic)")
 
 
-def kernel_params(config, program, timing, depth, bus_pass: bool, memo: bool, width: int, height: int,
-                  n_triangles: int, skip: bool = True):
-    """(ip, fp) parameter arrays of `run_pass` for a config / program / pass."""
-    check_clock_budget(config, timing, bus_pass, n_triangles)
-    ip = np.zeros(N_IP, np.int64)
-    ip[P_ISSUE] = timing.issue_interval
-    ip[P_DECIDE] = timing.decision_latency
-    ip[P_RD_Z] = timing.read_cycles_z
-    ip[P_WR_Z] = timing.write_cycles_z
-    ip[P_WR_ID] = timing.write_cycles_id
-    ip[P_TURN] = timing.turnaround
-    ip[P_READS_PZ] = int(program.reads_previous_z)
-    ip[P_BX] = int(config.get("memory.banks_x"))
-    ip[P_BY] = int(config.get("memory.banks_y"))
-    ip[P_SHARED] = int(bool(config.get("memory.shared_banks")))
-    ip[P_SETUP] = int(config.get("setup.cycles_per_triangle"))
-    ip[P_SPAN] = int(config.get("span_gen.cycles_per_span"))
-    ip[P_CMD_D] = int(config.get("host.command_fifo_depth"))
-    ip[P_SETUP_D] = int(config.get("setup.fifo_depth"))
-    ip[P_SPAN_D] = int(config.get("span_gen.fifo_depth"))
-    ip[P_FRAG_D] = int(config.get("zunit.fragment_fifo_depth"))
-    ip[P_BUS_PASS] = int(bus_pass)
-    ip[P_MEMO] = int(memo)
-    ip[P_SKIP] = int(skip)
-    ip[P_NCMP] = sum(op.kind == "compare" for w in program.words for op in w)
-    ip[P_NLOGIC] = sum(op.kind == "logic" for w in program.words for op in w)
-    ip[P_ZBYTES] = depth.word_bytes
-    ip[P_IDBYTES] = (int(config.get("memory.id_bits")) + 7) // 8
-    fp = np.zeros(3)
-    fp[F_BUS_BPC] = float(config.get("host.bus_bytes_per_s")) * timing.period_ns * 1e-9
-    fp[F_TRI_BYTES] = float(triangle_bytes(config))
-    fp[F_PPC] = float(config.get("zunit.pixels_per_clock"))
-    # safety bound: far more clocks than any pass can need (a stuck kernel ends instead of hanging)
-    per_tri = fp[F_TRI_BYTES] / fp[F_BUS_BPC] + ip[P_SETUP] + 4096 * ip[P_SPAN]
-    ip[P_MAXCYC] = int(min(2 ** 62, 1000 + n_triangles * per_tri * 4
-                           + 64 * width * height * (timing.issue_interval + timing.fragment_latency + 16)))
-    return ip, fp
-
-
-def host_pass_cycles(config, timing, depth, width: int, height: int) -> tuple[int, int, int]:
-    """(readback bytes, readback clocks, clear clocks) of one pass, paid outside the pipeline."""
-    rb = readback_bytes(config, width, height, "float" if depth.bits == 0 else depth.bits)
-    bus_bpc = float(config.get("host.bus_bytes_per_s")) * timing.period_ns * 1e-9
-    clear = math.ceil(width * height / float(config.get("memory.clear_pixels_per_clock")))
-    return rb, math.ceil(rb / bus_bpc), clear
-
-
-class SpanUnit(Unit):
-    """Base of the timed levels (cycle, analytic): the config's Timing and the frame's spans."""
-
-    def __init__(self, config, program, width, height, z_bits, subpixel_bits=16):
-        super().__init__(config, program, width, height, z_bits, subpixel_bits)
-        self.timing = derive_timing(config, program, z_bits)
-        self._spans = None
-
-    def load_faces(self, triangles: np.ndarray) -> None:
-        super().load_faces(triangles)
-        self._spans = None
-
-    def timing_summary(self) -> dict:
-        return summarize(self.timing, self.passes, self.config)
-
-    def share_faces(self, other: "SpanUnit") -> None:
-        """`load_faces` by taking `other`'s resident triangles and spans (read only, never written) instead
-        of setting them up again: threads simulating passes of one frame (hwsim.parallel)."""
-        self.tris, self._spans, self._stream, self.passes = other.tris, other._spans, None, []
-
-    def _frame_spans(self):
-        """`frame_spans` of the resident triangles, kept for the frame when its fragments fit the
-        fragment cache limit (it is the same every pass), else computed again each pass."""
-        if self._spans is not None:
-            return self._spans
-        t = self.tris
-        spans = frame_spans(t.X, t.Y, t.Z, t.area2, t.bias, self.one, self.width, self.height, self.depth.scale)
-        if spans[4].shape[0] <= self.fragment_cache_limit:
-            self._spans = spans
-        return spans
-
-
+@register("cycle")
 class CycleUnit(SpanUnit):
     """The unit simulated clock by clock (hwsim.pipeline.run_pass), images from the program itself."""
 
@@ -920,9 +752,9 @@ class CycleUnit(SpanUnit):
         req = self.trace_request
         if req is not None and req.pass_index == index:
             start = (self.z_buffer.copy(), self.previous_z.copy(), self.item_buffer.copy())
-        ip, fp = kernel_params(self.config, self.program, self.timing, self.depth, bus_pass,
-                               self.execute_mode != "every", self.width, self.height, t.count,
-                               self.skip_quiet_clocks)
+        check_clock_budget(self.config, self.timing, bus_pass, t.count)
+        ip, fp = kernel_params(self.config, self.program, self.timing, bus_pass, self.execute_mode != "every",
+                               self.width, self.height, t.count, self.skip_quiet_clocks)
         counters = np.zeros(stats.N_COUNTERS, np.int64)
         cover = np.zeros((self.height, self.width), np.int32) if self.record_coverage else np.zeros((0, 0), np.int32)
         units = int(self.config.get("zunit.raster_units"))
@@ -936,7 +768,7 @@ class CycleUnit(SpanUnit):
         out = stats.to_dict(counters)
         if self.record_coverage:
             self.coverage.append(cover)
-        rb, rb_cycles, clear = host_pass_cycles(self.config, self.timing, self.depth, self.width, self.height)
+        rb, rb_cycles, clear = self.timing.host_pass_cycles(self.width, self.height)
         out["readback.bytes"] = rb
         out["readback.cycles"] = rb_cycles
         out["clear.cycles"] = clear

@@ -12,6 +12,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from hwsim.zunit import quantize
+
 
 @njit(cache=True, inline="always")
 def row_range(Y, t, one, height):
@@ -99,3 +101,59 @@ def span_counts(X, Y, bias, area2, width, height, one):
                 spans[t] += 1
                 frags[t] += hi - lo + 1
     return spans, frags
+
+
+# Span records of `frame_spans` (int64 columns).
+S_ROW, S_LO, S_HI, S_Z0, S_GAP = range(5)
+
+
+@njit(cache=True, nogil=True)
+def frame_spans(X, Y, Z, area2, bias, one, width, height, scale):
+    """The span generator's and Z iterator's arithmetic for every triangle of the frame, done once
+    per frame on the host (it is the same every pass; the kernel charges its clocks per pass).
+
+    Returns (span0, rows, tail, spans, zs):
+      span0 (T + 1)  triangle t's non-empty spans are spans[span0[t]:span0[t + 1]], in row order
+      rows (T)       rows the span generator walks (centres in the clipped y extent); 0 = culled
+      tail (T)       rows after the last non-empty span (all rows when there is none)
+      spans (S, 5)   row, lo, hi, z0, gap: pixels lo..hi of the row have stored depths
+                     zs[z0 + px - lo]; gap = rows walked since the previous span (or since the
+                     triangle's first row), this one included
+      zs (F)         every fragment's stored depth (span_generator.fragment_depth, zunit.quantize)
+    Coverage and depths are exactly hwsim.span_generator's row_range / row_span / fragment_depth.
+    """
+    T = X.shape[0]
+    n_spans, n_frags = span_counts(X, Y, bias, area2, width, height, one)
+    span0 = np.zeros(T + 1, np.int64)
+    for t in range(T):
+        span0[t + 1] = span0[t] + n_spans[t]
+    spans = np.empty((span0[T], 5), np.int64)
+    zs = np.empty(n_frags.sum())
+    rows = np.zeros(T, np.int64)
+    tail = np.zeros(T, np.int64)
+    k = 0
+    m = 0
+    for t in range(T):
+        if area2[t] == 0:
+            continue
+        first, last = row_range(Y, t, one, height)
+        if first > last:
+            continue
+        rows[t] = last - first + 1
+        prev = first - 1
+        for py in range(first, last + 1):
+            lo, hi = row_span(X, Y, bias, t, py, one, width)
+            if lo > hi:
+                continue
+            spans[k, S_ROW] = py
+            spans[k, S_LO] = lo
+            spans[k, S_HI] = hi
+            spans[k, S_Z0] = m
+            spans[k, S_GAP] = py - prev
+            prev = py
+            k += 1
+            for px in range(lo, hi + 1):
+                zs[m] = quantize(fragment_depth(X, Y, Z, area2, t, px, py, one), scale)
+                m += 1
+        tail[t] = last - prev
+    return span0, rows, tail, spans, zs

@@ -7,8 +7,7 @@ unit and a one-line description, in the order the kernel uses, so a stats file c
 """
 from __future__ import annotations
 
-# (name, unit, description), in kernel index order.  Never reorder without updating the kernel:
-# the index constants are generated from this list.
+# (name, unit, description), in kernel index order: the C_* index constants below come from it.
 COUNTERS: tuple[tuple[str, str, str], ...] = (
     ("pass.cycles", "cycles", "clocks from the pass's first bus or display-list word to its last write"),
     ("bus.triangles", "triangles", "triangles sent over the host bus into the command FIFO"),
@@ -73,6 +72,33 @@ EXTRA: tuple[tuple[str, str, str], ...] = (
 
 INDEX = {name: i for i, (name, _, _) in enumerate(COUNTERS)}
 N_COUNTERS = len(COUNTERS)
+
+# The kernels' names for the indices (numba reads module globals as constants).
+C_PASS_CYCLES = INDEX["pass.cycles"]
+C_BUS_TRIS, C_BUS_BYTES = INDEX["bus.triangles"], INDEX["bus.bytes"]
+C_BUS_BUSY, C_BUS_FULL = INDEX["bus.busy_cycles"], INDEX["bus.stall_cycles.fifo_full"]
+C_DL_TRIS = INDEX["display_list.triangles"]
+C_SU_TRIS, C_SU_CULLED, C_SU_BUSY = INDEX["setup.triangles"], INDEX["setup.culled"], INDEX["setup.busy_cycles"]
+C_SU_FULL, C_SU_EMPTY = INDEX["setup.stall_cycles.fifo_full"], INDEX["setup.stall_cycles.fifo_empty"]
+C_SG_TRIS, C_SG_ROWS, C_SG_SPANS = INDEX["span_gen.triangles"], INDEX["span_gen.rows"], INDEX["span_gen.spans"]
+C_SG_BUSY, C_SG_FULL = INDEX["span_gen.busy_cycles"], INDEX["span_gen.stall_cycles.fifo_full"]
+C_SG_EMPTY = INDEX["span_gen.stall_cycles.fifo_empty"]
+C_IT_SPANS, C_IT_FRAGS = INDEX["zunit.iterator.spans"], INDEX["zunit.iterator.fragments"]
+C_IT_FULL, C_IT_EMPTY = INDEX["zunit.iterator.stall_cycles.fifo_full"], INDEX["zunit.iterator.stall_cycles.fifo_empty"]
+C_ZU_FRAGS, C_ZU_CMP, C_ZU_LOGIC = INDEX["zunit.fragments"], INDEX["zunit.compares"], INDEX["zunit.logic_ops"]
+C_ZU_ZW, C_ZU_IW, C_ZU_BUSY = INDEX["zunit.z_writes"], INDEX["zunit.id_writes"], INDEX["zunit.busy_cycles"]
+C_ZU_EMPTY, C_ZU_MEM = INDEX["zunit.stall_cycles.fifo_empty"], INDEX["zunit.stall_cycles.memory_bandwidth"]
+C_ZU_RMW = INDEX["zunit.stall_cycles.rmw_turnaround"]
+C_BY_ITER, C_BY_SPAN = INDEX["zunit.starved_by.iterator"], INDEX["zunit.starved_by.span_gen"]
+C_BY_SETUP, C_BY_BUS = INDEX["zunit.starved_by.setup"], INDEX["zunit.starved_by.bus"]
+C_BY_FILL = INDEX["zunit.starved_by.fill_drain"]
+C_MZ_READS, C_MZ_BREAD = INDEX["memory.z_buffer.reads"], INDEX["memory.z_buffer.bytes_read"]
+C_MZ_WRITES, C_MZ_BWRITE = INDEX["memory.z_buffer.writes"], INDEX["memory.z_buffer.bytes_written"]
+C_MZ_BUSY = INDEX["memory.z_buffer.busy_cycles"]
+C_MP_READS, C_MP_BREAD = INDEX["memory.previous_z.reads"], INDEX["memory.previous_z.bytes_read"]
+C_MP_BUSY = INDEX["memory.previous_z.busy_cycles"]
+C_MI_WRITES, C_MI_BWRITE = INDEX["memory.item_buffer.writes"], INDEX["memory.item_buffer.bytes_written"]
+C_MI_BUSY = INDEX["memory.item_buffer.busy_cycles"]
 UNITS = {name: unit for name, unit, _ in COUNTERS + EXTRA}
 DESCRIPTIONS = {name: desc for name, _, desc in COUNTERS + EXTRA}
 
@@ -109,13 +135,3 @@ def stall_summary(counters: dict) -> dict:
     """{cause: cycles} from dotted counters (causes listed in STALL_CAUSES)."""
     return {cause: int(sum(counters.get(k, 0) for k in keys)) for cause, keys in STALL_CAUSES.items()}
 
-
-def format_stats(counters: dict) -> str:
-    """gem5-style text: one `name  value  # unit: description` line per counter."""
-    width = max((len(k) for k in counters), default=0)
-    lines = []
-    for k, v in counters.items():
-        unit = UNITS.get(k, "")
-        desc = DESCRIPTIONS.get(k, "")
-        lines.append(f"{k:<{width}}  {v:>14}  # {unit}: {desc}" if desc else f"{k:<{width}}  {v:>14}")
-    return "\n".join(lines)

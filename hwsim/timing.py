@@ -38,7 +38,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
+from numba import njit
+
+from hwsim import stats
 from hwsim.config import ConfigError, HardwareConfig
+from hwsim.setup import TRIANGLE_DTYPE
 from hwsim.zunit import DepthFormat
 from microcode.assembler import Program
 
@@ -67,14 +72,19 @@ class Timing:
     execute_cycles: int             # clocks from the fragment's read issue to its write decision, excl. memory
     read_latency: int               # clocks from read issue to data
     read_cycles_z: int              # clocks a bank is busy for one Z word read
-    read_cycles_id: int             # (unused: the id buffer is never read) kept for symmetry
     write_cycles_z: int             # clocks a bank is busy for one Z word write
     write_cycles_id: int            # clocks a bank is busy for one id word write
     turnaround: int                 # clocks to turn a bank from read to write (read-modify-write)
     reads_previous_z: bool
     logic_depth: int                # logic ops on the longest compare -> write path
+    shared_banks: bool              # memory.shared_banks: the three buffers in one bank set
+    z_bytes: int                    # bytes of a depth word (DepthFormat.word_bytes)
+    id_bytes: int                   # bytes of an item buffer word, ceil(memory.id_bits / 8)
+    triangle_bytes: int             # bytes of one triangle on the host bus (`triangle_bytes`)
+    bus_bytes_per_clock: float      # host.bus_bytes_per_s over one clock
+    readback_z: bool                # host.readback_z: the Z image is read back with the id image
+    clear_pixels_per_clock: float   # memory.clear_pixels_per_clock
     notes: dict = field(default_factory=dict)
-    shared_banks: bool = False      # memory.shared_banks: the three buffers in one bank set
 
     @property
     def clock_hz(self) -> float:
@@ -102,6 +112,19 @@ class Timing:
         write = self.write_cycles_z + (self.write_cycles_id if self.shared_banks else 0)
         hold = max(read + self.turnaround, self.decision_latency) + write
         return hold if self.shared_banks else max(hold, self.decision_latency + self.write_cycles_id)
+
+    def bus_clocks(self, n_triangles: int) -> float:
+        """Clocks the host bus takes to send `n_triangles` triangles (a pass that pays the bus)."""
+        return n_triangles * self.triangle_bytes / self.bus_bytes_per_clock
+
+    def readback_bytes(self, width: int, height: int) -> int:
+        """Bytes read back to the host after a pass: the id image (+ the Z image when readback_z)."""
+        return width * height * (self.id_bytes + (self.z_bytes if self.readback_z else 0))
+
+    def host_pass_cycles(self, width: int, height: int) -> tuple[int, int, int]:
+        """(readback bytes, readback clocks, clear clocks) of one pass, paid outside the pipeline."""
+        rb = self.readback_bytes(width, height)
+        return rb, math.ceil(rb / self.bus_bytes_per_clock), math.ceil(width * height / self.clear_pixels_per_clock)
 
 
 def _ns(cfg: HardwareConfig, key: str) -> float:
@@ -239,29 +262,83 @@ def derive_timing(cfg: HardwareConfig, program: Program, z_bits=24) -> Timing:
     wr_z = _mem_cycles(float(cfg.get("memory.write_ns")), z_word_bits, width, period)
     wr_id = _mem_cycles(float(cfg.get("memory.write_ns")), id_bits, width, period)
     turn = math.ceil(float(cfg.get("memory.rmw_turnaround_ns")) / period - 1e-9)
-    return Timing(unit, period, stages, critical, word_cycles, issue, execute, read_latency, rd_z,
-                  _mem_cycles(float(cfg.get("memory.read_ns")), id_bits, width, period), wr_z, wr_id, turn,
-                  program.reads_previous_z, int(paths["depth"]), notes, bool(cfg.get("memory.shared_banks")))
+    return Timing(unit, period, stages, critical, word_cycles, issue, execute, read_latency, rd_z, wr_z, wr_id, turn,
+                  program.reads_previous_z, int(paths["depth"]), bool(cfg.get("memory.shared_banks")),
+                  depth.word_bytes, (id_bits + 7) // 8, triangle_bytes(cfg),
+                  float(cfg.get("host.bus_bytes_per_s")) * period * 1e-9, bool(cfg.get("host.readback_z")),
+                  float(cfg.get("memory.clear_pixels_per_clock")), notes)
 
 
 def triangle_bytes(cfg: HardwareConfig) -> int:
     """Bytes one triangle takes over the host bus: host.triangle_bytes, 0 = the TRIANGLE record."""
-    from hwsim.setup import TRIANGLE_DTYPE
     n = int(cfg.get("host.triangle_bytes"))
     return n if n > 0 else TRIANGLE_DTYPE.itemsize
 
 
-def readback_bytes(cfg: HardwareConfig, width: int, height: int, z_bits) -> int:
-    """Bytes read back to the host after a pass: the id image (+ the Z image when readback_z)."""
-    depth = DepthFormat.parse(z_bits)
-    id_bytes = (int(cfg.get("memory.id_bits")) + 7) // 8
-    per_pixel = id_bytes + (depth.word_bytes if bool(cfg.get("host.readback_z")) else 0)
-    return width * height * per_pixel
+# Integer parameter slots of the timed kernels (hwsim.pipeline.run_pass, hwsim.analytic.pass_clocks).
+(P_ISSUE, P_DECIDE, P_RD_Z, P_WR_Z, P_WR_ID, P_TURN, P_READS_PZ, P_BX, P_BY, P_SHARED,
+ P_SETUP, P_SPAN, P_CMD_D, P_SETUP_D, P_SPAN_D, P_FRAG_D, P_BUS_PASS, P_MEMO, P_NCMP, P_NLOGIC,
+ P_ZBYTES, P_IDBYTES, P_MAXCYC, P_SKIP, P_TRACE0) = range(25)
+N_IP = 25
+# Float parameter slots: bus bytes per clock, bytes per triangle, the Z iterator's pixels per clock.
+F_BUS_BPC, F_TRI_BYTES, F_PPC = 0, 1, 2
+
+
+def kernel_params(config, program, timing: Timing, bus_pass: bool, memo: bool, width: int, height: int,
+                  n_triangles: int, skip: bool = True):
+    """(ip, fp) parameter arrays (P_* / F_* slots) of the timed kernels for a config / program / pass."""
+    ip = np.zeros(N_IP, np.int64)
+    ip[P_ISSUE] = timing.issue_interval
+    ip[P_DECIDE] = timing.decision_latency
+    ip[P_RD_Z] = timing.read_cycles_z
+    ip[P_WR_Z] = timing.write_cycles_z
+    ip[P_WR_ID] = timing.write_cycles_id
+    ip[P_TURN] = timing.turnaround
+    ip[P_READS_PZ] = int(program.reads_previous_z)
+    ip[P_BX] = int(config.get("memory.banks_x"))
+    ip[P_BY] = int(config.get("memory.banks_y"))
+    ip[P_SHARED] = int(timing.shared_banks)
+    ip[P_SETUP] = int(config.get("setup.cycles_per_triangle"))
+    ip[P_SPAN] = int(config.get("span_gen.cycles_per_span"))
+    ip[P_CMD_D] = int(config.get("host.command_fifo_depth"))
+    ip[P_SETUP_D] = int(config.get("setup.fifo_depth"))
+    ip[P_SPAN_D] = int(config.get("span_gen.fifo_depth"))
+    ip[P_FRAG_D] = int(config.get("zunit.fragment_fifo_depth"))
+    ip[P_BUS_PASS] = int(bus_pass)
+    ip[P_MEMO] = int(memo)
+    ip[P_SKIP] = int(skip)
+    ip[P_NCMP] = sum(op.kind == "compare" for w in program.words for op in w)
+    ip[P_NLOGIC] = sum(op.kind == "logic" for w in program.words for op in w)
+    ip[P_ZBYTES] = timing.z_bytes
+    ip[P_IDBYTES] = timing.id_bytes
+    fp = np.zeros(3)
+    fp[F_BUS_BPC] = timing.bus_bytes_per_clock
+    fp[F_TRI_BYTES] = float(timing.triangle_bytes)
+    fp[F_PPC] = float(config.get("zunit.pixels_per_clock"))
+    # safety bound: far more clocks than any pass can need (a stuck kernel ends instead of hanging)
+    per_tri = fp[F_TRI_BYTES] / fp[F_BUS_BPC] + ip[P_SETUP] + 4096 * ip[P_SPAN]
+    ip[P_MAXCYC] = int(min(2 ** 62, 1000 + n_triangles * per_tri * 4
+                           + 64 * width * height * (timing.issue_interval + timing.fragment_latency + 16)))
+    return ip, fp
+
+
+@njit(cache=True, inline="always")
+def memory_params(ip):
+    """(issue, decide, rd_z, wr_z, wr_id, turn, reads_pz, bx, by, shared) of `ip`: the fragment unit and banks."""
+    return (ip[P_ISSUE], ip[P_DECIDE], ip[P_RD_Z], ip[P_WR_Z], ip[P_WR_ID], ip[P_TURN], ip[P_READS_PZ] != 0,
+            ip[P_BX], ip[P_BY], ip[P_SHARED] != 0)
+
+
+@njit(cache=True, inline="always")
+def upstream_params(ip, fp):
+    """(setup clocks, row clocks, cmd / setup / span / fragment FIFO depths, bus bytes per clock, triangle
+    bytes, pixels per clock) of `ip` / `fp`: the bus, setup, span generator and iterator."""
+    return (ip[P_SETUP], max(ip[P_SPAN], 1), ip[P_CMD_D], ip[P_SETUP_D], ip[P_SPAN_D], ip[P_FRAG_D],
+            fp[F_BUS_BPC], fp[F_TRI_BYTES], fp[F_PPC])
 
 
 def summarize(timing: Timing, passes, config: HardwareConfig) -> dict:
     """Whole-frame timing of a run (the timed units' `timing_summary`)."""
-    from hwsim import stats
     counters = stats.total(p.counters for p in passes)
     cycles = int(sum(p.cycles or 0 for p in passes))
     host = int(counters.get("readback.cycles", 0) + counters.get("clear.cycles", 0))

@@ -89,15 +89,6 @@ class Program:
     def ops(self, name: str) -> int:
         return sum(op.name == name for word in self.words for op in word)
 
-    def traffic(self) -> dict[str, int]:
-        """Memory accesses per fragment by target (writes happen only when their condition holds)."""
-        out: dict[str, int] = {}
-        for word in self.words:
-            for op in word:
-                if op.traffic:
-                    out[op.traffic] = out.get(op.traffic, 0) + 1
-        return out
-
 
 @lru_cache(maxsize=1)
 def isa() -> dict:

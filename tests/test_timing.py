@@ -6,7 +6,7 @@ import math
 import pytest
 
 from hwsim.config import ConfigError, load_config
-from hwsim.timing import derive_timing, readback_bytes, triangle_bytes
+from hwsim.timing import derive_timing, triangle_bytes
 from microcode.assembler import assemble, builtin_program
 
 CLASSIC = builtin_program("classic")
@@ -101,9 +101,10 @@ def test_memory_cycles_round_up_to_whole_clocks():
 def test_triangle_and_readback_bytes():
     assert triangle_bytes(cfg("ws1991", "host.triangle_bytes=0")) == 76
     assert triangle_bytes(cfg()) == 40
-    assert readback_bytes(cfg(), 64, 32, 24) == 64 * 32 * (3 + 3)
-    assert readback_bytes(cfg("ws1991", "host.readback_z=false"), 64, 32, "float") == 64 * 32 * 3
-    assert readback_bytes(cfg("ws1991", "memory.id_bits=32"), 10, 10, 16) == 100 * (4 + 2)
+    assert derive_timing(cfg(), CLASSIC, 24).readback_bytes(64, 32) == 64 * 32 * (3 + 3)
+    assert derive_timing(cfg("ws1991", "host.readback_z=false"), CLASSIC, "float").readback_bytes(64, 32) == 64 * 32 * 3
+    assert derive_timing(cfg("ws1991", "memory.id_bits=32"), CLASSIC, 16).readback_bytes(10, 10) == 100 * (4 + 2)
+    assert derive_timing(cfg("ws1991", "memory.id_bits=32"), CLASSIC, "float").readback_bytes(10, 10) == 100 * (4 + 4)
 
 
 @pytest.mark.parametrize("override, words", [

@@ -6,7 +6,7 @@ Per raster unit u (pixels px mod units == u):
   Z iterator      walks the head span's pixels of unit u, one per clock while the fragment FIFO
                   has room; the span leaves its FIFO with its last pixel.  The fragment's depth
                   comes from the frame's depth table `zs` (the span generator's plane evaluation,
-                  hwsim.pipeline.frame_spans: float arithmetic the RTL does not redo)
+                  hwsim.span_generator.frame_spans: float arithmetic the RTL does not redo)
   fragment FIFO   (face id, px, py, z)
   fragment unit   reads z_buffer / previous_z of the head fragment, evaluates the program's
                   condition network (hwsim.rtl.conditions), checks the banks and issues or stalls;
@@ -75,7 +75,7 @@ class SpanLayout:
 class RasterUnits(Elaboratable):
     """All raster units, their FIFOs, the bank controller and the frame memories of one frame.
 
-    `zs`: the frame's depth table (stored depth codes, hwsim.pipeline.frame_spans order)."""
+    `zs`: the frame's depth table (stored depth codes, hwsim.span_generator.frame_spans order)."""
 
     def __init__(self, spec, zs):
         self.spec = spec

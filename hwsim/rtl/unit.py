@@ -6,7 +6,7 @@ simulator until the pass drains, then reads the memories and the design's counte
 
 The span source is the test bench's driver: the cycle level's bus, setup and span generator
 (hwsim/README.md "Blocks and ports"), evaluated clock by clock in Python on the spans of
-hwsim.pipeline.frame_spans, back-pressured by the design's `room` outputs.  It pushes a span
+hwsim.span_generator.frame_spans, back-pressured by the design's `room` outputs.  It pushes a span
 into the FIFO of every raster unit whose pixels it holds and tells the design what it is doing
 (`up_cause`) for the starved_by counters.  So the RTL models span FIFO -> Z iterator ->
 fragment FIFO -> fragment unit -> memory banks, and the pass's clock count is that of the whole
@@ -21,16 +21,17 @@ from collections import deque
 import numpy as np
 
 from hwsim import stats
-from hwsim.pipeline import (C_BUS_BUSY, C_BUS_BYTES, C_BUS_FULL, C_BUS_TRIS, C_DL_TRIS, C_MI_BWRITE, C_MI_WRITES,
-                            C_MP_BREAD, C_MP_READS, C_MZ_BREAD, C_MZ_BWRITE, C_MZ_READS, C_MZ_WRITES, C_PASS_CYCLES,
-                            C_SG_BUSY, C_SG_EMPTY, C_SG_FULL, C_SG_ROWS, C_SG_SPANS, C_SG_TRIS, C_SU_BUSY,
-                            C_SU_CULLED, C_SU_EMPTY, C_SU_FULL, C_SU_TRIS, C_ZU_BUSY, C_ZU_CMP, C_ZU_LOGIC,
-                            F_BUS_BPC, F_TRI_BYTES, P_BUS_PASS, P_CMD_D, P_IDBYTES, P_ISSUE, P_MAXCYC, P_NCMP,
-                            P_NLOGIC, P_SETUP, P_SETUP_D, P_SPAN, P_ZBYTES, S_GAP, S_HI, S_LO, S_ROW, S_Z0,
-                            CycleUnit, host_pass_cycles, kernel_params)
+from hwsim.base import PassResult, register
+from hwsim.pipeline import CycleUnit
 from hwsim.rtl import RtlError, require
 from hwsim.rtl.spec import MAX_FRAGMENTS, RtlSpec
-from hwsim.unit import PassResult
+from hwsim.span_generator import S_GAP, S_HI, S_LO, S_ROW, S_Z0
+from hwsim.stats import (C_BUS_BUSY, C_BUS_BYTES, C_BUS_FULL, C_BUS_TRIS, C_DL_TRIS, C_MI_BWRITE, C_MI_WRITES,
+                         C_MP_BREAD, C_MP_READS, C_MZ_BREAD, C_MZ_BWRITE, C_MZ_READS, C_MZ_WRITES, C_PASS_CYCLES,
+                         C_SG_BUSY, C_SG_EMPTY, C_SG_FULL, C_SG_ROWS, C_SG_SPANS, C_SG_TRIS, C_SU_BUSY, C_SU_CULLED,
+                         C_SU_EMPTY, C_SU_FULL, C_SU_TRIS, C_ZU_BUSY, C_ZU_CMP, C_ZU_LOGIC)
+from hwsim.timing import (F_BUS_BPC, F_TRI_BYTES, P_BUS_PASS, P_CMD_D, P_IDBYTES, P_ISSUE, P_MAXCYC, P_NCMP, P_NLOGIC,
+                          P_SETUP, P_SETUP_D, P_SPAN, P_ZBYTES, kernel_params)
 
 
 class SpanSource:
@@ -146,6 +147,7 @@ class SpanSource:
         return pushed
 
 
+@register("rtl")
 class RtlUnit(CycleUnit):
     """The unit at register-transfer level (hwsim.rtl.raster.RasterUnits in Amaranth's simulator)."""
 
@@ -193,8 +195,8 @@ class RtlUnit(CycleUnit):
         if len(zs) > MAX_FRAGMENTS:
             raise RtlError(f"the rtl level simulates frames of at most {MAX_FRAGMENTS} fragments; this one has {len(zs)}")
         bus_pass = index == 0 or not bool(self.config.get("host.display_list"))
-        ip, fp = kernel_params(self.config, self.program, self.timing, self.depth, bus_pass, True,
-                               self.width, self.height, t.count, False)
+        ip, fp = kernel_params(self.config, self.program, self.timing, bus_pass, True, self.width, self.height,
+                               t.count, False)
         counters = np.zeros(stats.N_COUNTERS, np.int64)
         source = SpanSource(span0, rows, tail, spans, ip, fp, counters)
         core, sim, jobs = self._simulator(zs)
@@ -280,7 +282,7 @@ class RtlUnit(CycleUnit):
         counters[C_MI_WRITES] += iw
         counters[C_MI_BWRITE] += iw * ip[P_IDBYTES]
         result = stats.to_dict(counters)
-        rb, rb_cycles, clear = host_pass_cycles(self.config, self.timing, self.depth, self.width, self.height)
+        rb, rb_cycles, clear = self.timing.host_pass_cycles(self.width, self.height)
         result.update({"readback.bytes": rb, "readback.cycles": rb_cycles, "clear.cycles": clear})
         return PassResult(index, int(frags), int(zw), int(iw), out["modified"], t.count, int(out["cycles"]), result)
 
