@@ -22,16 +22,13 @@ import numpy as np
 
 from hwsim import stats
 from hwsim.base import PassResult, register
-from hwsim.pipeline import CycleUnit
+from hwsim.pipeline import CycleUnit, work_counters
 from hwsim.rtl import RtlError, require
 from hwsim.rtl.spec import MAX_FRAGMENTS, RtlSpec
 from hwsim.span_generator import S_GAP, S_HI, S_LO, S_ROW, S_Z0
-from hwsim.stats import (C_BUS_BUSY, C_BUS_BYTES, C_BUS_FULL, C_BUS_TRIS, C_DL_TRIS, C_MI_BWRITE, C_MI_WRITES,
-                         C_MP_BREAD, C_MP_READS, C_MZ_BREAD, C_MZ_BWRITE, C_MZ_READS, C_MZ_WRITES, C_PASS_CYCLES,
-                         C_SG_BUSY, C_SG_EMPTY, C_SG_FULL, C_SG_ROWS, C_SG_SPANS, C_SG_TRIS, C_SU_BUSY, C_SU_CULLED,
-                         C_SU_EMPTY, C_SU_FULL, C_SU_TRIS, C_ZU_BUSY, C_ZU_CMP, C_ZU_LOGIC)
-from hwsim.timing import (F_BUS_BPC, F_TRI_BYTES, P_BUS_PASS, P_CMD_D, P_IDBYTES, P_ISSUE, P_MAXCYC, P_NCMP, P_NLOGIC,
-                          P_SETUP, P_SETUP_D, P_SPAN, P_ZBYTES, kernel_params)
+from hwsim.stats import (C_BUS_BUSY, C_BUS_FULL, C_BUS_TRIS, C_DL_TRIS, C_PASS_CYCLES, C_SG_BUSY, C_SG_EMPTY, C_SG_FULL,
+                         C_SG_ROWS, C_SG_SPANS, C_SG_TRIS, C_SU_BUSY, C_SU_CULLED, C_SU_EMPTY, C_SU_FULL, C_SU_TRIS)
+from hwsim.timing import F_BUS_BPC, F_TRI_BYTES, P_BUS_PASS, P_CMD_D, P_MAXCYC, P_SETUP, P_SETUP_D, P_SPAN, kernel_params
 
 
 class SpanSource:
@@ -268,19 +265,7 @@ class RtlUnit(CycleUnit):
             counters[stats.INDEX[name]] += v
         frags, zw, iw = out["units"]["zunit.fragments"], out["units"]["zunit.z_writes"], out["units"]["zunit.id_writes"]
         counters[C_PASS_CYCLES] = out["cycles"]
-        counters[C_BUS_BYTES] += int(counters[C_BUS_TRIS] * fp[F_TRI_BYTES]) if bus_pass else 0
-        counters[C_ZU_CMP] += frags * ip[P_NCMP]
-        counters[C_ZU_LOGIC] += frags * ip[P_NLOGIC]
-        counters[C_ZU_BUSY] += frags * ip[P_ISSUE]
-        counters[C_MZ_READS] += frags
-        counters[C_MZ_BREAD] += frags * ip[P_ZBYTES]
-        counters[C_MZ_WRITES] += zw
-        counters[C_MZ_BWRITE] += zw * ip[P_ZBYTES]
-        if self.program.reads_previous_z:
-            counters[C_MP_READS] += frags
-            counters[C_MP_BREAD] += frags * ip[P_ZBYTES]
-        counters[C_MI_WRITES] += iw
-        counters[C_MI_BWRITE] += iw * ip[P_IDBYTES]
+        work_counters(counters, int(frags), int(zw), int(iw), ip, fp)
         result = stats.to_dict(counters)
         rb, rb_cycles, clear = self.timing.host_pass_cycles(self.width, self.height)
         result.update({"readback.bytes": rb, "readback.cycles": rb_cycles, "clear.cycles": clear})
