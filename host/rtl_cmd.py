@@ -349,7 +349,7 @@ BENCH_SCENES = {
 
 def bench_rows(log=print) -> list[dict]:
     """Clocks simulated per second of wall time, rtl and cycle levels, per preset and scene."""
-    from host.render.driver import prepare
+    from host.render.driver import PassClock, prepare, run_peel
     from host.scene.scene import parse_scene
     from hwsim.config import load_config
     from hwsim.unit import make_unit
@@ -364,14 +364,12 @@ def bench_rows(log=print) -> list[dict]:
                    "raster_units": int(cfg.get("zunit.raster_units"))}
             for fid in ("cycle", "rtl"):
                 unit = make_unit(fid, cfg, prog, p.width, p.height, 24)
-                unit.load_faces(p.triangles)
                 if fid == "cycle":          # compile / warm the kernel outside the timing
-                    unit.start_pass()
                     unit.load_faces(p.triangles)
-                t0 = time.perf_counter()
-                while unit.start_pass().modified:
-                    pass
-                wall = time.perf_counter() - t0
+                    unit.start_pass()
+                clock = PassClock()
+                run_peel(unit, p.triangles, clock=clock)
+                wall = clock.pass_seconds
                 cycles = unit.timing_summary()["cycles"]
                 row.update({f"{fid}_cycles": cycles, f"{fid}_wall_s": wall, f"{fid}_cycles_per_s": cycles / wall})
                 if fid == "rtl":
