@@ -270,12 +270,17 @@ def section_grid_size(rep: Report) -> None:
 
 # --- 4: speed against accuracy --------------------------------------------------------------------
 
-def section_accuracy(rep: Report) -> None:
-    import matplotlib.pyplot as plt
-    from matplotlib.ticker import NullFormatter
-    rep.log("4. speed against accuracy")
+def _accuracy_row(name, level, bits, margin, thick, ref, img, s, simulated=True) -> dict:
+    return {"scene": name, "level": level, "z_bits": bits, "depth_margin": margin, "thickness": thick,
+            "psnr_db": min(psnr(ref, img), 200.0), "rmse": float(np.sqrt(np.mean((ref - img) ** 2))),
+            "passes": s["passes"], "simulated_seconds": s["frame_seconds"] if simulated else "",
+            "wall_seconds": s["wall_seconds"]}
+
+
+def _accuracy_rows(rep: Report, names) -> list[dict]:
+    """Every (scene, z_bits, depth_margin, thickness) at the analytic level, then per z_bits the exact
+    fast path and the cycle level (passes in parallel, one after another), against float z."""
     rows = []
-    names = ["Blunt Fin", "Combustor"] if not rep.quick else ["Blunt Fin"]
     for name in names:
         base = data_scene(name, rep.size, projection="orthographic")   # wide margins need no eye
         ref, _ = run_scene(base.with_render(z_bits="float", thickness="exact"), progress=False)
@@ -285,27 +290,22 @@ def section_accuracy(rep: Report) -> None:
                 for thick in ("zbuffer", "exact"):
                     img, s = run_scene(base.with_render(z_bits=bits, depth_margin=margin, thickness=thick),
                                        fidelity="analytic", progress=False)
-                    rows.append({"scene": name, "level": "analytic", "z_bits": bits, "depth_margin": margin,
-                                 "thickness": thick, "psnr_db": min(psnr(ref, img), 200.0),
-                                 "rmse": float(np.sqrt(np.mean((ref - img) ** 2))), "passes": s["passes"],
-                                 "simulated_seconds": s["frame_seconds"], "wall_seconds": s["wall_seconds"]})
+                    rows.append(_accuracy_row(name, "analytic", bits, margin, thick, ref, img, s))
         for bits in (16, 24, 32, "float"):          # the exact fast path (render's default): the same images
             scene = base.with_render(z_bits=bits)
             run_scene(scene, fidelity="exact", progress=False)           # warm
             img, s = run_scene(scene, fidelity="exact", progress=False)
-            rows.append({"scene": name, "level": "exact", "z_bits": bits, "depth_margin": 0.0, "thickness": "zbuffer",
-                         "psnr_db": min(psnr(ref, img), 200.0), "rmse": float(np.sqrt(np.mean((ref - img) ** 2))),
-                         "passes": s["passes"], "simulated_seconds": "", "wall_seconds": s["wall_seconds"]})
+            rows.append(_accuracy_row(name, "exact", bits, 0.0, "zbuffer", ref, img, s, simulated=False))
             for level, jobs in (("cycle, passes in parallel", None), ("cycle, one pass after another", 1)):
                 img, s = run_scene(scene, fidelity="cycle", timed=True, jobs=jobs, progress=False)
-                rows.append({"scene": name, "level": level, "z_bits": bits, "depth_margin": 0.0,
-                             "thickness": "zbuffer", "psnr_db": min(psnr(ref, img), 200.0),
-                             "rmse": float(np.sqrt(np.mean((ref - img) ** 2))), "passes": s["passes"],
-                             "simulated_seconds": s["frame_seconds"], "wall_seconds": s["wall_seconds"]})
-    rep.table_csv("accuracy.csv", rows)
-    fast = [x for x in rows if x["level"] == "exact"]
-    cycle = [x for x in rows if x["level"].startswith("cycle")]
-    rows = [x for x in rows if x["level"] == "analytic"]
+                rows.append(_accuracy_row(name, level, bits, 0.0, "zbuffer", ref, img, s))
+    return rows
+
+
+def _accuracy_figure(names, rows, fast, cycle):
+    """PSNR against simulated time (left) and wall time (right), one row of panels per data set."""
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import NullFormatter
     fig, axes = plt.subplots(len(names), 2, figsize=(11, 4.2 * len(names)), squeeze=False)
     for row, name in enumerate(names):
         for ax, xkey, xlabel in ((axes[row, 0], "simulated_seconds", "simulated time per image (s, ws1991)"),
@@ -338,6 +338,18 @@ def section_accuracy(rep: Report) -> None:
             ax.grid(alpha=0.3)
         axes[row, 0].legend(fontsize=8)
     fig.tight_layout()
+    return fig
+
+
+def section_accuracy(rep: Report) -> None:
+    rep.log("4. speed against accuracy")
+    names = ["Blunt Fin", "Combustor"] if not rep.quick else ["Blunt Fin"]
+    rows = _accuracy_rows(rep, names)
+    rep.table_csv("accuracy.csv", rows)
+    fast = [x for x in rows if x["level"] == "exact"]
+    cycle = [x for x in rows if x["level"].startswith("cycle")]
+    rows = [x for x in rows if x["level"] == "analytic"]
+    fig = _accuracy_figure(names, rows, fast, cycle)
     rep.section("4. Speed against accuracy",
                 "Each point renders a data set at one setting of `z_bits` x `depth_margin` (the paper's advice: "
                 "hug the grid) x `thickness`, at the analytic level (its images are the peel's, bit for bit), "
