@@ -11,21 +11,23 @@ from __future__ import annotations
 import csv
 import os
 import tempfile
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from host.errors import DzsimError
+from host.render.driver import load, resolve_config
 from host.render.output import DEFAULT_BACKGROUND, parse_background, preview_pixels
 from host.render.passes import check_jobs
 from host.render.run import run_scene
-from host.scene.scene import Scene, load_scene as _load_scene_file, parse_scene
+from host.scene.scene import Scene, load_scene as _load_scene_file, parse_camera, parse_scene
 from host.studies.sweep import read_journal, run_sweep, toml_document, toml_value
 from hwsim.config import ConfigError, HardwareConfig, load_config, presets as _presets
 from hwsim.unit import FIDELITIES, RESTRICTED_FIDELITIES
 from microcode.errors import UserError
 
-__all__ = ["load_scene", "render", "simulate", "sweep", "hardware", "presets", "preview",
+__all__ = ["load_scene", "render", "SceneRenderer", "simulate", "sweep", "hardware", "presets", "preview",
            "UserError", "DzsimError", "ConfigError", "RENDER_FIDELITIES", "SIMULATE_FIDELITIES"]
 
 RENDER_FIDELITIES = ("exact", *FIDELITIES, *RESTRICTED_FIDELITIES, "auto")      # `dzsim render --fidelity`
@@ -83,6 +85,31 @@ def render(scene=None, *, hardware: str | None = None, overrides: dict | None = 
     _check("method", method, ("peel", "raycast"))
     return run_scene(load_scene(scene), method=method, fidelity=fidelity, hw=hardware, overrides=_sets(overrides),
                      progress=False)
+
+
+class SceneRenderer:
+    """Many views of one scene: `render(camera)` is `render` of the scene with those [camera] keys, the
+    same image and stats bit for bit, but the view-independent work (loading the grids and scalars, the
+    id table with its mesh checks: `host.render.driver.load`) is done once, here, and each render
+    redoes only the camera, projection, triangle setup, rasterization, sort and compositing."""
+
+    def __init__(self, scene=None, *, hardware: str | None = None, overrides: dict | None = None):
+        self.scene = load_scene(scene)
+        self._hardware, self._sets = hardware, _sets(overrides)
+        self.kept = load(self.scene, resolve_config(self.scene, hardware, self._sets))
+
+    def render(self, camera: dict | None = None, *, fidelity: str = "exact",
+               method: str = "peel") -> tuple[np.ndarray, dict]:
+        """(image, stats) of the scene seen with `camera` ({"azimuth": 45.0, "width": 512}, keys of
+        [camera] replacing the scene's, checked as a scene's are; None: the scene's camera)."""
+        _check("fidelity", fidelity, RENDER_FIDELITIES)
+        _check("method", method, ("peel", "raycast"))
+        if camera is not None and not isinstance(camera, dict):
+            raise DzsimError(f"camera = {camera!r}: expected a dict of [camera] keys")
+        scene = self.scene if not camera else replace(
+            self.scene, camera=parse_camera({**self.scene.camera, **camera}, "camera"))
+        return run_scene(scene, method=method, fidelity=fidelity, hw=self._hardware, overrides=self._sets,
+                         progress=False, kept=self.kept)
 
 
 def simulate(scene=None, *, hardware: str | None = None, overrides: dict | None = None, fidelity: str = "cycle",

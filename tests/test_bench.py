@@ -83,5 +83,9 @@ def test_peer_vtk_renders_the_same_picture(tmp_path, capsys):
     assert len(v["warm_seconds_all"]) == len(v["dzsim_exact_seconds_all"]) == 2     # alternated, one each a round
     assert v["ratio_per_round"] == [d / w for d, w in zip(v["dzsim_exact_seconds_all"], v["warm_seconds_all"])]
     assert v["ratio_per_round_median"] == pytest.approx(sum(v["ratio_per_round"]) / 2, rel=1e-12)
+    assert v["ratio_warm_to_vtk_warm"] == v["dzsim_warm_seconds"] / v["warm_seconds"]
+    assert v["ratio_warm_to_vtk_warm_median"] == v["dzsim_warm_seconds_median"] / v["warm_seconds_median"]
+    assert len(v["dzsim_warm_seconds_all"]) == 2
+    assert v["ratio_warm_per_round"] == [d / w for d, w in zip(v["dzsim_warm_seconds_all"], v["warm_seconds_all"])]
     assert v["psnr_db_against_dzsim"] >= 25.0          # the same picture (VTK integrates differently)
     assert "VTK peer" in (out / "bench.md").read_text() and "x VTK warm" in capsys.readouterr().out

@@ -99,17 +99,44 @@ def _gather_triangles(valid, tri_nodes, x, y, z, out_x, out_y, out_z, out_id):
             n += 1
 
 
+@dataclass(frozen=True)
+class Loaded:
+    """The view-independent part of `prepare`, kept to render other views of the same scene
+    (`view`, `run_scene(kept=...)`, `host.api.SceneRenderer`): the loaded grids' one id table with its
+    mesh checks, the streamed faces and the scalars.  Nothing in it depends on the [camera] table."""
+
+    scene: Scene
+    id_bits: int                             # memory.id_bits the table was checked against
+    faces: FaceTable | None = None           # the streamed faces (None for the triangle soup)
+    scalar: np.ndarray | None = None
+    transfer_lo: float = 0.0
+    transfer_hi: float = 1.0
+    transfer_range_from: str = "default"
+    cell_scalar: np.ndarray | None = None
+    ids: IdTable | None = None
+
+    def check_scene(self, scene: Scene, id_bits: int) -> None:
+        """A one-line error unless `scene` is this one with, at most, another [camera] table."""
+        if replace(scene, camera=self.scene.camera) != self.scene or id_bits != self.id_bits:
+            raise DzsimError(f"{scene.path}: the kept scene data are for {self.scene.path} with other grids, "
+                             f"transfer, render or memory.id_bits settings; only the [camera] table may differ")
+
+
 def prepare(scene: Scene, config: HardwareConfig) -> Prepared:
     """Load grids, build the scene's one id table, place the camera and project every streamed face
-    (SPEC §1-§4; README "Additional uses" for the mixed scenes' ids, overset priority and discarding).
+    (SPEC §1-§4; README "Additional uses" for the mixed scenes' ids, overset priority and discarding):
+    `view(load(scene, config))`."""
+    return view(load(scene, config))
+
+
+def load(scene: Scene, config: HardwareConfig) -> Loaded:
+    """The view-independent part of `prepare`: load grids, build the one id table (mesh checks,
+    overset priority, discarding) and the node scalars and transfer range.
 
     A scene of one grid is the table's simplest case: its faces only, nothing discarded."""
-    cam = scene.camera
     id_bits = int(config.get("memory.id_bits"))
     if scene.is_soup:
-        tris = make_triangle_soup(scene.grids[0].keys, scene.grids[0].where, cam["width"], cam["height"])
-        check_id_capacity(int(tris["id"].max(initial=0)), id_bits, scene.path)
-        return Prepared(scene, None, None, None, tris, 0.0, 1.0, np.array(scene.transfer_points), "default")
+        return Loaded(scene, id_bits)
     loaded = [load_grid_uses(spec) for spec in scene.grids]
     grids = [g for g, _ in loaded]
     ids = id_table(scene, grids, [ib for _, ib in loaded], id_bits)
@@ -130,12 +157,25 @@ def prepare(scene: Scene, config: HardwareConfig) -> Prepared:
     else:
         scalar, cell_scalar = scene_scalars(grids, scene.grids)
         lo, hi, how = data_range(scene, scalar if cell_scalar is None else cell_scalar)
-    camera = make_camera(table.nodes, cam["projection"], cam["azimuth"], cam["elevation"], cam["fov"],
+    return Loaded(scene, id_bits, streamed, scalar, lo, hi, how, cell_scalar, ids)
+
+
+def view(kept: Loaded, camera: dict | None = None) -> Prepared:
+    """The view-dependent part of `prepare`: place the camera (`camera`, a checked [camera] table;
+    None: the kept scene's) and project every streamed face; the triangle soup is made at the image's size."""
+    scene = kept.scene if camera is None else replace(kept.scene, camera=camera)
+    cam = scene.camera
+    if scene.is_soup:
+        tris = make_triangle_soup(scene.grids[0].keys, scene.grids[0].where, cam["width"], cam["height"])
+        check_id_capacity(int(tris["id"].max(initial=0)), kept.id_bits, scene.path)
+        return Prepared(scene, None, None, None, tris, 0.0, 1.0, np.array(scene.transfer_points), "default")
+    table = kept.ids.table
+    placed = make_camera(table.nodes, cam["projection"], cam["azimuth"], cam["elevation"], cam["fov"],
                          cam["width"], cam["height"], scene.render["depth_margin"],
                          f"{Path(scene.path).name} [render]", cam["zoom"])
-    return Prepared(scene, streamed, scalar, camera, screen_triangles(streamed, camera), lo, hi,
-                    np.array(scene.transfer_points, np.float64), how, cell_scalar, ids.mesh_warnings, ids,
-                    table.n_faces)
+    return Prepared(scene, kept.faces, kept.scalar, placed, screen_triangles(kept.faces, placed), kept.transfer_lo,
+                    kept.transfer_hi, np.array(scene.transfer_points, np.float64), kept.transfer_range_from,
+                    kept.cell_scalar, kept.ids.mesh_warnings, kept.ids, table.n_faces)
 
 
 def resolve_program(scene: Scene) -> Program:

@@ -12,8 +12,8 @@ from host.faces.table import decode_rgb
 from host.reference.raycast import raycast
 from host.reference.sorted_reference import reference_image
 from host.render import output
-from host.render.driver import (Progress, build_unit, compositor_for, prepare, resolve_config, resolve_program,
-                                run_peel, run_sorted)
+from host.render.driver import (Loaded, Progress, build_unit, compositor_for, prepare, resolve_config,
+                                resolve_program, run_peel, run_sorted, view)
 from host.render.figures import image_figure
 from host.render.passes import open_pool
 from host.render.records import peel_stats, scene_record, uses_record
@@ -39,7 +39,7 @@ class LayerWriter:
 def run_scene(scene: Scene, *, method: str = "peel", fidelity: str = "functional", hw: str | None = None,
               overrides=(), layers_dir=None, progress: bool | None = None, timed: bool = False,
               tolerance: float = 0.05, trace=None, jobs: int | None = 1,
-              scheduler: str | None = None) -> tuple[np.ndarray, dict]:
+              scheduler: str | None = None, kept: Loaded | None = None) -> tuple[np.ndarray, dict]:
     """Render a scene; returns (premultiplied RGBA (H, W, 4), stats dict).  Writes only the layer files,
     into `layers_dir` (an existing folder: the command's `OutputSet` temporary).
 
@@ -51,9 +51,14 @@ def run_scene(scene: Scene, *, method: str = "peel", fidelity: str = "functional
     `trace`: a hwsim.trace.TraceRequest, filled in by the cycle level (scenes of one grid drawn by the peel).
     `jobs` / `scheduler`: the cycle level's passes on that many threads (None: every core) or on a Dask
     cluster (host.render.passes, hwsim.parallel); scenes of one grid drawn by the peel, without `trace`.
+    `kept`: the view-independent part of prepare (`host.render.driver.load`) of this scene, or of one that
+    differs only in its [camera] table, reused instead of loading the grids again (a warm render:
+    the same image and stats as without it, bit for bit; `prepare_seconds` is then the view's part).
     """
     t0 = time.perf_counter()
     config = resolve_config(scene, hw, overrides)
+    if kept is not None:
+        kept.check_scene(scene, int(config.get("memory.id_bits")))
     program = resolve_program(scene)
     if fidelity == "exact":
         fidelity = exact_fidelity(program, method)
@@ -72,6 +77,7 @@ def run_scene(scene: Scene, *, method: str = "peel", fidelity: str = "functional
     elif scheduler:
         raise DzsimError(f"{scene.path}: --scheduler needs the cycle level (--fidelity cycle), a scene of one grid "
                          f"and no --trace")
+    body = partial(body, kept=kept)
     bar = Progress(f"dzsim {Path(scene.path).name}", progress)
     writer = LayerWriter(layers_dir) if layers_dir is not None else None
     try:
@@ -94,11 +100,12 @@ def exact_fidelity(program, method: str = "peel") -> str:
     return "layers" if method == "peel" and supports(program) else "functional"
 
 
-def _render(scene, config, program, method, fidelity, writer, bar, trace=None, pool=None) -> tuple[np.ndarray, dict]:
-    """The body of `run_scene`: prepare, then the peel (or the fast path, the optimized transparency, the
-    reference), then the stats."""
+def _render(scene, config, program, method, fidelity, writer, bar, trace=None, pool=None,
+            kept=None) -> tuple[np.ndarray, dict]:
+    """The body of `run_scene`: prepare (or only its view part, on `kept`), then the peel (or the fast path,
+    the optimized transparency, the reference), then the stats."""
     t0 = time.perf_counter()
-    prepared = prepare(scene, config)
+    prepared = prepare(scene, config) if kept is None else view(kept, scene.camera)
     t_prep = time.perf_counter() - t0
     if method == "raycast":
         image, stats = _reference(prepared, config, fidelity, bar)

@@ -157,7 +157,7 @@ def parse_scene(text: str, path: str = "<built-in default scene>", base_dir: Pat
             raise DzsimError(f"{name}: {t} = {short(doc[t])} should be a table [{t}]")
     unknown(doc, {"grid", "grids", "camera", "transfer", "render", "hardware", "surfaces", "primitives"}, name)
     grids = _grids(doc, name, base)
-    camera = _camera(doc.get("camera", {}), f"{name} [camera]")
+    camera = parse_camera(doc.get("camera", {}), f"{name} [camera]")
     rng, percentiles, points, cmap = parse_transfer(doc.get("transfer", {}), f"{name} [transfer]")
     render = _render(doc.get("render", {}), f"{name} [render]", base)
     hw = doc.get("hardware", {})
@@ -194,7 +194,7 @@ def _grids(doc: dict, name: str, base: Path) -> tuple[GridSpec, ...]:
     return grids
 
 
-def _camera(cam_t: dict, w: str) -> dict:
+def parse_camera(cam_t: dict, w: str) -> dict:
     """[camera]: every key of CAMERA_DEFAULTS, checked."""
     unknown(cam_t, CAMERA_DEFAULTS, w)
     camera = {k: get(cam_t, k, type(v), v, w) for k, v in CAMERA_DEFAULTS.items()}

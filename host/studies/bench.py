@@ -20,7 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from host.render.driver import PassClock, build_unit, compositor_for, prepare, resolve_config, resolve_program, run_peel
+from host.render.driver import (PassClock, build_unit, compositor_for, load, prepare, resolve_config,
+                                resolve_program, run_peel, view)
 from host.errors import DzsimError
 from host.geometry.loaders import data_dir
 from host.render.output import OutputSet, write_json
@@ -38,9 +39,11 @@ def bench_scene(data: Path):
     return parse_scene(text, "bench-bluntfin_ortho.toml", Path.cwd())
 
 
-def _timed_exact(scene) -> dict:
-    """The exact fast path (render's default) end to end: run_scene's wall time, loading and prepare included."""
-    image, stats = run_scene(scene, fidelity="exact", progress=False)
+def _timed_exact(scene, kept=None) -> dict:
+    """The exact fast path (render's default) end to end: run_scene's wall time, loading and prepare included;
+    with `kept` (host.render.driver.load of the scene) a warm render: only prepare's view part (camera,
+    projection) and the rest, the grids, scalars, id table and mesh checks kept."""
+    image, stats = run_scene(scene, fidelity="exact", progress=False, kept=kept)
     return {"fidelity": "exact", "passes": stats["passes"], "fragments": stats["fragments_total"],
             "wall_seconds": stats["wall_seconds"], "prepare_seconds": stats["prepare_seconds"],
             "unit_seconds": stats["wall_seconds"], "triangles": stats["triangles"], "image": image}
@@ -230,33 +233,46 @@ def _cycle_rows(scene, small, repeat: int, thread_counts) -> list[dict]:
 
 
 def _vtk_row(scene, size: int, repeat: int) -> dict:
-    """VTK's first render, then `repeat` rounds of one dzsim exact render and one VTK warm render each,
-    so both see the same machine load; the fastest and the median of each and their ratios."""
+    """VTK's first render, then `repeat` rounds of one cold dzsim exact render (run_scene whole), one warm
+    dzsim exact render (the view-independent part of prepare kept, as VTK keeps its structures) and one VTK
+    warm render each, so all see the same machine load; the fastest and the median of each and their
+    ratios to VTK's warm render.  The warm image must be the cold one bit for bit."""
     from host.geometry.loaders import load_grid
     from host.render.output import psnr
     from host.studies.peer_vtk import VtkPeer
-    prepared = prepare(scene, resolve_config(scene))
-    vtk = VtkPeer(prepared, load_grid(scene.grids[0]))
+    config = resolve_config(scene)
+    kept = load(scene, config)
+    vtk = VtkPeer(view(kept), load_grid(scene.grids[0]))
     try:
         first = vtk.render()
         image, _ = run_scene(scene, fidelity="exact", progress=False)
-        dz, warm = [], []
+        cold, warm_dz, warm = [], [], []
         for _ in range(repeat):
-            dz.append(_timed_exact(scene)["wall_seconds"])
+            cold.append(_timed_exact(scene)["wall_seconds"])
+            w = _timed_exact(scene, kept)
+            if w["image"].tobytes() != image.tobytes():
+                raise RuntimeError("bench: the warm render's image differs from the cold one (a bug)")
+            warm_dz.append(w["wall_seconds"])
             warm.append(vtk.render())
         peer_image = vtk.image()
         facts = vtk.facts()
     finally:
         vtk.close()
     v = dict(facts, size=size, peer="vtk", first_seconds=first, warm_seconds=min(warm), warm_seconds_all=warm,
-             warm_seconds_median=float(np.median(warm)), dzsim_exact_seconds=min(dz), dzsim_exact_seconds_all=dz,
-             dzsim_exact_seconds_median=float(np.median(dz)),
+             warm_seconds_median=float(np.median(warm)),
              psnr_db_against_dzsim=float(psnr(np.clip(image[..., :3], 0.0, 1.0), peer_image)))
-    v["ratio_dzsim_to_vtk_warm"] = v["dzsim_exact_seconds"] / v["warm_seconds"]
-    v["ratio_dzsim_to_vtk_warm_median"] = v["dzsim_exact_seconds_median"] / v["warm_seconds_median"]
-    v["ratio_per_round"] = [d / w for d, w in zip(dz, warm)]         # paired: the same load in a round
-    v["ratio_per_round_median"] = float(np.median(v["ratio_per_round"]))
+    v.update(_against_vtk("dzsim_exact", cold, warm, "ratio_dzsim_to_vtk_warm", "ratio_per_round"))
+    v.update(_against_vtk("dzsim_warm", warm_dz, warm, "ratio_warm_to_vtk_warm", "ratio_warm_per_round"))
     return v
+
+
+def _against_vtk(name: str, dz: list, warm: list, ratio: str, per_round: str) -> dict:
+    """dzsim's times `dz` beside VTK's warm times `warm` (paired by round): the fastest, the median, the
+    ratio of the fastest, of the medians, and each round's own ratio with their median."""
+    rounds = [d / w for d, w in zip(dz, warm)]           # paired: the same load in a round
+    return {f"{name}_seconds": min(dz), f"{name}_seconds_all": dz, f"{name}_seconds_median": float(np.median(dz)),
+            ratio: min(dz) / min(warm), f"{ratio}_median": float(np.median(dz)) / float(np.median(warm)),
+            per_round: rounds, f"{per_round}_median": float(np.median(rounds))}
 
 
 def _markdown(result: dict, repeat: int) -> list[str]:
@@ -299,19 +315,29 @@ def _markdown(result: dict, repeat: int) -> list[str]:
     if result["peers"]:
         lines += ["", "## VTK peer (`--peer vtk`), same process", "",
                   "vtkUnstructuredGridVolumeRayCastMapper on the tetrahedralized grid, offscreen (EGL), the same "
-                  "camera and transfer function (host/studies/peer_vtk.py). `first s` builds the mapper's structures; then "
-                  f"{repeat} rounds each render the scene once with dzsim (exact, all cores, run_scene's whole wall "
-                  "time: loading and prepare included) and once with VTK (warm), so both see the same load. "
-                  "`best` is the fastest of each, `median` the median; `ratio` = dzsim s / VTK warm s, of the bests, "
-                  "of the medians, and the median of the rounds' own ratios (paired: a round's two renders see "
-                  "the same load). PSNR: the two images, RGB (VTK's integrator is not SPEC's segment model).", "",
-                  "| size | tetrahedra | VTK first s | VTK warm s best | VTK warm s median | dzsim exact s best | "
-                  "dzsim exact s median | ratio of bests | ratio of medians | median ratio per round | PSNR dB |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|"]
+                  "camera and transfer function (host/studies/peer_vtk.py). `first s` builds the mapper's structures; "
+                  "its later renders (`VTK warm`) reuse them and redo only the view. Then "
+                  f"{repeat} rounds each render the scene three times: dzsim `cold` (exact, all cores, run_scene's "
+                  "whole wall time: reading the grid files, the face table and mesh checks, the id table, the camera, "
+                  "projection, triangle setup, rasterization, sort and compositing), dzsim `warm` (the same render "
+                  "with the view-independent part of prepare kept from an earlier one, `run_scene(kept=...)`, as "
+                  "`api.SceneRenderer` renders many views: the camera, projection, triangle setup, rasterization, "
+                  "sort and compositing redone; the image is the cold one's bit for bit, checked), and VTK warm, so "
+                  "all see the same load. `best` is the fastest of each, `median` the median; each ratio is dzsim s / "
+                  "VTK warm s: of the bests, of the medians, and the median of the rounds' own ratios (paired: a "
+                  "round's renders see the same load). PSNR: the two images, RGB (VTK's integrator is not SPEC's "
+                  "segment model).", "",
+                  "| size | tetrahedra | VTK first s | VTK warm s best / median | dzsim cold s best / median | "
+                  "cold / VTK: bests, medians, per round | dzsim warm s best / median | "
+                  "warm / VTK: bests, medians, per round | PSNR dB |",
+                  "|---|---|---|---|---|---|---|---|---|"]
         for v in result["peers"]:
             lines.append(f"| {v['size']}x{v['size']} | {v['tetrahedra']:,} | {v['first_seconds']:.3f} | "
-                         f"{v['warm_seconds']:.3f} | {v['warm_seconds_median']:.3f} | {v['dzsim_exact_seconds']:.3f} | "
-                         f"{v['dzsim_exact_seconds_median']:.3f} | {v['ratio_dzsim_to_vtk_warm']:.2f} | "
-                         f"{v['ratio_dzsim_to_vtk_warm_median']:.2f} | {v['ratio_per_round_median']:.2f} | "
-                         f"{v['psnr_db_against_dzsim']:.1f} |")
+                         f"{v['warm_seconds']:.3f} / {v['warm_seconds_median']:.3f} | "
+                         f"{v['dzsim_exact_seconds']:.3f} / {v['dzsim_exact_seconds_median']:.3f} | "
+                         f"{v['ratio_dzsim_to_vtk_warm']:.2f}, {v['ratio_dzsim_to_vtk_warm_median']:.2f}, "
+                         f"{v['ratio_per_round_median']:.2f} | "
+                         f"{v['dzsim_warm_seconds']:.3f} / {v['dzsim_warm_seconds_median']:.3f} | "
+                         f"{v['ratio_warm_to_vtk_warm']:.2f}, {v['ratio_warm_to_vtk_warm_median']:.2f}, "
+                         f"{v['ratio_warm_per_round_median']:.2f} | {v['psnr_db_against_dzsim']:.1f} |")
     return lines
