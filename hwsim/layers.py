@@ -9,8 +9,8 @@ of the pixel's sorted list, with the first-drawn face: the same item buffer and 
 peel, bit for bit, in one sort instead of one rasterization per pass.
 
 The work runs in parallel over image rows (numba prange): each row walks, in draw order, the
-triangles that touch it (a row -> triangles table) and sorts its pixels' lists while they are in
-cache, so every pixel's list depends only on its row, never on the thread count.  Coverage and
+triangles that touch it (a row -> triangles table) once, groups its fragments by pixel and sorts
+its pixels' lists while they are in cache, so every pixel's list depends only on its row, never on the thread count.  Coverage and
 stored depths are those of hwsim.functional (`edge_setup`, `row_span`, `stored_depth`): the same
 integers and float ops.
 
@@ -60,17 +60,38 @@ def row_triangles(rows, cols, area2, width, height):
 
 
 @njit(cache=True, parallel=True)
-def _walk_rows(X, Y, Z, ids, area2, bias, cols, one, scale, width, height, row_ptr, row_tri, record, ptr,
-               count, depth, face, layers, descending):
-    """Every covered pixel of every row, triangles in draw order: count it (record False) into
-    count[pixel], or store its (stored depth, id) at depth/face[ptr[pixel] + k], k its rank in draw
-    order, and then put the row's lists in peel order (`_peel_order`, layers[pixel] = distinct depths)."""
+def _row_room(row_ptr, row_tri, cols, width):
+    """Per row, the sum of its triangles' clipped column extents: at least the row's fragments."""
+    height = row_ptr.shape[0] - 1
+    room = np.zeros(height, np.int64)
+    for py in prange(height):
+        total = 0
+        for j in range(row_ptr[py], row_ptr[py + 1]):
+            t = row_tri[j]
+            total += min(cols[t, 1], width - 1) - max(cols[t, 0], 0) + 1
+        room[py] = total
+    return room
+
+
+@njit(cache=True, parallel=True)
+def _walk_rows(X, Y, Z, ids, area2, bias, cols, one, scale, width, height, row_ptr, row_tri, row_base, start,
+               depth, face, layers, descending):
+    """Every covered pixel of every row, triangles in draw order, in one walk: a row's fragments go in
+    draw order to scratch arrays, then by pixel (keeping draw order) to its room depth/face[row_base[py] :
+    row_base[py + 1]], pixel p's at start[p] : start[p + 1] (the last pixel's up to the room's end), and
+    each pixel's list is put in peel order (`_peel_order`, layers[p] = distinct depths).  Returns the
+    fragments."""
+    total = 0
     for py in prange(height):
         C = np.empty(3, np.int64)
         A = np.empty(3, np.int64)
         B = np.empty(3, np.int64)
-        k = np.zeros(width, np.int64)
-        base = py * width
+        room = row_base[py + 1] - row_base[py]
+        at = np.empty(room, np.int32)
+        d_row = np.empty(room, depth.dtype)
+        f_row = np.empty(room, face.dtype)
+        count = np.zeros(width, np.int64)
+        n = 0
         for j in range(row_ptr[py], row_ptr[py + 1]):
             t = row_tri[j]
             x_first = max(cols[t, 0], 0)
@@ -87,24 +108,35 @@ def _walk_rows(X, Y, Z, ids, area2, bias, cols, one, scale, width, height, row_p
             area = float(area2[t])
             for px in range(lo, hi + 1):
                 if (e0 | e1 | e2) >= 0:
-                    if record:
-                        q = ptr[base + px] + k[px]
-                        depth[q] = stored_depth(e0, e1, e2, b0, b1, b2, Z[t, 0], Z[t, 1], Z[t, 2], area, scale)
-                        face[q] = ids[t]
-                        k[px] += 1
-                    else:
-                        count[base + px] += 1
+                    at[n] = px
+                    d_row[n] = stored_depth(e0, e1, e2, b0, b1, b2, Z[t, 0], Z[t, 1], Z[t, 2], area, scale)
+                    f_row[n] = ids[t]
+                    count[px] += 1
+                    n += 1
                 e0 += A[0]
                 e1 += A[1]
                 e2 += A[2]
-        if record:
-            longest = 0
-            for p in range(base, base + width):
-                longest = max(longest, ptr[p + 1] - ptr[p])
-            tmp_d, tmp_f = np.empty(longest, depth.dtype), np.empty(longest, face.dtype)
-            runs = np.empty(longest + 1, np.int64)
-            for p in range(base, base + width):
-                layers[p] = _peel_order(depth, face, ptr[p], ptr[p + 1], descending, tmp_d, tmp_f, runs)
+        base = py * width
+        q = row_base[py]
+        longest = 0
+        for px in range(width):
+            start[base + px] = q
+            q += count[px]
+            longest = max(longest, count[px])
+        k = np.zeros(width, np.int64)
+        for i in range(n):
+            px = at[i]
+            slot = start[base + px] + k[px]
+            depth[slot] = d_row[i]
+            face[slot] = f_row[i]
+            k[px] += 1
+        tmp_d, tmp_f = np.empty(longest, depth.dtype), np.empty(longest, face.dtype)
+        runs = np.empty(longest + 1, np.int64)
+        for px in range(width):
+            p = base + px
+            layers[p] = _peel_order(depth, face, start[p], start[p] + count[px], descending, tmp_d, tmp_f, runs)
+        total += n
+    return total
 
 
 @njit(cache=True, inline="always")
@@ -202,23 +234,22 @@ def layer_lists(tris, width: int, height: int, scale: float, descending: bool):
     """Every pixel's layers in peel order, from one rasterization of `tris` (hwsim.setup.Setup).
 
     Returns (start, layers, depth, face, fragments): pixel p's layers are depth/face[start[p] :
-    start[p] + layers[p]] (stored depths, ids), the rest of its slot up to start[p + 1] holds the
-    fragments the strict compare drops; `fragments` = every covered pixel of every triangle.
+    start[p] + layers[p]] (stored depths, ids); after them lie the fragments the strict compare drops,
+    and after a row's last pixel, unread room up to the next row's start (start[p + 1]);
+    `fragments` = every covered pixel of every triangle.
     """
     one = 1 << tris.subpixel_bits
     row_ptr, row_tri = row_triangles(tris.rows, tris.cols, tris.area2, width, height)
+    row_base = np.zeros(height + 1, np.int64)
+    np.cumsum(_row_room(row_ptr, row_tri, tris.cols, width), out=row_base[1:])
     n_pixels = width * height
-    count = np.zeros(n_pixels, np.int64)
-    layers = np.zeros(n_pixels, np.int64)
-    _walk_rows(tris.X, tris.Y, tris.Z, tris.ids, tris.area2, tris.bias, tris.cols, one, scale, width, height,
-               row_ptr, row_tri, False, count, count, np.empty(0), np.empty(0, np.uint32), layers, descending)
-    start = np.zeros(n_pixels + 1, np.int64)
-    np.cumsum(count, out=start[1:])
-    n = int(start[-1])
-    depth, face = np.empty(n), np.empty(n, np.uint32)
-    _walk_rows(tris.X, tris.Y, tris.Z, tris.ids, tris.area2, tris.bias, tris.cols, one, scale, width, height,
-               row_ptr, row_tri, True, start, count, depth, face, layers, descending)
-    return start, layers, depth, face, n
+    start = np.empty(n_pixels + 1, np.int64)
+    start[n_pixels] = row_base[height]
+    layers = np.empty(n_pixels, np.int64)
+    depth, face = np.empty(int(row_base[height])), np.empty(int(row_base[height]), np.uint32)
+    n = _walk_rows(tris.X, tris.Y, tris.Z, tris.ids, tris.area2, tris.bias, tris.cols, one, scale, width, height,
+                   row_ptr, row_tri, row_base, start, depth, face, layers, descending)
+    return start, layers, depth, face, int(n)
 
 
 @njit(cache=True, parallel=True)

@@ -119,9 +119,27 @@ class LayerDepth:
         """One layer: world depth of each pixel's stored z (the yon plane's where no face)."""
         return self.camera.denormalize(np.where(ids > 0, self.depth_format.decode(stored), 1.0))
 
-    def of_codes(self, stored: np.ndarray) -> np.ndarray:
-        """Stored depths of fragments (every one a face's) -> world depth."""
-        return self.camera.denormalize(self.depth_format.decode(stored))
+    def of_lists(self, start: np.ndarray, layers: np.ndarray, stored: np.ndarray) -> np.ndarray:
+        """World depths of the layers stored[start[p] : start[p] + layers[p]] (hwsim.layers.layer_lists; the
+        rest left unset): the float operations of `__call__`, in parallel."""
+        n, f = self.camera.hither, self.camera.yon
+        perspective = self.camera.projection == "perspective"
+        a, b = (1.0 / n, 1.0 / n - 1.0 / f) if perspective else (n, f - n)
+        out = np.empty(len(stored))
+        _world_depths(start, layers, stored, self.depth_format.scale, perspective, a, b, out)
+        return out
+
+
+@njit(cache=True, parallel=True)
+def _world_depths(start, layers, stored, scale, perspective, a, b, out):
+    """out[q] for each layer q: `DepthFormat.decode` (scale 0: the float mode, no decoding) and then
+    `Camera.denormalize` with a, b = 1/hither, 1/hither - 1/yon (perspective) or hither, yon - hither."""
+    for p in prange(layers.shape[0]):
+        for q in range(start[p], start[p] + layers[p]):
+            z = stored[q]
+            if scale != 0.0:
+                z = min(max((z - 0.5) / scale, 0.0), 1.0)
+            out[q] = 1.0 / (a - z * b) if perspective else a + z * b
 
 
 class Compositor(Protocol):
@@ -185,7 +203,8 @@ class GridCompositor:
         f = self.faces
         cell_scalar = np.zeros(0) if self.cell_scalar is None else self.cell_scalar
         partner_ptr, partner_face = f.partners()
-        composite_lists(start, layers, face, self.depth.of_codes(stored), self.origin, self.direction, f.tri_nodes,
+        depth = self.depth.of_lists(start, layers, stored)
+        composite_lists(start, layers, face, depth, self.origin, self.direction, f.tri_nodes,
                         f.cells, self._far_normal, f.nodes, f.cell_active, self.scalar, cell_scalar, partner_ptr,
                         partner_face, self.points, self.lo, self.hi, self.diagonal, self.exact, self.front_to_back,
                         self.rgba, self.counts)
