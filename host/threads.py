@@ -13,7 +13,9 @@ import numba
 from host.errors import DzsimError
 
 # Iterations (rows, mostly) per chunk of a parallel loop: threads take chunks as they finish, so an
-# image whose rows cost unevenly, or a core another process holds, does not stall the rest.
+# image whose rows cost unevenly, or a core another process holds, does not stall the rest.  It is the
+# chunk of every parallel loop, the array expressions of a parallel kernel (np.zeros) included, so loops
+# over many cheap items go by blocks of hwsim.setup.ITEM_BLOCK and such kernels allocate with np.empty.
 CHUNK = 8
 
 

@@ -26,6 +26,7 @@ from numba import njit, prange
 
 from hwsim.base import PassResult, Unit, register
 from hwsim.functional import NARROW, edge_setup, stored_depth
+from hwsim.setup import ITEM_BLOCK
 from hwsim.span_generator import row_span
 from microcode.assembler import Program, builtin_program
 from microcode.errors import UserError
@@ -255,11 +256,12 @@ def layer_lists(tris, width: int, height: int, scale: float, descending: bool):
 @njit(cache=True, parallel=True)
 def _fill_layer(k, start, layers, depth, face, z_buffer, item_buffer):
     written = 0
-    for p in prange(layers.shape[0]):
-        if k < layers[p]:
-            z_buffer[p] = depth[start[p] + k]
-            item_buffer[p] = face[start[p] + k]
-            written += 1
+    for blk in prange((layers.shape[0] + ITEM_BLOCK - 1) // ITEM_BLOCK):
+        for p in range(blk * ITEM_BLOCK, min(layers.shape[0], (blk + 1) * ITEM_BLOCK)):
+            if k < layers[p]:
+                z_buffer[p] = depth[start[p] + k]
+                item_buffer[p] = face[start[p] + k]
+                written += 1
     return written
 
 

@@ -16,6 +16,9 @@ from numba import njit, prange
 
 TRIANGLE_DTYPE = np.dtype([("x", "f8", 3), ("y", "f8", 3), ("z", "f8", 3), ("id", "u4")])
 MAX_IMAGE_SIDE = 8192
+# Items per iteration of a parallel loop over many cheap, even items (triangles, faces, pixels): the
+# chunks of host.threads.CHUNK iterations (sized for rows) then hold enough work to be cheap to schedule.
+ITEM_BLOCK = 1024
 
 
 @dataclass(frozen=True)
@@ -50,23 +53,24 @@ def setup_triangles(tris: np.ndarray, subpixel_bits: int) -> Setup:
 @njit(cache=True, parallel=True)
 def _setup(x, y, z, one, X, Y, Z, area2, bias, rows, cols):
     half = one >> 1
-    for t in prange(x.shape[0]):
-        for v in range(3):
-            X[t, v] = np.int64(math.floor(x[t, v] * one + 0.5))
-            Y[t, v] = np.int64(math.floor(y[t, v] * one + 0.5))
-            Z[t, v] = z[t, v]
-        a2 = (X[t, 1] - X[t, 0]) * (Y[t, 2] - Y[t, 0]) - (Y[t, 1] - Y[t, 0]) * (X[t, 2] - X[t, 0])
-        if a2 < 0:
-            X[t, 1], X[t, 2] = X[t, 2], X[t, 1]
-            Y[t, 1], Y[t, 2] = Y[t, 2], Y[t, 1]
-            Z[t, 1], Z[t, 2] = Z[t, 2], Z[t, 1]
-        area2[t] = abs(a2)
-        # Edge i runs from vertex i+1 to vertex i+2; top: horizontal going right; left: going up.
-        for i in range(3):
-            a, b = (i + 1) % 3, (i + 2) % 3
-            dx, dy = X[t, b] - X[t, a], Y[t, b] - Y[t, a]
-            bias[t, i] = 0 if (dy == 0 and dx > 0) or dy < 0 else 1
-        ymin, ymax = min(Y[t, 0], Y[t, 1], Y[t, 2]), max(Y[t, 0], Y[t, 1], Y[t, 2])
-        xmin, xmax = min(X[t, 0], X[t, 1], X[t, 2]), max(X[t, 0], X[t, 1], X[t, 2])
-        rows[t, 0], rows[t, 1] = -((half - ymin) // one), (ymax - half) // one
-        cols[t, 0], cols[t, 1] = -((half - xmin) // one), (xmax - half) // one
+    for blk in prange((x.shape[0] + ITEM_BLOCK - 1) // ITEM_BLOCK):
+        for t in range(blk * ITEM_BLOCK, min(x.shape[0], (blk + 1) * ITEM_BLOCK)):
+            for v in range(3):
+                X[t, v] = np.int64(math.floor(x[t, v] * one + 0.5))
+                Y[t, v] = np.int64(math.floor(y[t, v] * one + 0.5))
+                Z[t, v] = z[t, v]
+            a2 = (X[t, 1] - X[t, 0]) * (Y[t, 2] - Y[t, 0]) - (Y[t, 1] - Y[t, 0]) * (X[t, 2] - X[t, 0])
+            if a2 < 0:
+                X[t, 1], X[t, 2] = X[t, 2], X[t, 1]
+                Y[t, 1], Y[t, 2] = Y[t, 2], Y[t, 1]
+                Z[t, 1], Z[t, 2] = Z[t, 2], Z[t, 1]
+            area2[t] = abs(a2)
+            # Edge i runs from vertex i+1 to vertex i+2; top: horizontal going right; left: going up.
+            for i in range(3):
+                a, b = (i + 1) % 3, (i + 2) % 3
+                dx, dy = X[t, b] - X[t, a], Y[t, b] - Y[t, a]
+                bias[t, i] = 0 if (dy == 0 and dx > 0) or dy < 0 else 1
+            ymin, ymax = min(Y[t, 0], Y[t, 1], Y[t, 2]), max(Y[t, 0], Y[t, 1], Y[t, 2])
+            xmin, xmax = min(X[t, 0], X[t, 1], X[t, 2]), max(X[t, 0], X[t, 1], X[t, 2])
+            rows[t, 0], rows[t, 1] = -((half - ymin) // one), (ymax - half) // one
+            cols[t, 0], cols[t, 1] = -((half - xmin) // one), (xmax - half) // one

@@ -11,6 +11,7 @@ import numpy as np
 from numba import njit, prange
 
 from host.scene.transfer import transfer
+from hwsim.setup import ITEM_BLOCK
 
 
 @njit(cache=True, inline="always")
@@ -115,21 +116,25 @@ def far_normals(tri_nodes, normal, nodes):
     oriented once: the triangle's normal signed like the face's, or the face's normal where the two are
     perpendicular.  dot(far_normal, dvec) has the sign `far_cell_of_triangle` tests, exactly (a negation
     commutes with rounding), so `far_cell_by` picks the same cell."""
-    out = np.zeros((tri_nodes.shape[0], 2, 3))
-    for face in prange(tri_nodes.shape[0]):
-        for k in range(2):
-            a, b, c = tri_nodes[face, k, 0], tri_nodes[face, k, 1], tri_nodes[face, k, 2]
-            if a < 0:
-                continue
-            ux, uy, uz = nodes[b, 0] - nodes[a, 0], nodes[b, 1] - nodes[a, 1], nodes[b, 2] - nodes[a, 2]
-            vx, vy, vz = nodes[c, 0] - nodes[a, 0], nodes[c, 1] - nodes[a, 1], nodes[c, 2] - nodes[a, 2]
-            nx, ny, nz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
-            along = nx * normal[face, 0] + ny * normal[face, 1] + nz * normal[face, 2]
-            if along == 0.0:
-                out[face, k, 0], out[face, k, 1], out[face, k, 2] = normal[face, 0], normal[face, 1], normal[face, 2]
-            else:
-                sign = 1.0 if along > 0.0 else -1.0
-                out[face, k, 0], out[face, k, 1], out[face, k, 2] = nx * sign, ny * sign, nz * sign
+    out = np.empty((tri_nodes.shape[0], 2, 3))      # not np.zeros: a parallel array expression, chunked for rows
+    for blk in prange((tri_nodes.shape[0] + ITEM_BLOCK - 1) // ITEM_BLOCK):
+        for face in range(blk * ITEM_BLOCK, min(tri_nodes.shape[0], (blk + 1) * ITEM_BLOCK)):
+            for k in range(2):
+                a, b, c = tri_nodes[face, k, 0], tri_nodes[face, k, 1], tri_nodes[face, k, 2]
+                if a < 0:
+                    for i in range(3):
+                        out[face, k, i] = 0.0
+                    continue
+                ux, uy, uz = nodes[b, 0] - nodes[a, 0], nodes[b, 1] - nodes[a, 1], nodes[b, 2] - nodes[a, 2]
+                vx, vy, vz = nodes[c, 0] - nodes[a, 0], nodes[c, 1] - nodes[a, 1], nodes[c, 2] - nodes[a, 2]
+                nx, ny, nz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+                along = nx * normal[face, 0] + ny * normal[face, 1] + nz * normal[face, 2]
+                if along == 0.0:
+                    for i in range(3):
+                        out[face, k, i] = normal[face, i]
+                else:
+                    sign = 1.0 if along > 0.0 else -1.0
+                    out[face, k, 0], out[face, k, 1], out[face, k, 2] = nx * sign, ny * sign, nz * sign
     return out
 
 

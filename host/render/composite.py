@@ -22,6 +22,7 @@ import numpy as np
 from numba import njit, prange
 
 from host.faces.rays import face_hit, far_cell_across, far_normals, segment
+from hwsim.setup import ITEM_BLOCK
 
 
 @njit(cache=True, inline="always")
@@ -134,12 +135,13 @@ class LayerDepth:
 def _world_depths(start, layers, stored, scale, perspective, a, b, out):
     """out[q] for each layer q: `DepthFormat.decode` (scale 0: the float mode, no decoding) and then
     `Camera.denormalize` with a, b = 1/hither, 1/hither - 1/yon (perspective) or hither, yon - hither."""
-    for p in prange(layers.shape[0]):
-        for q in range(start[p], start[p] + layers[p]):
-            z = stored[q]
-            if scale != 0.0:
-                z = min(max((z - 0.5) / scale, 0.0), 1.0)
-            out[q] = 1.0 / (a - z * b) if perspective else a + z * b
+    for blk in prange((layers.shape[0] + ITEM_BLOCK - 1) // ITEM_BLOCK):
+        for p in range(blk * ITEM_BLOCK, min(layers.shape[0], (blk + 1) * ITEM_BLOCK)):
+            for q in range(start[p], start[p] + layers[p]):
+                z = stored[q]
+                if scale != 0.0:
+                    z = min(max((z - 0.5) / scale, 0.0), 1.0)
+                out[q] = 1.0 / (a - z * b) if perspective else a + z * b
 
 
 class Compositor(Protocol):
