@@ -22,7 +22,6 @@ import numpy as np
 from numba import njit, prange
 
 from host.faces.rays import face_hit, far_cell_across, far_normals, segment
-from hwsim.setup import ITEM_BLOCK
 
 
 @njit(cache=True, inline="always")
@@ -86,13 +85,15 @@ def composite_layer(ids, depth, origin, direction, tri_nodes, cells, far_normal,
 
 
 @njit(cache=True, parallel=True)
-def composite_lists(start, layers, face, depth, origin, direction, tri_nodes, cells, far_normal, nodes, cell_active,
-                    scalar, cell_scalar, partner_ptr, partner_face, points, lo, hi, diagonal, exact, front_to_back,
-                    rgba, counts):
-    """Every layer of every pixel at once: pixel p = py * W + px has layers face/depth[start[p] :
-    start[p] + layers[p]] in peel order (hwsim.layers.layer_lists; depth decoded to world depth).  The
-    same `fold`s in the same order as one `composite_layer` per pass, so the same image bit for bit."""
+def composite_lists(start, layers, face, stored, depth_coefficients, origin, direction, tri_nodes, cells, far_normal,
+                    nodes, cell_active, scalar, cell_scalar, partner_ptr, partner_face, points, lo, hi, diagonal, exact,
+                    front_to_back, rgba, counts):
+    """Every layer of every pixel at once: pixel p = py * W + px has layers face/stored[start[p] :
+    start[p] + layers[p]] in peel order (hwsim.layers.layer_lists), each stored depth decoded by `world_depth`
+    (`depth_coefficients` = `LayerDepth.coefficients()`).  The same `fold`s in the same order as one
+    `composite_layer` per pass, so the same image bit for bit."""
     height, width = origin.shape[:2]
+    scale, perspective, a, b = depth_coefficients
     row_counts = np.zeros((height, 4), np.int64)
     for py in prange(height):
         rc = row_counts[py]
@@ -100,7 +101,8 @@ def composite_lists(start, layers, face, depth, origin, direction, tri_nodes, ce
             p = py * width + px
             last, last_d, last_s, last_k = 0, 0.0, 0.0, 0
             for q in range(start[p], start[p] + layers[p]):
-                last_d, last_s, last_k = fold(rgba, py, px, face[q], depth[q], origin[py, px], direction[py, px],
+                depth = world_depth(stored[q], scale, perspective, a, b)
+                last_d, last_s, last_k = fold(rgba, py, px, face[q], depth, origin[py, px], direction[py, px],
                                               tri_nodes, cells, far_normal, nodes, cell_active, scalar, cell_scalar,
                                               partner_ptr, partner_face, points, lo, hi, diagonal, exact,
                                               front_to_back, last, last_d, last_s, last_k, rc)
@@ -120,28 +122,22 @@ class LayerDepth:
         """One layer: world depth of each pixel's stored z (the yon plane's where no face)."""
         return self.camera.denormalize(np.where(ids > 0, self.depth_format.decode(stored), 1.0))
 
-    def of_lists(self, start: np.ndarray, layers: np.ndarray, stored: np.ndarray) -> np.ndarray:
-        """World depths of the layers stored[start[p] : start[p] + layers[p]] (hwsim.layers.layer_lists; the
-        rest left unset): the float operations of `__call__`, in parallel."""
+    def coefficients(self) -> tuple[float, bool, float, float]:
+        """(scale, perspective, a, b) for `world_depth`: the float operations of `__call__`, one fragment at a time."""
         n, f = self.camera.hither, self.camera.yon
         perspective = self.camera.projection == "perspective"
         a, b = (1.0 / n, 1.0 / n - 1.0 / f) if perspective else (n, f - n)
-        out = np.empty(len(stored))
-        _world_depths(start, layers, stored, self.depth_format.scale, perspective, a, b, out)
-        return out
+        return self.depth_format.scale, perspective, a, b
 
 
-@njit(cache=True, parallel=True)
-def _world_depths(start, layers, stored, scale, perspective, a, b, out):
-    """out[q] for each layer q: `DepthFormat.decode` (scale 0: the float mode, no decoding) and then
-    `Camera.denormalize` with a, b = 1/hither, 1/hither - 1/yon (perspective) or hither, yon - hither."""
-    for blk in prange((layers.shape[0] + ITEM_BLOCK - 1) // ITEM_BLOCK):
-        for p in range(blk * ITEM_BLOCK, min(layers.shape[0], (blk + 1) * ITEM_BLOCK)):
-            for q in range(start[p], start[p] + layers[p]):
-                z = stored[q]
-                if scale != 0.0:
-                    z = min(max((z - 0.5) / scale, 0.0), 1.0)
-                out[q] = 1.0 / (a - z * b) if perspective else a + z * b
+@njit(cache=True, inline="always")
+def world_depth(stored, scale, perspective, a, b):
+    """A fragment's stored depth -> world depth, as `LayerDepth` (`DepthFormat.decode`, scale 0 the float mode,
+    then `Camera.denormalize`) with (scale, perspective, a, b) = `LayerDepth.coefficients()`."""
+    z = stored
+    if scale != 0.0:
+        z = min(max((z - 0.5) / scale, 0.0), 1.0)
+    return 1.0 / (a - z * b) if perspective else a + z * b
 
 
 class Compositor(Protocol):
@@ -205,11 +201,10 @@ class GridCompositor:
         f = self.faces
         cell_scalar = np.zeros(0) if self.cell_scalar is None else self.cell_scalar
         partner_ptr, partner_face = f.partners()
-        depth = self.depth.of_lists(start, layers, stored)
-        composite_lists(start, layers, face, depth, self.origin, self.direction, f.tri_nodes,
-                        f.cells, self._far_normal, f.nodes, f.cell_active, self.scalar, cell_scalar, partner_ptr,
-                        partner_face, self.points, self.lo, self.hi, self.diagonal, self.exact, self.front_to_back,
-                        self.rgba, self.counts)
+        composite_lists(start, layers, face, stored, self.depth.coefficients(), self.origin, self.direction,
+                        f.tri_nodes, f.cells, self._far_normal, f.nodes, f.cell_active, self.scalar, cell_scalar,
+                        partner_ptr, partner_face, self.points, self.lo, self.hi, self.diagonal, self.exact,
+                        self.front_to_back, self.rgba, self.counts)
 
     def finish(self) -> np.ndarray:
         return self.rgba
