@@ -89,14 +89,14 @@ def render(scene=None, *, hardware: str | None = None, overrides: dict | None = 
 
 class SceneRenderer:
     """Many views of one scene: `render(camera)` is `render` of the scene with those [camera] keys, the
-    same image and stats bit for bit, but the view-independent work (loading the grids and scalars, the
-    id table with its mesh checks: `host.render.driver.load`) is done once, here, and each render
-    redoes only the camera, projection, triangle setup, rasterization, sort and compositing."""
+    same image and stats bit for bit, but the view-independent work (resolving the hardware, loading the
+    grids and scalars, the id table with its mesh checks: `host.render.driver.load`) is done once, here,
+    and each render redoes only the camera, projection, triangle setup, rasterization, sort and compositing."""
 
     def __init__(self, scene=None, *, hardware: str | None = None, overrides: dict | None = None):
         self.scene = load_scene(scene)
-        self._hardware, self._sets = hardware, _sets(overrides)
-        self.kept = load(self.scene, resolve_config(self.scene, hardware, self._sets))
+        self.config = resolve_config(self.scene, hardware, _sets(overrides))
+        self.kept = load(self.scene, self.config)
 
     def render(self, camera: dict | None = None, *, fidelity: str = "exact",
                method: str = "peel") -> tuple[np.ndarray, dict]:
@@ -108,8 +108,7 @@ class SceneRenderer:
             raise DzsimError(f"camera = {camera!r}: expected a dict of [camera] keys")
         scene = self.scene if not camera else replace(
             self.scene, camera=parse_camera({**self.scene.camera, **camera}, "camera"))
-        return run_scene(scene, method=method, fidelity=fidelity, hw=self._hardware, overrides=self._sets,
-                         progress=False, kept=self.kept)
+        return run_scene(scene, method=method, fidelity=fidelity, progress=False, kept=self.kept, config=self.config)
 
 
 def simulate(scene=None, *, hardware: str | None = None, overrides: dict | None = None, fidelity: str = "cycle",

@@ -20,6 +20,7 @@ from host.render.records import peel_stats, scene_record, uses_record
 from host.render.traces import check_machine
 from host.render.transparency import run_optimized
 from host.scene.scene import Scene
+from hwsim.config import HardwareConfig
 from hwsim.layers import supports
 from hwsim.parallel import ParallelCycleUnit
 from hwsim.unit import choose_fidelity
@@ -39,7 +40,8 @@ class LayerWriter:
 def run_scene(scene: Scene, *, method: str = "peel", fidelity: str = "functional", hw: str | None = None,
               overrides=(), layers_dir=None, progress: bool | None = None, timed: bool = False,
               tolerance: float = 0.05, trace=None, jobs: int | None = 1,
-              scheduler: str | None = None, kept: Loaded | None = None) -> tuple[np.ndarray, dict]:
+              scheduler: str | None = None, kept: Loaded | None = None,
+              config: HardwareConfig | None = None) -> tuple[np.ndarray, dict]:
     """Render a scene; returns (premultiplied RGBA (H, W, 4), stats dict).  Writes only the layer files,
     into `layers_dir` (an existing folder: the command's `OutputSet` temporary).
 
@@ -54,9 +56,11 @@ def run_scene(scene: Scene, *, method: str = "peel", fidelity: str = "functional
     `kept`: the view-independent part of prepare (`host.render.driver.load`) of this scene, or of one that
     differs only in its [camera] table, reused instead of loading the grids again (a warm render:
     the same image and stats as without it, bit for bit; `prepare_seconds` is then the view's part).
+    `config`: the hardware already resolved (`resolve_config(scene, hw, overrides)`), used instead of hw and
+    overrides (warm renders keep it too).
     """
     t0 = time.perf_counter()
-    config = resolve_config(scene, hw, overrides)
+    config = resolve_config(scene, hw, overrides) if config is None else config
     if kept is not None:
         kept.check_scene(scene, int(config.get("memory.id_bits")))
     program = resolve_program(scene)

@@ -39,11 +39,12 @@ def bench_scene(data: Path):
     return parse_scene(text, "bench-bluntfin_ortho.toml", Path.cwd())
 
 
-def _timed_exact(scene, kept=None) -> dict:
+def _timed_exact(scene, kept=None, config=None) -> dict:
     """The exact fast path (render's default) end to end: run_scene's wall time, loading and prepare included;
-    with `kept` (host.render.driver.load of the scene) a warm render: only prepare's view part (camera,
-    projection) and the rest, the grids, scalars, id table and mesh checks kept."""
-    image, stats = run_scene(scene, fidelity="exact", progress=False, kept=kept)
+    with `kept` (host.render.driver.load of the scene) and `config` (its resolved hardware) a warm render: only
+    prepare's view part (camera, projection) and the rest, the hardware, grids, scalars, id table and mesh
+    checks kept."""
+    image, stats = run_scene(scene, fidelity="exact", progress=False, kept=kept, config=config)
     return {"fidelity": "exact", "passes": stats["passes"], "fragments": stats["fragments_total"],
             "wall_seconds": stats["wall_seconds"], "prepare_seconds": stats["prepare_seconds"],
             "unit_seconds": stats["wall_seconds"], "triangles": stats["triangles"], "image": image}
@@ -234,9 +235,9 @@ def _cycle_rows(scene, small, repeat: int, thread_counts) -> list[dict]:
 
 def _vtk_row(scene, size: int, repeat: int) -> dict:
     """VTK's first render, then `repeat` rounds of one cold dzsim exact render (run_scene whole), one warm
-    dzsim exact render (the view-independent part of prepare kept, as VTK keeps its structures) and one VTK
-    warm render each, so all see the same machine load; the fastest and the median of each and their
-    ratios to VTK's warm render.  The warm image must be the cold one bit for bit."""
+    dzsim exact render (the hardware config and the view-independent part of prepare kept, as VTK keeps its
+    structures) and one VTK warm render each, so all see the same machine load; the fastest and the median
+    of each and their ratios to VTK's warm render.  The warm image must be the cold one bit for bit."""
     from host.geometry.loaders import load_grid
     from host.render.output import psnr
     from host.studies.peer_vtk import VtkPeer
@@ -249,7 +250,7 @@ def _vtk_row(scene, size: int, repeat: int) -> dict:
         cold, warm_dz, warm = [], [], []
         for _ in range(repeat):
             cold.append(_timed_exact(scene)["wall_seconds"])
-            w = _timed_exact(scene, kept)
+            w = _timed_exact(scene, kept, config)
             if w["image"].tobytes() != image.tobytes():
                 raise RuntimeError("bench: the warm render's image differs from the cold one (a bug)")
             warm_dz.append(w["wall_seconds"])
@@ -320,7 +321,8 @@ def _markdown(result: dict, repeat: int) -> list[str]:
                   f"{repeat} rounds each render the scene three times: dzsim `cold` (exact, all cores, run_scene's "
                   "whole wall time: reading the grid files, the face table and mesh checks, the id table, the camera, "
                   "projection, triangle setup, rasterization, sort and compositing), dzsim `warm` (the same render "
-                  "with the view-independent part of prepare kept from an earlier one, `run_scene(kept=...)`, as "
+                  "with the resolved hardware config and the view-independent part of prepare kept from an earlier "
+                  "one, `run_scene(kept=..., config=...)`, as "
                   "`api.SceneRenderer` renders many views: the camera, projection, triangle setup, rasterization, "
                   "sort and compositing redone; the image is the cold one's bit for bit, checked), and VTK warm, so "
                   "all see the same load. `best` is the fastest of each, `median` the median; each ratio is dzsim s / "
