@@ -34,7 +34,7 @@ def _scenes():
     yield parse_scene(synthetic_scene("spherical_shell_tets", "dims = [5, 9, 5]",
                                       dict(width=32, height=40, projection="perspective", azimuth=300.0),
                                       dict(z_bits="float", thickness="exact", order="back_to_front")), "b.toml")
-    for name in ("uses_multigrid.toml", "uses_transparency.toml", "triangle_soup.toml"):
+    for name in ("uses_multigrid.toml", "uses_transparency.toml", "triangle_soup.toml", "uses_overset.toml"):
         scene = load_scene(str(ROOT / "scenes" / name))
         yield dataclasses.replace(scene, camera={**scene.camera, "width": 32, "height": 32})
 
