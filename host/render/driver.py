@@ -29,6 +29,7 @@ from host.scene.scene import Scene
 from host.scene.transfer import data_range
 from hwsim.config import HardwareConfig, load_config
 from hwsim.setup import MAX_IMAGE_SIDE, TRIANGLE_DTYPE
+from hwsim.parallel import ParallelCycleUnit
 from hwsim.unit import PassResult, Unit, make_unit
 from hwsim.zunit import DepthFormat
 from microcode.assembler import Program, builtin_program, load_program
@@ -199,10 +200,15 @@ def resolve_config(scene: Scene, hw: str | None = None, overrides=()) -> Hardwar
     return load_config(spec, list(overrides), base_dir=base, where=f"{Path(scene.path).name} [hardware]")
 
 
-def build_unit(prepared: Prepared, config: HardwareConfig, program: Program, fidelity: str) -> Unit:
+def build_unit(prepared: Prepared, config: HardwareConfig, program: Program, fidelity: str, pool=None) -> Unit:
+    """The unit at `fidelity`; with a `pool` (host.render.passes) the cycle level with its passes on the
+    pool's workers (hwsim.parallel.ParallelCycleUnit)."""
     r = prepared.scene.render
     if max(prepared.width, prepared.height) > MAX_IMAGE_SIDE:
         raise DzsimError(f"image side should be at most {MAX_IMAGE_SIDE} pixels")
+    if pool is not None:
+        return ParallelCycleUnit(config, program, prepared.width, prepared.height, r["z_bits"], r["subpixel_bits"],
+                                 pool=pool)
     return make_unit(fidelity, config, program, prepared.width, prepared.height, r["z_bits"], r["subpixel_bits"])
 
 
@@ -279,7 +285,7 @@ def run_peel(unit: Unit, triangles: np.ndarray, compositor=None, on_layer=None, 
         clock.pass_seconds += t1 - t0
         clock.unit_seconds += t2 - t0
         passes.append(result)
-        ids = decode_rgb(rgb)
+        ids = decode_rgb(rgb) if on_layer is not None or compositor is not None else None
         if on_layer is not None:
             on_layer(result.index, ids, np.where(ids > 0, unit.depth.decode(stored), 1.0))
         if progress is not None:

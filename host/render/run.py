@@ -22,7 +22,6 @@ from host.render.transparency import run_optimized
 from host.scene.scene import Scene
 from hwsim.config import HardwareConfig
 from hwsim.layers import supports
-from hwsim.parallel import ParallelCycleUnit
 from hwsim.unit import choose_fidelity
 from microcode.assembler import builtin_program
 
@@ -116,11 +115,8 @@ def _render(scene, config, program, method, fidelity, writer, bar, trace=None, p
     elif scene.transparency == "optimized":
         image, stats = run_optimized(prepared, config, fidelity, writer, bar)
     else:
-        unit = build_unit(prepared, config, program, fidelity)
+        unit = build_unit(prepared, config, program, fidelity, pool)
         if pool is not None:
-            r = scene.render
-            unit = ParallelCycleUnit(config, program, prepared.width, prepared.height, r["z_bits"],
-                                     r["subpixel_bits"], pool=pool)
             unit.on_collect = lambda done, n: bar.update(f"cycle level: {done} of {n} passes simulated")
         if trace is not None:
             unit.trace_request = trace

@@ -63,13 +63,7 @@ def _timed_render(scene, fidelity: str, pool=None) -> dict:
     config = resolve_config(scene)
     prepared = prepare(scene, config)
     program = resolve_program(scene)
-    if pool is not None:
-        from hwsim.parallel import ParallelCycleUnit
-        r = scene.render
-        unit = ParallelCycleUnit(config, program, prepared.width, prepared.height, r["z_bits"], r["subpixel_bits"],
-                                 pool=pool)
-    else:
-        unit = build_unit(prepared, config, program, fidelity.split("-")[0])
+    unit = build_unit(prepared, config, program, fidelity.split("-")[0], pool)
     if fidelity == "functional-raster":
         unit.fragment_cache_limit = 0
     timed = fidelity not in ("functional", "functional-raster")
