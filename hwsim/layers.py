@@ -33,53 +33,80 @@ from microcode.errors import UserError
 from microcode.execute import truth_table
 
 RUN = 16        # pixel lists up to this long are insertion-sorted
+FLOAT32_EXACT = float(1 << 24)      # depth codes up to this scale (z_bits <= 24) are exact in float32
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
+def _drawn_rows(rows, cols, area2, t, width, height):
+    """The image rows triangle t is walked on, (first, last), empty when first > last (degenerate, or off
+    the image)."""
+    first, last = max(rows[t, 0], 0), min(rows[t, 1], height - 1)
+    if area2[t] == 0 or max(cols[t, 0], 0) > min(cols[t, 1], width - 1):
+        return 1, 0
+    return first, last
+
+
+@njit(cache=True, parallel=True)
 def row_triangles(rows, cols, area2, width, height):
-    """CSR image row -> triangles drawn on it, in draw order: (ptr (height + 1,), triangle indices)."""
+    """CSR image row -> triangles drawn on it, in draw order: (ptr (height + 1,), triangle indices).
+
+    Built in parallel over blocks of ITEM_BLOCK triangles: each block counts its triangles per row, a
+    block's entries in a row go after those of the blocks before it, so every row keeps draw order."""
     T = rows.shape[0]
-    ptr = np.zeros(height + 1, np.int64)
-    for t in range(T):
-        first, last = max(rows[t, 0], 0), min(rows[t, 1], height - 1)
-        if area2[t] == 0 or first > last or max(cols[t, 0], 0) > min(cols[t, 1], width - 1):
-            continue
-        for r in range(first, last + 1):
-            ptr[r + 1] += 1
-    for r in range(height):
-        ptr[r + 1] += ptr[r]
+    n_blocks = (T + ITEM_BLOCK - 1) // ITEM_BLOCK
+    count = np.empty((n_blocks, height), np.int64)
+    for blk in prange(n_blocks):
+        count[blk] = 0
+        for t in range(blk * ITEM_BLOCK, min(T, (blk + 1) * ITEM_BLOCK)):
+            first, last = _drawn_rows(rows, cols, area2, t, width, height)
+            for r in range(first, last + 1):
+                count[blk, r] += 1
+    ptr = np.empty(height + 1, np.int64)
+    ptr[0] = 0
+    for r in range(height):                 # count -> each block's first slot in the row
+        at = ptr[r]
+        for blk in range(n_blocks):
+            c = count[blk, r]
+            count[blk, r] = at
+            at += c
+        ptr[r + 1] = at
     tri = np.empty(ptr[height], np.int64)
-    fill = ptr[:-1].copy()
-    for t in range(T):
-        first, last = max(rows[t, 0], 0), min(rows[t, 1], height - 1)
-        if area2[t] == 0 or first > last or max(cols[t, 0], 0) > min(cols[t, 1], width - 1):
-            continue
-        for r in range(first, last + 1):
-            tri[fill[r]] = t
-            fill[r] += 1
+    for blk in prange(n_blocks):
+        for t in range(blk * ITEM_BLOCK, min(T, (blk + 1) * ITEM_BLOCK)):
+            first, last = _drawn_rows(rows, cols, area2, t, width, height)
+            for r in range(first, last + 1):
+                tri[count[blk, r]] = t
+                count[blk, r] += 1
     return ptr, tri
 
 
 @njit(cache=True, parallel=True)
-def _row_room(row_ptr, row_tri, cols, width):
-    """Per row, the sum of its triangles' clipped column extents: at least the row's fragments."""
+def _row_spans(row_ptr, row_tri, X, Y, bias, cols, one, width, span):
+    """Each (row, triangle) pair's columns to walk into span[j] = (lo, hi): the clipped bounding box of a
+    narrow triangle (tested pixel by pixel), else the covered pixels (`row_span`; empty: lo > hi).  Returns
+    per row the sum of its spans' lengths: at least the row's fragments."""
     height = row_ptr.shape[0] - 1
-    room = np.zeros(height, np.int64)
+    room = np.empty(height, np.int64)
     for py in prange(height):
         total = 0
         for j in range(row_ptr[py], row_ptr[py + 1]):
             t = row_tri[j]
-            total += min(cols[t, 1], width - 1) - max(cols[t, 0], 0) + 1
+            lo, hi = max(cols[t, 0], 0), min(cols[t, 1], width - 1)
+            if hi - lo >= NARROW:
+                lo, hi = row_span(X, Y, bias, t, py, one, width)
+            span[j, 0], span[j, 1] = lo, hi
+            total += max(hi - lo + 1, 0)
         room[py] = total
     return room
 
 
 @njit(cache=True, parallel=True)
-def _walk_rows(X, Y, Z, ids, area2, bias, cols, one, scale, width, height, row_ptr, row_tri, row_base, start,
+def _walk_rows(X, Y, Z, ids, area2, bias, one, scale, width, height, row_ptr, row_tri, span, row_base, start,
                depth, face, layers, descending):
-    """Every covered pixel of every row, triangles in draw order, in one walk: a row's fragments go in
-    draw order to scratch arrays, then by pixel (keeping draw order) to its room depth/face[row_base[py] :
-    row_base[py + 1]], pixel p's at start[p] : start[p + 1] (the last pixel's up to the room's end), and
+    """Every covered pixel of every row, triangles in draw order (each over its `_row_spans` columns), in one
+    walk: a row's fragments go in draw order to scratch arrays, then by pixel (keeping draw order) to its
+    room depth/face[row_base[py] : row_base[py + 1]], pixel p's at start[p] : start[p + 1] (the last pixel's
+    up to the room's end), and
     each pixel's list is put in peel order (`_peel_order`, layers[p] = distinct depths).  Returns the
     fragments."""
     total = 0
@@ -94,29 +121,28 @@ def _walk_rows(X, Y, Z, ids, area2, bias, cols, one, scale, width, height, row_p
         count = np.zeros(width, np.int64)
         n = 0
         for j in range(row_ptr[py], row_ptr[py + 1]):
+            lo, hi = span[j, 0], span[j, 1]
+            if lo > hi:
+                continue
             t = row_tri[j]
-            x_first = max(cols[t, 0], 0)
-            x_last = min(cols[t, 1], width - 1)
-            if x_last - x_first < NARROW:
-                lo, hi = x_first, x_last
-            else:
-                lo, hi = row_span(X, Y, bias, t, py, one, width)
             edge_setup(X, Y, t, one, C, A, B)
             b0, b1, b2 = bias[t, 0], bias[t, 1], bias[t, 2]
             e0 = C[0] + B[0] * py + A[0] * lo - b0
             e1 = C[1] + B[1] * py + A[1] * lo - b1
             e2 = C[2] + B[2] * py + A[2] * lo - b2
-            area = float(area2[t])
+            a0, a1, a2 = A[0], A[1], A[2]
+            z0, z1, z2, area = Z[t, 0], Z[t, 1], Z[t, 2], float(area2[t])
+            f = ids[t]
             for px in range(lo, hi + 1):
                 if (e0 | e1 | e2) >= 0:
                     at[n] = px
-                    d_row[n] = stored_depth(e0, e1, e2, b0, b1, b2, Z[t, 0], Z[t, 1], Z[t, 2], area, scale)
-                    f_row[n] = ids[t]
+                    d_row[n] = stored_depth(e0, e1, e2, b0, b1, b2, z0, z1, z2, area, scale)
+                    f_row[n] = f
                     count[px] += 1
                     n += 1
-                e0 += A[0]
-                e1 += A[1]
-                e2 += A[2]
+                e0 += a0
+                e1 += a1
+                e2 += a2
         base = py * width
         q = row_base[py]
         longest = 0
@@ -235,21 +261,23 @@ def layer_lists(tris, width: int, height: int, scale: float, descending: bool):
     """Every pixel's layers in peel order, from one rasterization of `tris` (hwsim.setup.Setup).
 
     Returns (start, layers, depth, face, fragments): pixel p's layers are depth/face[start[p] :
-    start[p] + layers[p]] (stored depths, ids); after them lie the fragments the strict compare drops,
+    start[p] + layers[p]] (stored depths, float32 when the depth codes fit it exactly, else float64; ids); after them lie the fragments the strict compare drops,
     and after a row's last pixel, unread room up to the next row's start (start[p + 1]);
     `fragments` = every covered pixel of every triangle.
     """
     one = 1 << tris.subpixel_bits
     row_ptr, row_tri = row_triangles(tris.rows, tris.cols, tris.area2, width, height)
+    span = np.empty((len(row_tri), 2), np.int64)
     row_base = np.zeros(height + 1, np.int64)
-    np.cumsum(_row_room(row_ptr, row_tri, tris.cols, width), out=row_base[1:])
+    np.cumsum(_row_spans(row_ptr, row_tri, tris.X, tris.Y, tris.bias, tris.cols, one, width, span), out=row_base[1:])
     n_pixels = width * height
     start = np.empty(n_pixels + 1, np.int64)
     start[n_pixels] = row_base[height]
     layers = np.empty(n_pixels, np.int64)
-    depth, face = np.empty(int(row_base[height])), np.empty(int(row_base[height]), np.uint32)
-    n = _walk_rows(tris.X, tris.Y, tris.Z, tris.ids, tris.area2, tris.bias, tris.cols, one, scale, width, height,
-                   row_ptr, row_tri, row_base, start, depth, face, layers, descending)
+    room = int(row_base[height])
+    depth, face = np.empty(room, np.float32 if 0.0 < scale <= FLOAT32_EXACT else np.float64), np.empty(room, np.uint32)
+    n = _walk_rows(tris.X, tris.Y, tris.Z, tris.ids, tris.area2, tris.bias, one, scale, width, height, row_ptr,
+                   row_tri, span, row_base, start, depth, face, layers, descending)
     return start, layers, depth, face, int(n)
 
 

@@ -18,8 +18,8 @@ import numpy as np
 from numba import njit, prange
 
 from host.faces.table import VTK_FACES, face_corners
-from host.geometry.grid import StructuredGrid
-from host.geometry.loaders import HEX_CORNERS, cell_corner_blocks
+from host.geometry.grid import StructuredGrid, bounds
+from host.geometry.loaders import cell_corner_blocks
 
 VOLUME_REL_TOL = 1e-6     # volumes agree to rounding (~1e-12 relative) in a valid mesh
 WINDING_WORK = 2e8        # point x triangle evaluations at most per pair of pieces (points are strided past it)
@@ -56,32 +56,48 @@ def _cell_flux(corners, centre, local, out):
 
 
 @njit(cache=True, parallel=True)
-def _block_flux(x, corner, centre, local, out):
-    """`_cell_flux` of a structured block's hexahedra read straight from its nodes x (nk, nj, ni, 3), cell
-    corner c at x[k + corner[c, 0], j + corner[c, 1], i + corner[c, 2]] (`cell_corner_blocks`' order);
-    cells in i-fastest order, the same sums bit for bit.  Parallel over k planes."""
+def _block_flux(x, centre, out):
+    """`_cell_flux` of a structured block's hexahedra read straight from its nodes x (nk, nj, ni, 3), corners
+    in `host.geometry.loaders.HEX_CORNERS` order, faces in VTK's (`_hex_flux`); cells in i-fastest order,
+    the same sums bit for bit.  Parallel over k planes."""
     nk, nj, ni = x.shape[0], x.shape[1], x.shape[2]
     for k in prange(nk - 1):
-        p = np.empty((4, 3))
         for j in range(nj - 1):
             for i in range(ni - 1):
-                v = 0.0
-                for f in range(local.shape[0]):
-                    n = 4 if local[f, 3] >= 0 else 3
-                    for q in range(n):
-                        c = local[f, q]
-                        for a in range(3):
-                            p[q, a] = x[k + corner[c, 0], j + corner[c, 1], i + corner[c, 2], a] - centre[a]
-                    v += _face_flux(p, n)
-                out[i + (ni - 1) * (j + (nj - 1) * k)] = v
+                out[i + (ni - 1) * (j + (nj - 1) * k)] = _hex_flux(
+                    _rel(x, k, j, i, centre), _rel(x, k, j, i + 1, centre), _rel(x, k, j + 1, i + 1, centre),
+                    _rel(x, k, j + 1, i, centre), _rel(x, k + 1, j, i, centre), _rel(x, k + 1, j, i + 1, centre),
+                    _rel(x, k + 1, j + 1, i + 1, centre), _rel(x, k + 1, j + 1, i, centre))
+
+
+@njit(cache=True, inline="always")
+def _rel(x, k, j, i, centre):
+    return x[k, j, i, 0] - centre[0], x[k, j, i, 1] - centre[1], x[k, j, i, 2] - centre[2]
+
+
+@njit(cache=True, inline="always")
+def _hex_flux(p0, p1, p2, p3, p4, p5, p6, p7):
+    """`_cell_flux` of one hexahedron, corners p0..p7 (relative to the centre): its faces in
+    VTK_FACES["hexahedron"] order, each `_face_flux`'s quadrilateral sum."""
+    v = 0.0
+    v += _quad_flux(p0, p4, p7, p3)
+    v += _quad_flux(p1, p2, p6, p5)
+    v += _quad_flux(p0, p1, p5, p4)
+    v += _quad_flux(p3, p7, p6, p2)
+    v += _quad_flux(p0, p3, p2, p1)
+    v += _quad_flux(p4, p5, p6, p7)
+    return v
+
+
+@njit(cache=True, inline="always")
+def _quad_flux(a, b, c, d):
+    return (_triple(a, b, c) + _triple(a, c, d) + _triple(b, c, d) + _triple(b, d, a)) / 12.0
 
 
 @njit(cache=True, inline="always")
 def _face_flux(p, n):
     """`polygon_flux` of one face, corners p[:n] (n = 3 or 4)."""
-    return _triple(p[0], p[1], p[2]) / 6.0 if n == 3 else (
-        _triple(p[0], p[1], p[2]) + _triple(p[0], p[2], p[3]) + _triple(p[1], p[2], p[3])
-        + _triple(p[1], p[3], p[0])) / 12.0
+    return _triple(p[0], p[1], p[2]) / 6.0 if n == 3 else _quad_flux(p[0], p[1], p[2], p[3])
 
 
 @njit(cache=True, inline="always")
@@ -100,15 +116,14 @@ def cell_volumes_by_faces(grid, faces) -> tuple[np.ndarray, float]:
     Both are sums of `polygon_flux` over faces (relative to the bounding-box centre): the cells' own
     faces (VTK's local face order) and the table's boundary faces, oriented outward by their normals.
     """
-    centre = 0.5 * (faces.nodes.min(axis=0) + faces.nodes.max(axis=0))
+    lo, hi = bounds(faces.nodes)
+    centre = 0.5 * (lo + hi)
     volumes = []
     if isinstance(grid, StructuredGrid):        # no (M, 8, 3) corner copy: the kernel reads the nodes
-        local = _local_faces("hexahedron")
         for b in grid.blocks:
             ni, nj, nk = b.dims
             v = np.empty((ni - 1) * (nj - 1) * (nk - 1))
-            _block_flux(np.ascontiguousarray(b.xyz.reshape(nk, nj, ni, 3)), np.array(HEX_CORNERS, np.int64), centre,
-                        local, v)
+            _block_flux(np.ascontiguousarray(b.xyz.reshape(nk, nj, ni, 3)), centre, v)
             volumes.append(v)
     else:
         for ctype, corners in cell_corner_blocks(grid):

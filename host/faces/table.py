@@ -16,6 +16,7 @@ from host.errors import DzsimError
 from host.geometry.grid import StructuredGrid, UnstructuredGrid
 from host.scene.values import MAX_FACE_IDS
 from hwsim.memory import decode_rgb, encode_rgb  # noqa: F401  (the id buffer's word layout)
+from hwsim.setup import ITEM_BLOCK
 
 # VTK's local face order per cell type (vtkTetra::Faces, vtkHexahedron::Faces, ...).
 VTK_FACES = {
@@ -117,10 +118,28 @@ def _orient(normal, toward):
 def handedness(dims, xyz) -> float:
     """+1 for a right-handed block (x_i x x_j . x_k > 0 at most cell corners), -1 for left-handed."""
     ni, nj, nk = dims
-    x = xyz.reshape(nk, nj, ni, 3)
-    o = x[:-1, :-1, :-1]
-    triple = np.einsum("...i,...i->...", np.cross(x[:-1, :-1, 1:] - o, x[:-1, 1:, :-1] - o), x[1:, :-1, :-1] - o)
-    return 1.0 if np.sum(triple > 0) >= np.sum(triple < 0) else -1.0
+    pos, neg = _corner_triples(np.ascontiguousarray(xyz, np.float64).reshape(nk, nj, ni, 3))
+    return 1.0 if pos >= neg else -1.0
+
+
+@njit(cache=True, parallel=True)
+def _corner_triples(x):
+    """(positive, negative) counts of (x_i x x_j) . x_k at each cell's first corner of x (nk, nj, ni, 3),
+    x_i, x_j, x_k the cell's edges from it along i, j, k."""
+    nk, nj, ni = x.shape[0], x.shape[1], x.shape[2]
+    pos = 0
+    neg = 0
+    for k in prange(nk - 1):
+        for j in range(nj - 1):
+            for i in range(ni - 1):
+                o = x[k, j, i]
+                a0, a1, a2 = x[k, j, i + 1, 0] - o[0], x[k, j, i + 1, 1] - o[1], x[k, j, i + 1, 2] - o[2]
+                b0, b1, b2 = x[k, j + 1, i, 0] - o[0], x[k, j + 1, i, 1] - o[1], x[k, j + 1, i, 2] - o[2]
+                c0, c1, c2 = x[k + 1, j, i, 0] - o[0], x[k + 1, j, i, 1] - o[1], x[k + 1, j, i, 2] - o[2]
+                t = (a1 * b2 - a2 * b1) * c0 + (a2 * b0 - a0 * b2) * c1 + (a0 * b1 - a1 * b0) * c2
+                pos += 1 if t > 0.0 else 0
+                neg += 1 if t < 0.0 else 0
+    return pos, neg
 
 
 def _structured_block_faces(dims, xyz_offset, cell_offset, id_offset, nodes):
@@ -284,26 +303,35 @@ def _partner_csr(n_ids: int, pairs_by_id: np.ndarray):
 
 
 def _table(n_ids, ids, quads, cells, normal, nodes, cell_active):
-    valid = np.zeros(n_ids, bool)
-    tri_nodes = np.full((n_ids, 2, 3), -1, np.int64)
-    full_cells = np.full((n_ids, 2), -1, np.int64)
-    full_normal = np.zeros((n_ids, 3))
+    valid, tri_nodes = np.empty(n_ids, bool), np.empty((n_ids, 2, 3), np.int64)
+    full_cells, full_normal = np.empty((n_ids, 2), np.int64), np.empty((n_ids, 3))
     _fill_table(np.asarray(ids, np.int64), quads, cells, normal, valid, tri_nodes, full_cells, full_normal)
     return full_cells, full_normal, tri_nodes, valid
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def _fill_table(ids, quads, cells, normal, valid, tri_nodes, full_cells, full_normal):
-    """Row r of the face arrays into the id-indexed tables at ids[r]; quad a, b, c, d -> (a, b, c), (a, c, d)."""
-    for r in range(ids.shape[0]):
-        f = ids[r]
-        valid[f] = True
-        tri_nodes[f, 0, 0], tri_nodes[f, 0, 1], tri_nodes[f, 0, 2] = quads[r, 0], quads[r, 1], quads[r, 2]
-        if quads[r, 3] >= 0:
-            tri_nodes[f, 1, 0], tri_nodes[f, 1, 1], tri_nodes[f, 1, 2] = quads[r, 0], quads[r, 2], quads[r, 3]
-        full_cells[f, 0], full_cells[f, 1] = cells[r, 0], cells[r, 1]
-        for a in range(3):
-            full_normal[f, a] = normal[r, a]
+    """The id-indexed tables: no face (valid False, corners and cells -1, normal 0) at every id, then row r of
+    the face arrays at ids[r] (distinct); quad a, b, c, d -> (a, b, c), (a, c, d).  Parallel over blocks."""
+    for blk in prange((valid.shape[0] + ITEM_BLOCK - 1) // ITEM_BLOCK):
+        for f in range(blk * ITEM_BLOCK, min(valid.shape[0], (blk + 1) * ITEM_BLOCK)):
+            valid[f] = False
+            for k in range(2):
+                full_cells[f, k] = -1
+                for v in range(3):
+                    tri_nodes[f, k, v] = -1
+            for a in range(3):
+                full_normal[f, a] = 0.0
+    for blk in prange((ids.shape[0] + ITEM_BLOCK - 1) // ITEM_BLOCK):
+        for r in range(blk * ITEM_BLOCK, min(ids.shape[0], (blk + 1) * ITEM_BLOCK)):
+            f = ids[r]
+            valid[f] = True
+            tri_nodes[f, 0, 0], tri_nodes[f, 0, 1], tri_nodes[f, 0, 2] = quads[r, 0], quads[r, 1], quads[r, 2]
+            if quads[r, 3] >= 0:
+                tri_nodes[f, 1, 0], tri_nodes[f, 1, 1], tri_nodes[f, 1, 2] = quads[r, 0], quads[r, 2], quads[r, 3]
+            full_cells[f, 0], full_cells[f, 1] = cells[r, 0], cells[r, 1]
+            for a in range(3):
+                full_normal[f, a] = normal[r, a]
 
 
 def structured_faces(grid: StructuredGrid) -> FaceTable:

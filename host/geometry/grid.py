@@ -12,6 +12,13 @@ import numpy as np
 Q_NAMES = ("density", "x-momentum", "y-momentum", "z-momentum", "energy")
 
 
+def bounds(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) (3,) of points (N, 3): min and max over the points, reduced along contiguous rows of the
+    transpose (numpy's min(axis=0) over an (N, 3) array is about 20x slower)."""
+    cols = np.ascontiguousarray(np.asarray(points).reshape(-1, 3).T)
+    return cols.min(axis=1), cols.max(axis=1)
+
+
 @dataclass(frozen=True)
 class StructuredBlock:
     """One curvilinear block with node dims (ni, nj, nk)."""

@@ -66,25 +66,30 @@ def cell_corner_blocks(grid):
 
 @njit(cache=True, parallel=True)
 def _block_volumes(x, vol):
-    """`_hex_volumes` of every cell of a block x (nk, nj, ni, 3), cells in i-fastest order, into vol."""
+    """`_hex_volumes`' arithmetic for every cell of a block x (nk, nj, ni, 3), cells in i-fastest order, into vol:
+    corners in `HEX_CORNERS` order, the 6 tetrahedra of `HEX_TETS` summed in turn."""
     nk, nj, ni = x.shape[0], x.shape[1], x.shape[2]
-    corner = np.array(HEX_CORNERS)
-    tets = np.array(HEX_TETS)
     for k in prange(nk - 1):
-        p = np.empty((8, 3))
         for j in range(nj - 1):
             for i in range(ni - 1):
-                for c in range(8):
-                    for a in range(3):
-                        p[c, a] = x[k + corner[c, 0], j + corner[c, 1], i + corner[c, 2], a]
+                p0, p1, p2, p3 = x[k, j, i], x[k, j, i + 1], x[k, j + 1, i + 1], x[k, j + 1, i]
+                p4, p5, p6, p7 = x[k + 1, j, i], x[k + 1, j, i + 1], x[k + 1, j + 1, i + 1], x[k + 1, j + 1, i]
                 total = 0.0
-                for t in range(6):
-                    p0, p1, p2, p3 = p[tets[t, 0]], p[tets[t, 1]], p[tets[t, 2]], p[tets[t, 3]]
-                    ux, uy, uz = p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]
-                    vx, vy, vz = p2[0] - p0[0], p2[1] - p0[1], p2[2] - p0[2]
-                    wx, wy, wz = p3[0] - p0[0], p3[1] - p0[1], p3[2] - p0[2]
-                    total += ((uy * vz - uz * vy) * wx + (uz * vx - ux * vz) * wy + (ux * vy - uy * vx) * wz) / 6.0
+                total += _tet_volume(p0, p1, p2, p6)
+                total += _tet_volume(p0, p2, p3, p6)
+                total += _tet_volume(p0, p3, p7, p6)
+                total += _tet_volume(p0, p7, p4, p6)
+                total += _tet_volume(p0, p4, p5, p6)
+                total += _tet_volume(p0, p5, p1, p6)
                 vol[i + (ni - 1) * (j + (nj - 1) * k)] = total
+
+
+@njit(cache=True, inline="always")
+def _tet_volume(p0, p1, p2, p3):
+    ux, uy, uz = p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]
+    vx, vy, vz = p2[0] - p0[0], p2[1] - p0[1], p2[2] - p0[2]
+    wx, wy, wz = p3[0] - p0[0], p3[1] - p0[1], p3[2] - p0[2]
+    return ((uy * vz - uz * vy) * wx + (uz * vx - ux * vz) * wy + (ux * vy - uy * vx) * wz) / 6.0
 
 
 def cell_volumes(grid) -> np.ndarray:

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from host.errors import DzsimError
+from host.geometry.grid import bounds
 
 
 @dataclass(frozen=True)
@@ -96,7 +97,7 @@ class Camera:
 def make_camera(nodes: np.ndarray, projection="orthographic", azimuth=30.0, elevation=20.0, fov=30.0,
                 width=256, height=256, depth_margin=0.0, where="[camera]", zoom=1.0) -> Camera:
     """The SPEC §4 camera for a set of grid nodes (N, 3), hither/yon hugging them."""
-    lo, hi = nodes.min(axis=0), nodes.max(axis=0)
+    lo, hi = bounds(nodes)
     centre = (lo + hi) / 2
     radius = float(np.linalg.norm(hi - lo) / 2)
     if not radius > 0:

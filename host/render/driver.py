@@ -13,13 +13,14 @@ from functools import cached_property
 from pathlib import Path
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from host.errors import DzsimError
 from host.faces.ids import IdTable, id_table, relevant_ids
 from host.faces.overset import apply_priority
 from host.faces.table import FaceTable, check_id_capacity, decode_rgb
 from host.geometry.fields import node_scalar
+from host.geometry.grid import bounds
 from host.geometry.loaders import load_grid_uses, scene_scalars
 from host.geometry.synthetic import make_triangle_soup
 from host.render.camera import Camera, make_camera
@@ -28,7 +29,7 @@ from host.render.mixed import MixedCompositor
 from host.scene.scene import Scene
 from host.scene.transfer import data_range
 from hwsim.config import HardwareConfig, load_config
-from hwsim.setup import MAX_IMAGE_SIDE, TRIANGLE_DTYPE
+from hwsim.setup import ITEM_BLOCK, MAX_IMAGE_SIDE, TRIANGLE_DTYPE
 from hwsim.parallel import ParallelCycleUnit
 from hwsim.unit import PassResult, Unit, make_unit
 from hwsim.zunit import DepthFormat
@@ -70,34 +71,54 @@ class Prepared:
     def diagonal(self) -> float:
         """The grids' bounding-box diagonal (every node's when the scene has no grid): the mixed compositor's D."""
         nodes = self.faces.nodes[:self.ids.grid_nodes] if self.ids.grid_nodes else self.faces.nodes
-        return float(np.linalg.norm(nodes.max(axis=0) - nodes.min(axis=0)))
+        lo, hi = bounds(nodes)
+        return float(np.linalg.norm(hi - lo))
 
 
 def screen_triangles(faces: FaceTable, camera: Camera) -> np.ndarray:
     """The faces' triangles projected to the screen, as the unit's TRIANGLE_DTYPE records, in id order
     (`FaceTable.triangles`)."""
     x, y, z = camera.project(faces.nodes)
-    n_tri = (faces.tri_nodes[:, :, 0] >= 0) & faces.valid[:, None]
-    out = np.empty(int(n_tri.sum()), TRIANGLE_DTYPE)
-    _gather_triangles(faces.valid, faces.tri_nodes, x, y, z, out["x"], out["y"], out["z"], out["id"])
+    first = _triangle_offsets(faces.valid, faces.tri_nodes)
+    out = np.empty(int(first[-1]), TRIANGLE_DTYPE)
+    _gather_triangles(faces.valid, faces.tri_nodes, first, x, y, z, out["x"], out["y"], out["z"], out["id"])
     return out
 
 
-@njit(cache=True)
-def _gather_triangles(valid, tri_nodes, x, y, z, out_x, out_y, out_z, out_id):
-    """Into the record array's field views (strided): each valid face's triangles, in id order."""
-    n = 0
-    for f in range(valid.shape[0]):
-        if not valid[f]:
-            continue
-        for k in range(2):
-            if tri_nodes[f, k, 0] < 0:
+@njit(cache=True, parallel=True)
+def _triangle_offsets(valid, tri_nodes):
+    """(blocks + 1,): the first output triangle of each block of ITEM_BLOCK face ids, then the total."""
+    n_blocks = (valid.shape[0] + ITEM_BLOCK - 1) // ITEM_BLOCK
+    first = np.empty(n_blocks + 1, np.int64)
+    first[0] = 0
+    for blk in prange(n_blocks):
+        n = 0
+        for f in range(blk * ITEM_BLOCK, min(valid.shape[0], (blk + 1) * ITEM_BLOCK)):
+            if valid[f]:
+                n += (1 if tri_nodes[f, 0, 0] >= 0 else 0) + (1 if tri_nodes[f, 1, 0] >= 0 else 0)
+        first[blk + 1] = n
+    for blk in range(n_blocks):
+        first[blk + 1] += first[blk]
+    return first
+
+
+@njit(cache=True, parallel=True)
+def _gather_triangles(valid, tri_nodes, first, x, y, z, out_x, out_y, out_z, out_id):
+    """Into the record array's field views (strided): each valid face's triangles, in id order, block by
+    block of ITEM_BLOCK ids from `_triangle_offsets`."""
+    for blk in prange(first.shape[0] - 1):
+        n = first[blk]
+        for f in range(blk * ITEM_BLOCK, min(valid.shape[0], (blk + 1) * ITEM_BLOCK)):
+            if not valid[f]:
                 continue
-            for v in range(3):
-                node = tri_nodes[f, k, v]
-                out_x[n, v], out_y[n, v], out_z[n, v] = x[node], y[node], z[node]
-            out_id[n] = f
-            n += 1
+            for k in range(2):
+                if tri_nodes[f, k, 0] < 0:
+                    continue
+                for v in range(3):
+                    node = tri_nodes[f, k, v]
+                    out_x[n, v], out_y[n, v], out_z[n, v] = x[node], y[node], z[node]
+                out_id[n] = f
+                n += 1
 
 
 @dataclass(frozen=True)
