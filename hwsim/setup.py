@@ -46,12 +46,14 @@ def setup_triangles(tris: np.ndarray, subpixel_bits: int) -> Setup:
     X, Y, Z = np.empty((n, 3), np.int64), np.empty((n, 3), np.int64), np.empty((n, 3))
     area2, bias = np.empty(n, np.int64), np.empty((n, 3), np.int64)
     rows, cols = np.empty((n, 2), np.int64), np.empty((n, 2), np.int64)
-    _setup(tris["x"], tris["y"], tris["z"], 1 << subpixel_bits, X, Y, Z, area2, bias, rows, cols)
+    _setup(tris["x"], tris["y"], tris["z"], subpixel_bits, X, Y, Z, area2, bias, rows, cols)
     return Setup(X, Y, Z, tris["id"].astype(np.uint32), area2, bias, subpixel_bits, rows, cols)
 
 
 @njit(cache=True, parallel=True)
-def _setup(x, y, z, one, X, Y, Z, area2, bias, rows, cols):
+def _setup(x, y, z, bits, X, Y, Z, area2, bias, rows, cols):
+    """Snap, orient and bound each triangle; floor division by one = 2^bits subpixels is a right shift."""
+    one = 1 << bits
     half = one >> 1
     for blk in prange((x.shape[0] + ITEM_BLOCK - 1) // ITEM_BLOCK):
         for t in range(blk * ITEM_BLOCK, min(x.shape[0], (blk + 1) * ITEM_BLOCK)):
@@ -72,5 +74,5 @@ def _setup(x, y, z, one, X, Y, Z, area2, bias, rows, cols):
                 bias[t, i] = 0 if (dy == 0 and dx > 0) or dy < 0 else 1
             ymin, ymax = min(Y[t, 0], Y[t, 1], Y[t, 2]), max(Y[t, 0], Y[t, 1], Y[t, 2])
             xmin, xmax = min(X[t, 0], X[t, 1], X[t, 2]), max(X[t, 0], X[t, 1], X[t, 2])
-            rows[t, 0], rows[t, 1] = -((half - ymin) // one), (ymax - half) // one
-            cols[t, 0], cols[t, 1] = -((half - xmin) // one), (xmax - half) // one
+            rows[t, 0], rows[t, 1] = -((half - ymin) >> bits), (ymax - half) >> bits
+            cols[t, 0], cols[t, 1] = -((half - xmin) >> bits), (xmax - half) >> bits

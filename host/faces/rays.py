@@ -67,25 +67,32 @@ def ray_triangle(o, dvec, p0, p1, p2):
 @njit(cache=True, inline="always")
 def face_hit(o, dvec, face, tri_nodes, nodes, scalar):
     """The ray's hit on a face: (depth t, scalar there, triangle 0 or 1).  Picks the face triangle the hit
-    is most inside of; weights are clamped to the triangle so a ray grazing an edge never extrapolates."""
-    best_t, best_s, best_in, best_k = np.nan, 0.0, -np.inf, 0
-    for k in range(2):
-        a = tri_nodes[face, k, 0]
-        if a < 0:
-            continue
-        b = tri_nodes[face, k, 1]
-        c = tri_nodes[face, k, 2]
-        t, u, v = ray_triangle(o, dvec, nodes[a], nodes[b], nodes[c])
-        if np.isnan(t):
-            continue
-        w = 1.0 - u - v
-        inside = min(w, min(u, v))
-        if inside > best_in:
-            uu, vv, ww = max(u, 0.0), max(v, 0.0), max(w, 0.0)
-            tot = uu + vv + ww
-            best_in, best_t, best_k = inside, t, k
-            best_s = (ww * scalar[a] + uu * scalar[b] + vv * scalar[c]) / tot
-    return best_t, best_s, best_k
+    is most inside of; weights are clamped to the triangle so a ray grazing an edge never extrapolates.
+
+    Both triangles are evaluated and the pick is a select, not a branch (the two are about equally likely,
+    so a branch mispredicts): the same result as trying them in turn, bit for bit."""
+    t0, s0, in0 = _triangle_hit(o, dvec, 0, face, tri_nodes, nodes, scalar)
+    pick0 = not np.isnan(t0) and in0 > -np.inf
+    best_t, best_s, best_in = (t0, s0, in0) if pick0 else (np.nan, 0.0, -np.inf)
+    t1, s1, in1 = _triangle_hit(o, dvec, 1, face, tri_nodes, nodes, scalar)
+    pick1 = not np.isnan(t1) and in1 > best_in
+    return (t1, s1, 1) if pick1 else (best_t, best_s, 0)
+
+
+@njit(cache=True, inline="always")
+def _triangle_hit(o, dvec, k, face, tri_nodes, nodes, scalar):
+    """(t, scalar, how far inside) of the ray's hit on the plane of face triangle k; t = nan when the face has
+    no triangle k or the ray is parallel to it.  The scalar uses barycentric weights clamped at 0."""
+    a = tri_nodes[face, k, 0]
+    if a < 0:
+        return np.nan, 0.0, -np.inf
+    b, c = tri_nodes[face, k, 1], tri_nodes[face, k, 2]
+    t, u, v = ray_triangle(o, dvec, nodes[a], nodes[b], nodes[c])
+    w = 1.0 - u - v
+    uu, vv, ww = max(u, 0.0), max(v, 0.0), max(w, 0.0)
+    tot = uu + vv + ww          # > 0 unless the weights are nan (a degenerate triangle, never picked then)
+    s = (ww * scalar[a] + uu * scalar[b] + vv * scalar[c]) / tot if tot != 0.0 else np.nan
+    return t, s, min(w, min(u, v))
 
 
 @njit(cache=True, inline="always")

@@ -25,12 +25,12 @@ from host.faces.rays import face_hit, far_cell_across, far_normals, segment
 
 
 @njit(cache=True, inline="always")
-def fold(rgba, py, px, face, depth, o, dv, tri_nodes, cells, far_normal, nodes, cell_active, scalar, cell_scalar,
-         partner_ptr, partner_face, points, lo, hi, diagonal, exact, front_to_back, last, last_d, last_s, last_k,
-         counts):
+def fold(rgba, py, px, face, depth, o, dv, norm, tri_nodes, cells, far_normal, nodes, cell_active, scalar,
+         cell_scalar, partner_ptr, partner_face, points, lo, hi, diagonal, exact, front_to_back, last, last_d, last_s,
+         last_k, counts):
     """One layer at one pixel: face `face` (> 0) at decoded world depth `depth`, after the pixel's previous
     layer (last = its face, 0 for none; last_d, last_s, last_k its depth, value and triangle).  Composites
-    the segment between the two and returns this layer's (d, s, k).  A segment's value is the mean of its
+    the segment between the two and returns this layer's (d, s, k); norm = |dv| (`ray_norm`).  A segment's value is the mean of its
     end values, or its cell's value when `cell_scalar` (n_cells,) is given (length 0: node values); a face
     that leads out of the grid continues across a non-conforming seam (`far_cell_across`).  counts as
     `composite_layer`'s."""
@@ -46,13 +46,18 @@ def fold(rgba, py, px, face, depth, o, dv, tri_nodes, cells, far_normal, nodes, 
         else:
             cell = far_cell_across(face, k, o, dv, cells, far_normal, tri_nodes, nodes, partner_ptr, partner_face)
         if cell >= 0 and cell_active[cell]:
-            norm = math.sqrt(dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2])
             s0, s1 = (last_s, s) if len(cell_scalar) == 0 else (cell_scalar[cell], cell_scalar[cell])
             segment(rgba, py, px, s0, s1, abs(d - last_d) * norm, lo, hi, points, diagonal, front_to_back)
             counts[1] += 1
         else:
             counts[2] += 1
     return d, s, k
+
+
+@njit(cache=True, inline="always")
+def ray_norm(dv):
+    """|dv|, the world length of a unit of ray parameter."""
+    return math.sqrt(dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2])
 
 
 @njit(cache=True, parallel=True)
@@ -72,7 +77,8 @@ def composite_layer(ids, depth, origin, direction, tri_nodes, cells, far_normal,
             face = ids[py, px]
             if face == 0:
                 continue
-            d, s, k = fold(rgba, py, px, face, depth[py, px], origin[py, px], direction[py, px], tri_nodes, cells,
+            dv = direction[py, px]
+            d, s, k = fold(rgba, py, px, face, depth[py, px], origin[py, px], dv, ray_norm(dv), tri_nodes, cells,
                            far_normal, nodes, cell_active, scalar, cell_scalar, partner_ptr, partner_face, points, lo,
                            hi, diagonal, exact, front_to_back, prev_id[py, px], prev_d[py, px], prev_s[py, px],
                            prev_k[py, px], rc)
@@ -99,13 +105,17 @@ def composite_lists(start, layers, face, stored, depth_coefficients, origin, dir
         rc = row_counts[py]
         for px in range(width):
             p = py * width + px
+            if layers[p] == 0:
+                continue
+            o, dv = origin[py, px], direction[py, px]
+            norm = ray_norm(dv)
             last, last_d, last_s, last_k = 0, 0.0, 0.0, 0
             for q in range(start[p], start[p] + layers[p]):
                 depth = world_depth(stored[q], scale, perspective, a, b)
-                last_d, last_s, last_k = fold(rgba, py, px, face[q], depth, origin[py, px], direction[py, px],
-                                              tri_nodes, cells, far_normal, nodes, cell_active, scalar, cell_scalar,
-                                              partner_ptr, partner_face, points, lo, hi, diagonal, exact,
-                                              front_to_back, last, last_d, last_s, last_k, rc)
+                last_d, last_s, last_k = fold(rgba, py, px, face[q], depth, o, dv, norm, tri_nodes, cells, far_normal,
+                                              nodes, cell_active, scalar, cell_scalar, partner_ptr, partner_face,
+                                              points, lo, hi, diagonal, exact, front_to_back, last, last_d, last_s,
+                                              last_k, rc)
                 last = face[q]
     for j in range(4):
         counts[j] += row_counts[:, j].sum()
