@@ -107,3 +107,22 @@ def test_spherical_shell_seam_and_hole():
     assert t.seam_faces == 2 * 4 * 4
     boundary = ((t.cells[:, 0] < 0) ^ (t.cells[:, 1] < 0)) & t.valid
     assert boundary.sum() == 2 * 2 * 8 * 4     # inner and outer spheres, two polar caps
+
+
+def test_equal_rows_groups_rows_bit_for_bit_even_when_hashes_collide():
+    """host.faces.table.equal_rows (seam joining): groups are the rows equal bit for bit (0.0 and -0.0
+    differ, as the corner bytes do), whatever the hash; a forced all-equal hash exercises the split."""
+    from host.faces.table import _group_equal, equal_rows
+    rng = np.random.default_rng(3)
+    keys = rng.integers(0, 4, (300, 3)).astype(np.float64)
+    keys[7] = [0.0, -0.0, 1.0]
+    keys[8] = [0.0, 0.0, 1.0]
+    want = {}
+    for r, row in enumerate(keys.view(np.uint64)):
+        want.setdefault(row.tobytes(), []).append(r)
+    bits = np.ascontiguousarray(keys).view(np.uint64)
+    for order, first in (equal_rows(keys), (np.arange(300), None)):
+        if first is None:                                   # every row the same hash: only the split groups
+            first = _group_equal(bits, order, np.zeros(300, np.uint64))
+        got = sorted(sorted(order[first[g]:first[g + 1]].tolist()) for g in range(len(first) - 1))
+        assert got == sorted(want.values())

@@ -17,32 +17,19 @@ import sys
 import numpy as np
 from numba import njit, prange
 
-from host.faces.table import VTK_FACES, face_corners
+from host.faces.table import VTK_FACES
 from host.geometry.grid import StructuredGrid, bounds
 from host.geometry.loaders import cell_corner_blocks
+from hwsim.setup import ITEM_BLOCK
 
 VOLUME_REL_TOL = 1e-6     # volumes agree to rounding (~1e-12 relative) in a valid mesh
 WINDING_WORK = 2e8        # point x triangle evaluations at most per pair of pieces (points are strided past it)
 MAX_PIECES = 256          # meshes of more pieces are not tested between pieces (the test is per pair)
 
 
-def polygon_flux(p: np.ndarray) -> np.ndarray:
-    """(F, 3 or 4, 3) corners in winding order -> (F,) (1/3) of the flux of x through each face.
-
-    A triangle gives a . (b x c) / 6; a quadrilateral the mean over its two triangulations, so the value
-    depends only on the corners' cyclic order and the two cells sharing a face get exactly opposite values.
-    """
-    a, b, c = p[:, 0], p[:, 1], p[:, 2]
-    if p.shape[1] == 3:
-        return np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0
-    d = p[:, 3]
-    return (np.einsum("ij,ij->i", a, np.cross(b, c) + np.cross(c, d))
-            + np.einsum("ij,ij->i", b, np.cross(c, d) + np.cross(d, a))) / 12.0
-
-
 @njit(cache=True)
 def _cell_flux(corners, centre, local, out):
-    """`polygon_flux` summed over each cell's local faces (M, n, 3) -> out (M,); local (F, 4), -1 padded."""
+    """`_face_flux` summed over each cell's local faces (M, n, 3) -> out (M,); local (F, 4), -1 padded."""
     p = np.empty((4, 3))
     for m in range(corners.shape[0]):
         v = 0.0
@@ -76,6 +63,11 @@ def _rel(x, k, j, i, centre):
 
 
 @njit(cache=True, inline="always")
+def _node_rel(nodes, n, centre):
+    return nodes[n, 0] - centre[0], nodes[n, 1] - centre[1], nodes[n, 2] - centre[2]
+
+
+@njit(cache=True, inline="always")
 def _hex_flux(p0, p1, p2, p3, p4, p5, p6, p7):
     """`_cell_flux` of one hexahedron, corners p0..p7 (relative to the centre): its faces in
     VTK_FACES["hexahedron"] order, each `_face_flux`'s quadrilateral sum."""
@@ -96,7 +88,10 @@ def _quad_flux(a, b, c, d):
 
 @njit(cache=True, inline="always")
 def _face_flux(p, n):
-    """`polygon_flux` of one face, corners p[:n] (n = 3 or 4)."""
+    """(1/3) of the flux of x through one face, corners p[:n] (n = 3 or 4) in winding order.
+
+    A triangle gives a . (b x c) / 6; a quadrilateral the mean over its two triangulations, so the value
+    depends only on the corners' cyclic order and the two cells sharing a face get opposite values."""
     return _triple(p[0], p[1], p[2]) / 6.0 if n == 3 else _quad_flux(p[0], p[1], p[2], p[3])
 
 
@@ -113,7 +108,7 @@ def _local_faces(ctype: str) -> np.ndarray:
 def cell_volumes_by_faces(grid, faces) -> tuple[np.ndarray, float]:
     """((n_cells,) signed cell volumes, each in its own node order; the volume the boundary faces enclose).
 
-    Both are sums of `polygon_flux` over faces (relative to the bounding-box centre): the cells' own
+    Both are sums of `_face_flux` over faces (relative to the bounding-box centre): the cells' own
     faces (VTK's local face order) and the table's boundary faces, oriented outward by their normals.
     """
     lo, hi = bounds(faces.nodes)
@@ -130,19 +125,39 @@ def cell_volumes_by_faces(grid, faces) -> tuple[np.ndarray, float]:
             v = np.empty(len(corners))
             _cell_flux(np.ascontiguousarray(corners), centre, _local_faces(ctype), v)
             volumes.append(v)
-    c = faces.cells
-    boundary = np.flatnonzero(faces.valid & ((c[:, 0] < 0) ^ (c[:, 1] < 0)))
-    q = face_corners(faces.tri_nodes[boundary])
-    p = faces.nodes[np.maximum(q, 0)] - centre
-    area = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-    quad = q[:, 3] >= 0
-    area[quad] += np.cross(p[quad, 2] - p[quad, 0], p[quad, 3] - p[quad, 0])
-    outward = np.where(c[boundary, 0] >= 0, 1.0, -1.0) * np.where(
-        np.einsum("ij,ij->i", area, faces.normal[boundary]) < 0, -1.0, 1.0)
-    flux = np.zeros(len(boundary))
-    flux[~quad] = polygon_flux(p[~quad, :3])
-    flux[quad] = polygon_flux(p[quad])
-    return np.concatenate(volumes), float(np.sum(outward * flux))
+    flux, boundary = np.empty(faces.n_ids), np.empty(faces.n_ids, np.bool_)
+    _boundary_flux(faces.valid, faces.cells, faces.tri_nodes, faces.normal, faces.nodes, centre, flux, boundary)
+    return np.concatenate(volumes), float(np.sum(flux[boundary]))
+
+
+@njit(cache=True, parallel=True)
+def _boundary_flux(valid, cells, tri_nodes, normal, nodes, centre, flux, boundary):
+    """flux[f] = `_face_flux` of each boundary face f (one cell on one side only; corners relative to the
+    centre), oriented outward: signed by the side its cell is on and by its triangles' winding against
+    its normal.  boundary[f] marks those faces."""
+    for blk in prange((valid.shape[0] + ITEM_BLOCK - 1) // ITEM_BLOCK):
+        for f in range(blk * ITEM_BLOCK, min(valid.shape[0], (blk + 1) * ITEM_BLOCK)):
+            boundary[f] = valid[f] and ((cells[f, 0] < 0) != (cells[f, 1] < 0))
+            if not boundary[f]:
+                continue
+            p0 = _node_rel(nodes, tri_nodes[f, 0, 0], centre)
+            p1 = _node_rel(nodes, tri_nodes[f, 0, 1], centre)
+            p2 = _node_rel(nodes, tri_nodes[f, 0, 2], centre)
+            ux, uy, uz = p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]
+            vx, vy, vz = p2[0] - p0[0], p2[1] - p0[1], p2[2] - p0[2]
+            ax, ay, az = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+            if tri_nodes[f, 1, 0] >= 0:
+                p3 = _node_rel(nodes, tri_nodes[f, 1, 2], centre)
+                wx, wy, wz = p3[0] - p0[0], p3[1] - p0[1], p3[2] - p0[2]
+                ax += vy * wz - vz * wy
+                ay += vz * wx - vx * wz
+                az += vx * wy - vy * wx
+                v = _quad_flux(p0, p1, p2, p3)
+            else:
+                v = _triple(p0, p1, p2) / 6.0
+            side = 1.0 if cells[f, 0] >= 0 else -1.0
+            winding = -1.0 if ax * normal[f, 0] + ay * normal[f, 1] + az * normal[f, 2] < 0 else 1.0
+            flux[f] = side * winding * v
 
 
 @njit(cache=True)
@@ -196,6 +211,8 @@ def _winding(points, tris, nodes, out):
 
 def _pieces_overlap(grid, faces) -> tuple[int, int, int]:
     """(pieces, ordered pairs (a, b) where b has points inside a, points found inside another piece)."""
+    if isinstance(grid, StructuredGrid) and len(grid.blocks) == 1:
+        return min(len(faces.cell_active), 1), 0, 0     # one block's cells are one piece (lattice neighbours share faces)
     c = faces.cells
     valid = faces.valid
     inner = valid & (c[:, 0] >= 0) & (c[:, 1] >= 0)

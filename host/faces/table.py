@@ -204,16 +204,11 @@ def _join_seams(nodes, quads, cells, normal):
     boundary = np.flatnonzero((cells[:, 0] < 0) ^ (cells[:, 1] < 0))
     if len(boundary) == 0:
         return 0
-    q = quads[boundary]
-    corners = nodes[np.maximum(q, 0)]                                       # (B, 4, 3)
-    corners[q < 0] = np.inf
-    order = np.lexsort((corners[..., 2], corners[..., 1], corners[..., 0]), axis=1)
-    keyed = np.take_along_axis(corners, order[..., None], axis=1).reshape(len(q), -1)
-    keys = np.ascontiguousarray(keyed).view(np.dtype((np.void, keyed.dtype.itemsize * keyed.shape[1]))).ravel()
-    uniq, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
+    keyed = _sorted_corners(nodes, quads[boundary])
+    order, first = equal_rows(keyed)
     joined = 0
-    for g in np.flatnonzero(counts == 2):
-        a, b = boundary[np.flatnonzero(inverse == g)]
+    for g in np.flatnonzero(np.diff(first) == 2):
+        a, b = np.sort(boundary[order[first[g]:first[g + 1]]])
         # Each face's missing side lies along +normal when cells[:,1] < 0, else along -normal.
         side_a = 1 if cells[a, 1] < 0 else 0
         side_b = 1 if cells[b, 1] < 0 else 0
@@ -225,6 +220,89 @@ def _join_seams(nodes, quads, cells, normal):
             cells[b, side_b] = cell_a
             joined += 2
     return joined
+
+
+@njit(cache=True, parallel=True)
+def _sorted_corners(nodes, quads):
+    """(F, 12): each face's corner coordinates (quads (F, 4) node indices, -1 = none: inf), the corners
+    in lexicographic (x, y, z) order, so faces with the same corner set get the same row bit for bit."""
+    out = np.empty((quads.shape[0], 12))
+    for blk in prange((quads.shape[0] + ITEM_BLOCK - 1) // ITEM_BLOCK):
+        p = np.empty((4, 3))
+        for f in range(blk * ITEM_BLOCK, min(quads.shape[0], (blk + 1) * ITEM_BLOCK)):
+            for c in range(4):
+                n = quads[f, c]
+                for a in range(3):
+                    p[c, a] = nodes[n, a] if n >= 0 else np.inf
+            for c in range(1, 4):                # insertion sort of the 4 points
+                i = c
+                while i > 0 and _point_before(p, i, i - 1):
+                    for a in range(3):
+                        p[i, a], p[i - 1, a] = p[i - 1, a], p[i, a]
+                    i -= 1
+            for c in range(4):
+                for a in range(3):
+                    out[f, 3 * c + a] = p[c, a]
+    return out
+
+
+@njit(cache=True, inline="always")
+def _point_before(p, i, j):
+    """Whether point p[i] sorts strictly before p[j] in (x, y, z) order."""
+    for a in range(3):
+        if p[i, a] != p[j, a]:
+            return p[i, a] < p[j, a]
+    return False
+
+
+@njit(cache=True)
+def _row_hashes(bits):
+    """FNV-1a over each row's 64-bit words."""
+    h = np.empty(bits.shape[0], np.uint64)
+    for r in range(bits.shape[0]):
+        x = np.uint64(14695981039346656037)
+        for k in range(bits.shape[1]):
+            x = (x ^ bits[r, k]) * np.uint64(1099511628211)
+        h[r] = x
+    return h
+
+
+@njit(cache=True)
+def _group_equal(bits, order, hashes):
+    """Reorder `order` (rows sorted by hash) so rows equal bit for bit are contiguous; returns the group starts
+    (G + 1,).  Rows of one hash that differ (a collision) are split into their own groups."""
+    first = np.empty(order.shape[0] + 1, np.int64)
+    g = 0
+    i = 0
+    while i < order.shape[0]:
+        j = i + 1
+        while j < order.shape[0] and hashes[order[j]] == hashes[order[i]]:
+            j += 1
+        while i < j:                         # split the run [i, j) by exact equality, keeping row order
+            first[g] = i
+            g += 1
+            m = i + 1
+            for q in range(i + 1, j):
+                same = True
+                for k in range(bits.shape[1]):
+                    if bits[order[q], k] != bits[order[i], k]:
+                        same = False
+                        break
+                if same:
+                    order[m], order[q] = order[q], order[m]
+                    m += 1
+            i = m
+    first[g] = order.shape[0]
+    return first[:g + 1]
+
+
+def equal_rows(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rows of keys (M, K) float64 equal bit for bit, grouped: (order (M,), group starts (G + 1,)); group g
+    is rows order[first[g] : first[g + 1]].  A hash sort, not np.unique's byte-string sort."""
+    bits = np.ascontiguousarray(keys).view(np.uint64)
+    hashes = _row_hashes(bits)
+    order = np.argsort(hashes, kind="stable")
+    return order, _group_equal(bits, order, hashes)
 
 
 COPLANAR_COS = 0.99     # cosine of the largest angle between the two triangles of a seam patch (about 8 degrees)
@@ -265,18 +343,14 @@ def _nonconforming_seams(nodes, quads, cells, normal) -> np.ndarray:
     corners = np.concatenate([np.column_stack([edges[i], opposite[i], opposite[j]]), quads[quad]])
     if len(members) < 2:
         return np.zeros((0, 2), np.int64)
-    xyz = nodes[corners]                                                      # (M, 4, 3)
-    srt = np.lexsort((xyz[..., 2], xyz[..., 1], xyz[..., 0]), axis=1)
-    keyed = np.take_along_axis(xyz, srt[..., None], axis=1)
-    distinct = np.all(np.any(keyed[:, 1:] != keyed[:, :-1], axis=2), axis=1)    # no collapsed corner
-    keyed = np.ascontiguousarray(keyed[distinct].reshape(int(distinct.sum()), -1))
-    members = members[distinct]
-    keys = keyed.view(np.dtype((np.void, keyed.dtype.itemsize * keyed.shape[1]))).ravel()
-    _, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
-    inverse = inverse.ravel()
+    keyed = _sorted_corners(nodes, corners)
+    points = keyed.reshape(-1, 4, 3)
+    distinct = np.all(np.any(points[:, 1:] != points[:, :-1], axis=2), axis=1)    # no collapsed corner
+    keyed, members = keyed[distinct], members[distinct]
+    order, first = equal_rows(keyed)
     pairs = []
-    for g in np.flatnonzero(counts >= 2):
-        patches = np.flatnonzero(inverse == g)
+    for g in np.flatnonzero(np.diff(first) >= 2):
+        patches = np.sort(order[first[g]:first[g + 1]])
         for n, p in enumerate(patches):
             for q in patches[n + 1:]:
                 mp, mq = members[p][members[p] >= 0], members[q][members[q] >= 0]

@@ -226,6 +226,8 @@ def _check_block(path: Path, b: int, nblocks: int, dims: Dims, values: np.ndarra
     if min(dims) < 2:
         raise DzsimError(f"{path}: {name} has dims {' x '.join(map(str, dims))}; "
                          "expected every dimension to be at least 2")
+    if np.isfinite(values.ravel()).all():   # the common case, without numpy's slow short-row reduction
+        return
     bad = ~np.isfinite(values).all(axis=1)
     if bad.any():
         n = int(np.argmax(bad))

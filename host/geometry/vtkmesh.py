@@ -185,7 +185,7 @@ def load_vtk(path) -> UnstructuredGrid:
         raise DzsimError(f"{path}: points have shape {points.shape}, expected (N, 3)")
     if points.shape[1] == 2:
         points = np.column_stack([points, np.zeros(len(points))])
-    bad = ~np.isfinite(points).all(axis=1)
+    bad = ~np.isfinite(points).all(axis=1) if not np.isfinite(points.ravel()).all() else np.zeros(1, bool)
     if bad.any():
         raise DzsimError(f"{path}: point {int(np.argmax(bad))} (0-based) has a non-finite coordinate, "
                          "expected finite coordinates")
