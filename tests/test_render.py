@@ -87,3 +87,32 @@ def test_blanked_cells_contribute_nothing(tmp_path):
         run_peel(Unit(load_config(), builtin_program("double_z_front_to_back"), 32, 32, "float"), prep.triangles, comp)
         images.append(comp.rgba.copy())
     assert images[0][..., 3].max() > 0.1 and images[1].max() == 0.0
+
+
+def test_camera_rays_are_the_spec_formula_bit_for_bit():
+    """Camera.rays (a kernel) against SPEC §4's per-pixel formula in numpy, both projections, odd sizes,
+    zoom: the same origins and directions bit for bit."""
+    from host.render.camera import make_camera
+    rng = np.random.default_rng(1)
+    nodes = rng.random((100, 3)) * [3, 1, 2]
+
+    def formula(self):
+        s = self.pixel_size
+        px = np.arange(self.width) + 0.5 - self.width / 2
+        py = self.height / 2 - (np.arange(self.height) + 0.5)
+        u = (px * s)[None, :, None]
+        w = (py * s)[:, None, None]
+        if self.projection == "orthographic":
+            origin = self.eye + u * self.right + w * self.up
+            direction = np.broadcast_to(self.view, origin.shape).copy()
+        else:
+            k = self._tan_scale
+            direction = self.view + (u * k) * self.right + (w * k) * self.up
+            origin = np.broadcast_to(self.eye, direction.shape).copy()
+        return origin, direction
+    for proj in ("orthographic", "perspective"):
+        for (wd, ht) in ((256, 256), (37, 19), (512, 300)):
+            for az, el, zoom in ((30, 20, 1.0), (-117, 63, 2.5)):
+                cam = make_camera(nodes, proj, az, el, 30.0, wd, ht, 0.0, "x", zoom)
+                a, b = formula(cam), cam.rays()
+                assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1]), (proj, wd, ht, az)

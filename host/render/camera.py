@@ -10,6 +10,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit, prange
 
 from host.errors import DzsimError
 from host.geometry.grid import bounds
@@ -47,19 +48,15 @@ class Camera:
         return math.tan(math.radians(self.fov) / 2) / self.radius
 
     def rays(self) -> tuple[np.ndarray, np.ndarray]:
-        """Per-pixel (origin, direction), each (height, width, 3); dot(direction, view) = 1."""
-        s = self.pixel_size
-        px = np.arange(self.width) + 0.5 - self.width / 2
-        py = self.height / 2 - (np.arange(self.height) + 0.5)
-        u = (px * s)[None, :, None]
-        w = (py * s)[:, None, None]
-        if self.projection == "orthographic":
-            origin = self.eye + u * self.right + w * self.up
-            direction = np.broadcast_to(self.view, origin.shape).copy()
-        else:
-            k = self._tan_scale
-            direction = self.view + (u * k) * self.right + (w * k) * self.up
-            origin = np.broadcast_to(self.eye, direction.shape).copy()
+        """Per-pixel (origin, direction), each (height, width, 3); dot(direction, view) = 1.
+
+        Pixel (px, py) sits at u = (px + 1/2 - width/2) s right and w = (height/2 - (py + 1/2)) s up of the
+        centre, s = `pixel_size`; orthographic rays start there on the ray-start plane and run along v,
+        perspective rays start at the eye with direction v + (u k) right + (w k) up, k = tan(fov/2) / r."""
+        origin, direction = np.empty((self.height, self.width, 3)), np.empty((self.height, self.width, 3))
+        perspective = self.projection != "orthographic"
+        _rays(self.eye, self.view, self.right, self.up, self.pixel_size, self._tan_scale if perspective else 0.0,
+              perspective, origin, direction)
         return origin, direction
 
     def depth(self, points: np.ndarray) -> np.ndarray:
@@ -92,6 +89,23 @@ class Camera:
         if self.projection == "perspective":
             return 1.0 / (1.0 / n - np.asarray(z) * (1.0 / n - 1.0 / f))
         return n + np.asarray(z) * (f - n)
+
+
+@njit(cache=True, parallel=True)
+def _rays(eye, view, right, up, s, k, perspective, origin, direction):
+    """`Camera.rays` into origin, direction (H, W, 3), row by row."""
+    height, width = origin.shape[0], origin.shape[1]
+    for py in prange(height):
+        w = ((height / 2) - (py + 0.5)) * s
+        for px in range(width):
+            u = ((px + 0.5) - width / 2) * s
+            for c in range(3):
+                if perspective:
+                    origin[py, px, c] = eye[c]
+                    direction[py, px, c] = (view[c] + (u * k) * right[c]) + (w * k) * up[c]
+                else:
+                    origin[py, px, c] = (eye[c] + u * right[c]) + w * up[c]
+                    direction[py, px, c] = view[c]
 
 
 def make_camera(nodes: np.ndarray, projection="orthographic", azimuth=30.0, elevation=20.0, fov=30.0,

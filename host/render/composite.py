@@ -187,10 +187,7 @@ class GridCompositor:
         h, w = self.origin.shape[:2]
         self.rgba = np.zeros((h, w, 4))
         self.counts = np.zeros(4, np.int64)
-        self._id = np.zeros((h, w), np.uint32)
-        self._d = np.zeros((h, w))
-        self._s = np.zeros((h, w))
-        self._k = np.zeros((h, w), np.int64)
+        self._prev = None           # add_layer's per-pixel previous layer (id, d, s, k), made on its first call
         f = self.faces
         self._far_normal = far_normals(f.tri_nodes, f.normal, f.nodes)
 
@@ -199,10 +196,13 @@ class GridCompositor:
         f = self.faces
         cell_scalar = np.zeros(0) if self.cell_scalar is None else self.cell_scalar
         partner_ptr, partner_face = f.partners()
+        if self._prev is None:
+            shape = ids.shape
+            self._prev = (np.zeros(shape, np.uint32), np.zeros(shape), np.zeros(shape), np.zeros(shape, np.int64))
         composite_layer(ids, self.depth(ids, stored), self.origin, self.direction, f.tri_nodes, f.cells,
                         self._far_normal, f.nodes, f.cell_active, self.scalar, cell_scalar, partner_ptr, partner_face,
-                        self.points, self.lo, self.hi, self.diagonal, self.exact, self.front_to_back, self._id,
-                        self._d, self._s, self._k, self.rgba, self.counts)
+                        self.points, self.lo, self.hi, self.diagonal, self.exact, self.front_to_back, *self._prev,
+                        self.rgba, self.counts)
 
     def add_lists(self, start: np.ndarray, layers: np.ndarray, face: np.ndarray, stored: np.ndarray) -> None:
         """Every layer at once, on a fresh compositor: `composite_lists` (stored: the fragments' stored z)."""
