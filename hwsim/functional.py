@@ -135,8 +135,12 @@ FRAGMENT_CACHE_LIMIT = 40_000_000
 @njit(cache=True, inline="always")
 def apply_fragment(table, p, z, face, z_buffer, previous_z, item_buffer):
     """The program's write flags for fragment (pixel p, stored depth z, id face) from its order relation
-    (`table`: microcode.execute.truth_table), with its writes applied to the flat buffers."""
-    flags = table[relation_index(z, z_buffer[p], previous_z[p])]
+    (`table`: microcode.execute.truth_table), with its writes applied to the flat buffers.
+
+    `p` is unsigned (np.uint64), as is the table index: numba then skips the negative-index wraparound
+    of signed indices, which costs the replay loop a third of its time.
+    """
+    flags = table[np.uint64(relation_index(z, z_buffer[p], previous_z[p]))]
     if flags & WRITE_Z:
         z_buffer[p] = z
     if flags & WRITE_ID:
@@ -161,15 +165,15 @@ def replay_pass(row_ptr, col, depth, face, width, table, z_buffer, previous_z, i
         zw = 0
         iw = 0
         mod = 0
-        base = r * width
-        for n in range(row_ptr[r], row_ptr[r + 1]):
+        base = np.uint64(r * width)
+        for n in range(np.uint64(row_ptr[r]), np.uint64(row_ptr[r + 1])):
             flags = apply_fragment(table, base + col[n], depth[n], face[n], z_buffer, previous_z, item_buffer)
-            zw += (flags & WRITE_Z) != 0
-            iw += (flags & WRITE_ID) != 0
-            mod |= (flags & SET_MODIFIED) != 0
+            zw += flags & WRITE_Z
+            iw += flags & WRITE_ID
+            mod |= flags
         z_writes += zw
-        id_writes += iw
-        modified += mod
+        id_writes += iw // WRITE_ID
+        modified += (mod & SET_MODIFIED) != 0
     return row_ptr[height], z_writes, id_writes, modified > 0
 
 
@@ -202,13 +206,13 @@ def replay_pass_in_order(pixel, depth, face, table, z_buffer, previous_z, item_b
     """
     z_writes = 0
     id_writes = 0
-    modified = False
     record = flags_out.shape[0] == pixel.shape[0]
-    for n in range(pixel.shape[0]):
-        flags = apply_fragment(table, pixel[n], depth[n], face[n], z_buffer, previous_z, item_buffer)
+    mod = 0
+    for n in range(np.uint64(pixel.shape[0])):
+        flags = apply_fragment(table, np.uint64(pixel[n]), depth[n], face[n], z_buffer, previous_z, item_buffer)
         if record:
             flags_out[n] = flags
-        z_writes += (flags & WRITE_Z) != 0
-        id_writes += (flags & WRITE_ID) != 0
-        modified |= (flags & SET_MODIFIED) != 0
-    return pixel.shape[0], z_writes, id_writes, modified
+        z_writes += flags & WRITE_Z
+        id_writes += flags & WRITE_ID
+        mod |= flags
+    return pixel.shape[0], z_writes, id_writes // WRITE_ID, (mod & SET_MODIFIED) != 0
