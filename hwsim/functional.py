@@ -133,19 +133,29 @@ FRAGMENT_CACHE_LIMIT = 40_000_000
 
 
 @njit(cache=True, inline="always")
-def apply_fragment(table, p, z, face, n, z_buffer, previous_z, item_buffer):
+def apply_fragment(table, p, z, face, n, z_buffer, previous_z, item_buffer, select):
     """The program's write flags for fragment n (pixel p, stored depth z, id face[n]) from its order
     relation (`table`: microcode.execute.truth_table), with its writes applied to the flat buffers.
 
     `p` and `n` are unsigned (np.uint64), as is the table index: numba then skips the negative-index
-    wraparound of signed indices, which costs the replay loop a third of its time.  The id is read only
-    when it is written.
+    wraparound of signed indices, which costs the by-rows replay a third of its time.
+    `select` (a constant at each call): every fragment stores its pixel's Z and id back, new or kept, instead
+    of branching on the flags.  In draw order (`replay_pass_in_order`) the pixels jump about and soon
+    repeat, and the write branches cost 26 ns a fragment against 4 (Blunt Fin, 512x512); within a row of
+    the by-rows stream, held in L1, branching (the id read only when it is written) is the faster, 2.9 ns
+    against 3.5.
     """
-    flags = table[np.uint64(relation_index(z, z_buffer[p], previous_z[p]))]
-    if flags & WRITE_Z:
-        z_buffer[p] = z
-    if flags & WRITE_ID:
-        item_buffer[p] = face[n]
+    zb = z_buffer[p]
+    flags = table[np.uint64(relation_index(z, zb, previous_z[p]))]
+    if select:
+        z_buffer[p] = z if flags & WRITE_Z else zb
+        kept = item_buffer[p]
+        item_buffer[p] = face[n] if flags & WRITE_ID else kept
+    else:
+        if flags & WRITE_Z:
+            z_buffer[p] = z
+        if flags & WRITE_ID:
+            item_buffer[p] = face[n]
     return flags
 
 
@@ -168,7 +178,8 @@ def replay_pass(row_ptr, col, depth, face, width, table, z_buffer, previous_z, i
         mod = 0
         base = np.uint64(r * width)
         for n in range(np.uint64(row_ptr[r]), np.uint64(row_ptr[r + 1])):
-            flags = apply_fragment(table, base + col[n], depth[n], face, n, z_buffer, previous_z, item_buffer)
+            flags = apply_fragment(table, base + col[n], depth[n], face, n, z_buffer, previous_z, item_buffer,
+                                   False)
             zw += flags & WRITE_Z
             iw += flags & WRITE_ID
             mod |= flags
@@ -210,7 +221,7 @@ def replay_pass_in_order(pixel, depth, face, table, z_buffer, previous_z, item_b
     record = flags_out.shape[0] == pixel.shape[0]
     mod = 0
     for n in range(np.uint64(pixel.shape[0])):
-        flags = apply_fragment(table, np.uint64(pixel[n]), depth[n], face, n, z_buffer, previous_z, item_buffer)
+        flags = apply_fragment(table, np.uint64(pixel[n]), depth[n], face, n, z_buffer, previous_z, item_buffer, True)
         if record:
             flags_out[n] = flags
         z_writes += flags & WRITE_Z
