@@ -137,13 +137,11 @@ def apply_fragment(table, p, z, face, n, z_buffer, previous_z, item_buffer, sele
     """The program's write flags for fragment n (pixel p, stored depth z, id face[n]) from its order
     relation (`table`: microcode.execute.truth_table), with its writes applied to the flat buffers.
 
-    `p` and `n` are unsigned (np.uint64), as is the table index: numba then skips the negative-index
-    wraparound of signed indices, which costs the by-rows replay a third of its time.
-    `select` (a constant at each call): every fragment stores its pixel's Z and id back, new or kept, instead
-    of branching on the flags.  In draw order (`replay_pass_in_order`) the pixels jump about and soon
-    repeat, and the write branches cost 26 ns a fragment against 4 (Blunt Fin, 512x512); within a row of
-    the by-rows stream, held in L1, branching (the id read only when it is written) is the faster, 2.9 ns
-    against 3.5.
+    `p` and `n` are unsigned (np.uint64), as is the table index, so numba skips its negative-index
+    wraparound.  `select` (a constant at each call) stores each pixel's Z and id back, new or kept, instead
+    of branching on the flags: the faster way in draw order, where the pixels jump about and soon repeat
+    (`replay_pass_in_order`); within a row of the by-rows stream, held in L1, the branches are (the id is
+    then read only when it is written).
     """
     zb = z_buffer[p]
     flags = table[np.uint64(relation_index(z, zb, previous_z[p]))]
