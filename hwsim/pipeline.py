@@ -52,8 +52,12 @@ their FIFO, and count the clocks they only waited or counted down through when n
 `sg_take`, setup's `su_take`) or a span push of the next clock is done on the event's clock
 when nothing observes the difference; when the raster units have nothing to do
 (`quiet_clocks`) the loop jumps to the next due clock and adds their idle counters at once,
-with the same starved-by cause (`upstream_cause`) as a clock stepped.  Results are those of
-evaluating every clock (skip_quiet_clocks = False), which the tests compare against.
+with the same starved-by cause (`upstream_cause`) as a clock stepped.  With one raster unit at one
+pixel per clock, a triangle the span generator takes while the raster unit is idle and setup counts
+down the next one is done at once (`triangle_run`: span by span and fragment by fragment, the clocks
+between counted in closed form) when it ends before setup's or the bus's next event; otherwise it is
+stepped.  Results are those of evaluating every clock (skip_quiet_clocks = False), which the tests
+compare against.
 
 `execute_mode`: "every" runs microcode.execute.execute on every fragment; "memo" (default)
 runs it on a fragment whose (z, Z_buffer, previous_Z) order relation has not yet occurred in
@@ -87,6 +91,7 @@ from hwsim.zunit import SET_MODIFIED, WRITE_ID, WRITE_Z, relation_index
 from microcode.execute import execute_regs
 
 NEVER = 1 << 62
+RUN_FRAGMENTS = 256     # triangle_run takes triangles of at most this many fragments (and spans)
 
 
 # Per raster unit state (columns of the kernel's `ru`): Z iterator (active, its span's triangle, row,
@@ -525,6 +530,187 @@ def su_catch_up(su, n, counters):
     return Setup(su.tri, su.rem - n if su.tri >= 0 and su.rem > 0 else su.rem, su.cull)
 
 
+# ---- a whole triangle at once: span generator, Z iterator and fragment unit of one raster unit --------
+
+# Columns of `run_log`, one row per fragment of the triangle `triangle_run` computes: the bank it used and
+# the bank words before its issue (z_buffer, previous_z, item buffer: free clock, held by a write), its issue
+# clock, pixel, depth index and program flags.
+(L_BANK, L_Z0, L_Z1, L_P0, L_P1, L_I0, L_I1, L_ISSUE, L_PY, L_PX, L_ZI, L_FLAGS) = range(12)
+L_FIELDS = 12
+
+
+@njit(cache=True, inline="always")
+def upstream_split(first, last, e_cause):
+    """(span_gen, setup): how many of clocks first..last the fragment unit is starved_by each, waiting on
+    the upstream while setup holds a triangle and the span generator works through clock e_cause."""
+    if first > last:
+        return 0, 0
+    n_span = max(0, min(last, e_cause) - first + 1)
+    return n_span, last - first + 1 - n_span
+
+
+@njit(cache=True, inline="always")
+def triangle_run(t, c0, limit, ru, it_credit, ppc, span0, spans, tri_rows, tri_tail, row_clocks, span_depth,
+                 frag_depth, zs, frame, bank, bank_x, bank_y, mem, issue, prog, counters, log, span_last):
+    """Triangle t taken by the span generator on clock c0 (walking from c0 + 1), the one raster unit idle,
+    setup holding the next triangle and neither setup nor the bus acting before clock `limit`: the clocks
+    c0 + 1 .. X of the span generator, Z iterator and fragment unit, computed span by span and fragment by
+    fragment (the same program_flags, bank_wait and bank_issue calls as stepping), X the last clock with
+    work (the fragment unit's last issue or the span generator's last row clock E).
+
+    Returns (X, E, tally increments: fragments, z writes, id writes, modified, last bank release), with
+    memories, banks, `ru`, `it_credit` and `counters` as after clock X, the span generator's `triangle_done`
+    left to the caller; or X = -1 and nothing changed when the triangle is not done before `limit` or a span
+    FIFO would fill (the clock loop then steps it)."""
+    k0 = span0[t]
+    k1 = span0[t + 1]
+    E = c0 + row_clocks * tri_rows[t]
+    nf = 0
+    if k1 > k0:
+        nf = spans[k1 - 1, S_Z0] + spans[k1 - 1, S_HI] - spans[k1 - 1, S_LO] + 1 - spans[k0, S_Z0]
+    zero = np.int64(0)
+    if E >= limit or nf > log.shape[0] or k1 - k0 > span_last.shape[0]:
+        return np.int64(-1), E, zero, zero, zero, False, zero
+    z_buffer, previous_z, item_buffer, fid, cover, record = frame
+    code, memo, memo_on, dreg, creg = prog
+    decide, reads_pz, shared, mp, mi = mem[0], mem[5], mem[6], mem[7], mem[8]
+    e_cause = E + 1 if tri_tail[t] == 0 and k1 > k0 else E   # the last span's hold clock (upstream_cause)
+    busy = (counters[C_MZ_BUSY], counters[C_MP_BUSY], counters[C_MI_BUSY])   # bank_issue adds to them
+    rnext = ru[0, R_NEXT]
+    credit = it_credit[0]
+    starved_from = max(rnext, c0 + 1)        # the fragment unit's first clock ready and not yet counted
+    zu_empty = by_iter = by_span = by_setup = zu_rmw = zu_mem = it_empty = it_full = zero
+    zw = iw = last_done = zero
+    modified = False
+    q = np.int64(-1)
+    free = c0 + 1                            # the iterator's first clock without a span
+    popped = 0
+    gaps = zero
+    i = 0
+    full = False
+    for j in range(k1 - k0):
+        k = k0 + j
+        gaps += spans[k, S_GAP]
+        e = c0 + row_clocks * gaps           # the span's last row clock: pushed, visible from e + 2
+        while popped < j and span_last[popped] <= e:
+            popped += 1
+        if j - popped >= span_depth:
+            full = True
+            break
+        a = max(e + 2, free)                 # the iterator takes it
+        it_empty += a - free
+        py = spans[k, S_ROW]
+        lo = spans[k, S_LO]
+        zi = spans[k, S_Z0]
+        p = a                                # the next pixel's push clock
+        for px in range(lo, spans[k, S_HI] + 1):
+            if i >= frag_depth and log[i - frag_depth, L_ISSUE] > p:   # room once that fragment issued
+                it_full += log[i - frag_depth, L_ISSUE] - p
+                p = log[i - frag_depth, L_ISSUE]
+            credit = min(credit + ppc - 1.0, 1.0)
+            if starved_from <= p:            # ready with an empty FIFO on clocks starved_from .. p
+                zu_empty += p - starved_from + 1
+                by_iter += p - max(starved_from, a) + 1 if a <= p else 0
+                n_span, n_setup = upstream_split(starved_from, min(p, a - 1), e_cause)
+                by_span += n_span
+                by_setup += n_setup
+            z = zs[zi]
+            flags = program_flags(code, z, z_buffer[py, px], previous_z[py, px], reads_pz, memo, memo_on, dreg,
+                                  creg)
+            wz = (flags & WRITE_Z) != 0
+            wid = (flags & WRITE_ID) != 0
+            b = bank_x[px] + bank_y[py]
+            q = max(p + 1, rnext)
+            blocked = bank_wait(bank, b, q, wid, decide, reads_pz, shared, mp, mi)
+            while blocked >= 0:
+                if blocked == 1:
+                    zu_rmw += 1
+                else:
+                    zu_mem += 1
+                q += 1
+                blocked = bank_wait(bank, b, q, wid, decide, reads_pz, shared, mp, mi)
+            log[i, L_BANK] = b
+            log[i, L_Z0] = bank[0, b, 0]
+            log[i, L_Z1] = bank[0, b, 1]
+            log[i, L_P0] = bank[mp, b, 0]
+            log[i, L_P1] = bank[mp, b, 1]
+            log[i, L_I0] = bank[mi, b, 0]
+            log[i, L_I1] = bank[mi, b, 1]
+            log[i, L_ISSUE] = q
+            log[i, L_PY] = py
+            log[i, L_PX] = px
+            log[i, L_ZI] = zi
+            log[i, L_FLAGS] = flags
+            last_done = max(last_done, bank_issue(bank, b, q, wz, wid, mem, counters, None, 0, 0))
+            zw += wz
+            iw += wid
+            modified = modified or (flags & SET_MODIFIED) != 0
+            rnext = q + issue
+            starved_from = rnext
+            zi += 1
+            i += 1
+            p += 1
+        span_last[j] = p - 1                 # its last pixel's push: it leaves the span FIFO
+        free = p
+    X = max(E, q)
+    if full or X >= limit:
+        for n in range(i - 1, -1, -1):       # the banks as they were, last fragment first
+            b = log[n, L_BANK]
+            bank[mi, b, 0], bank[mi, b, 1] = log[n, L_I0], log[n, L_I1]
+            bank[mp, b, 0], bank[mp, b, 1] = log[n, L_P0], log[n, L_P1]
+            bank[0, b, 0], bank[0, b, 1] = log[n, L_Z0], log[n, L_Z1]
+        counters[C_MZ_BUSY], counters[C_MP_BUSY], counters[C_MI_BUSY] = busy
+        return np.int64(-1), E, zero, zero, zero, False, zero
+    for n in range(i):                       # the fragments' writes
+        py, px, flags = log[n, L_PY], log[n, L_PX], log[n, L_FLAGS]
+        if flags & WRITE_Z:
+            z_buffer[py, px] = zs[log[n, L_ZI]]
+        if flags & WRITE_ID:
+            item_buffer[py, px] = fid
+        if record:
+            cover[py, px] += 1
+    # the clocks after the last fragment (or all, with none) up to X
+    if starved_from <= X:
+        zu_empty += X - starved_from + 1
+        n_span, n_setup = upstream_split(starved_from, X, e_cause)
+        by_span += n_span
+        by_setup += n_setup
+    it_empty += X - free + 1
+    nspan = k1 - k0
+    counters[C_ZU_EMPTY] += zu_empty
+    counters[C_BY_ITER] += by_iter
+    counters[C_BY_SPAN] += by_span
+    counters[C_BY_SETUP] += by_setup
+    counters[C_ZU_RMW] += zu_rmw
+    counters[C_ZU_MEM] += zu_mem
+    counters[C_IT_EMPTY] += it_empty
+    counters[C_IT_FULL] += it_full
+    counters[C_IT_SPANS] += nspan
+    counters[C_IT_FRAGS] += i
+    counters[C_SG_BUSY] += E - c0
+    counters[C_SG_ROWS] += tri_rows[t]
+    counters[C_SG_SPANS] += nspan
+    if i > 0:
+        ru[0, R_NEXT] = rnext
+        ru[0, R_FHEAD] = (ru[0, R_FHEAD] + i) % frag_depth
+    ru[0, R_SHEAD] = (ru[0, R_SHEAD] + nspan) % span_depth
+    it_credit[0] = credit
+    return X, E, np.int64(i), zw, iw, modified, last_done
+
+
+@njit(cache=True, inline="always")
+def triangle_done(sg, t, c0, span0, spans, tri_rows, tri_tail, row_clocks):
+    """The span generator after walking triangle t from clock c0 + 1 with every span pushed on its last
+    row clock: idle, holding the last span's fields (as `span_gen` leaves them)."""
+    k1 = span0[t + 1]
+    if k1 == span0[t]:
+        return SpanGen(np.int64(-1), k1, k1, 0, 0, False, sg.t, sg.row, sg.lo, sg.hi, sg.z0, sg.hold)
+    e_last = c0 + row_clocks * (tri_rows[t] - tri_tail[t])
+    k = k1 - 1
+    return SpanGen(np.int64(-1), k1, k1, 0, 0, False, t, spans[k, S_ROW], spans[k, S_LO], spans[k, S_HI],
+                   spans[k, S_Z0], e_last + 1)
+
+
 # ---- the raster units, the tables and the pass's work counts ---------------------------------------
 
 @njit(cache=True, inline="always")
@@ -730,9 +916,12 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
     creg = np.zeros(8, np.bool_)
     cond_of = np.zeros(U, np.int64)       # traced: condition registers of each unit's head fragment
     before = np.zeros_like(counters)      # traced: the counters at the start of the clock
+    run_log = np.empty((RUN_FRAGMENTS, L_FIELDS), np.int64)   # triangle_run's fragments
+    span_last = np.empty(RUN_FRAGMENTS, np.int64)             # and its spans' last push clocks
     return clock_loop(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous_z, item_buffer, ip, fp,
                       counters, cover, units, trace, window, bank_x, bank_y, unit_of, first_of, bank, cmd_buf, set_buf,
-                      span_buf, frag_buf, frag_z, ru, it_credit, memo, dreg, creg, cond_of, before)
+                      span_buf, frag_buf, frag_z, ru, it_credit, memo, dreg, creg, cond_of, before, run_log,
+                      span_last)
 
 
 # Compiled without reference counting (numba's _nrt=False: it allocates nothing): its array
@@ -740,7 +929,7 @@ def run_pass(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous
 @njit(cache=True, nogil=True, _nrt=False)
 def clock_loop(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previous_z, item_buffer, ip, fp, counters,
                cover, units, trace, window, bank_x, bank_y, unit_of, first_of, bank, cmd_buf, set_buf, span_buf,
-               frag_buf, frag_z, ru, it_credit, memo, dreg, creg, cond_of, before):
+               frag_buf, frag_z, ru, it_credit, memo, dreg, creg, cond_of, before, run_log, span_last):
     """The clock loop of `run_pass` over the buffers it allocated; returns like it."""
     T = tri_rows.shape[0]
     height, width = z_buffer.shape
@@ -771,7 +960,9 @@ def clock_loop(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previo
     # clock from which each one's clocks are not yet counted (the catch-up when next evaluated)
     sg_due = su_due = bus_due = zero
     sg_sync = su_sync = bus_sync = zero
+    whole = skip_on and U == 1 and ppc >= 1.0      # triangle_run may take a triangle at once
     while True:
+        taken = False
         if trace is not None:
             copy_into(before, counters)
             trace_window(window, now, t0, t0 + trace.shape[0], decide, counters, tally.fragments, tally.z_writes,
@@ -814,6 +1005,7 @@ def clock_loop(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previo
                     sg = sg_catch_up(sg, now + 1 - sg_sync, counters)
                     sg, setf = sg_take(sg, now, set_buf, setf, set_depth, span0, spans, tri_tail, row_clocks,
                                        counters)
+                    taken = True
                     sg_sync = now + 1
                     sg_due = sg_next(sg, now, setf.n, ru, unit_of, U, span_depth)
             if freed and skip_on and cmd.n > 0 and (not bus_pass or bus_.next == T):
@@ -832,6 +1024,21 @@ def clock_loop(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previo
                 su_due = min(su_due, now + 1)
             bus_sync = now + 1
             bus_due = bus_next_clock(bus_, now, cmd.n, cmd_depth, T, bus_pass, bpc, tri_bytes)
+        # ---- the triangle just taken, at once, when the raster unit is idle and setup holds the next one
+        if trace is None and whole and taken and setf.n == 0 and su.tri >= 0 and ru[0, R_ACTIVE] == 0 \
+                and ru[0, R_SN] == 0 and ru[0, R_FN] == 0:
+            t = sg.tri
+            X, E, f, zw, iw, mod, done = triangle_run(
+                t, now, min(su_due, bus_due, max_cycles + 1), ru, it_credit, ppc, span0, spans, tri_rows, tri_tail,
+                row_clocks, span_depth, frag_depth, zs, (z_buffer, previous_z, item_buffer, ids[t], cover, record),
+                bank, bank_x, bank_y, mem, issue, (code, memo, memo_on, dreg, creg), counters, run_log, span_last)
+            if X >= 0:
+                sg = triangle_done(sg, t, now, span0, spans, tri_rows, tri_tail, row_clocks)
+                sg_sync = E + 1
+                sg_due = NEVER
+                tally = Tally(tally.fragments + f, tally.z_writes + zw, tally.id_writes + iw, tally.modified or mod,
+                              max(tally.last_done, done))
+                now = X
 
         if trace is not None:
             trace_clock(trace, now - t0, counters, before, cmd.n, setf.n)

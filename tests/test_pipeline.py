@@ -117,17 +117,44 @@ SKIP_CASES = [("ws1991", []), ("ws1991", ["zunit.raster_units=3", "zunit.pixels_
 def test_skipping_quiet_clocks_gives_the_clock_by_clock_counters_and_images(preset, sets, prog):
     """The kernel jumps over clocks in which every block only waits or counts down; every counter
     and every image equals evaluating each clock."""
-    w, h = 64, 48
-    tris = random_triangles(300, w, h, seed=13, layers=30)
+    assert_skipping_is_stepping(preset, sets, prog, random_triangles(300, 64, 48, seed=13, layers=30), 4)
+
+
+def assert_skipping_is_stepping(preset, sets, prog, tris, passes, w=64, h=48):
+    """The first `passes` passes' counters and images with skip_quiet_clocks on equal those with it off."""
     results = []
     for skip in (False, True):
         u = make_unit("cycle", load_config(preset, sets), PROGRAMS[prog], w, h, 24)
         u.skip_quiet_clocks = skip
-        images = peel(u, tris, max_passes=4)
+        images = peel(u, tris, max_passes=passes)
         results.append((images, [p.counters for p in u.passes]))
     (img_step, c_step), (img_skip, c_skip) = results
     assert c_skip == c_step
     assert all(np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1]) for a, b in zip(img_skip, img_step))
+
+
+# Small triangles behind a slow setup (the setup-bound Blunt Fin): most of them take the clock loop's
+# whole-triangle path (hwsim.pipeline.triangle_run), with bank stalls, full FIFOs, issue intervals over one
+# clock and the bus pass; the rest fall back to stepping.
+WHOLE_TRIANGLE_CASES = [
+    ("ws1991", []),
+    ("ws1991", ["setup.cycles_per_triangle=120"]),
+    ("ws1991", ["setup.cycles_per_triangle=300", "zunit.fragment_fifo_depth=2", "memory.shared_banks=true",
+                "memory.banks_x=1", "memory.banks_y=1", "span_gen.fifo_depth=2"]),
+    ("ws1991", ["setup.cycles_per_triangle=60", "zunit.fragment_fifo_depth=1", "span_gen.fifo_depth=1",
+                "memory.banks_x=2", "memory.banks_y=1"]),
+    ("ws1991", ["host.display_list=false", "host.bus_bytes_per_s=3e8", "setup.cycles_per_triangle=30",
+                "span_gen.cycles_per_span=1"]),
+    ("ws1991_microcoded", ["zunit.raster_units=1", "zunit.fragment_fifo_depth=1", "setup.cycles_per_triangle=30"]),
+    ("modern", ["zunit.raster_units=1", "setup.cycles_per_triangle=50", "memory.shared_banks=true"])]
+
+
+@pytest.mark.parametrize("prog", ["classic", "front_to_back"])
+@pytest.mark.parametrize("preset, sets", WHOLE_TRIANGLE_CASES)
+def test_whole_triangles_give_the_clock_by_clock_counters_and_images(preset, sets, prog):
+    """A triangle computed at once (span by span, fragment by fragment) gives every counter and image of
+    evaluating each clock."""
+    assert_skipping_is_stepping(preset, sets, prog, random_triangles(600, 64, 48, seed=5, max_size=4, layers=30), 3)
 
 
 # ---- coverage and traffic -----------------------------------------------------------------------
