@@ -56,7 +56,8 @@ with the same starved-by cause (`upstream_cause`) as a clock stepped.  With one 
 pixel per clock, a triangle the span generator takes while the raster unit is idle and setup counts
 down the next one is done at once (`triangle_run`: span by span and fragment by fragment, the clocks
 between counted in closed form) when it ends before setup's or the bus's next event; otherwise it is
-stepped.  Results are those of evaluating every clock (skip_quiet_clocks = False), which the tests
+stepped.  In a display-list pass the loop then goes from setup finish to setup finish while nothing
+after setup has work between them.  Results are those of evaluating every clock (skip_quiet_clocks = False), which the tests
 compare against.
 
 `execute_mode`: "every" runs microcode.execute.execute on every fragment; "memo" (default)
@@ -711,6 +712,20 @@ def triangle_done(sg, t, c0, span0, spans, tri_rows, tri_tail, row_clocks):
                    spans[k, S_Z0], e_last + 1)
 
 
+@njit(cache=True, inline="always")
+def idle_raster(counters, first, last, ready):
+    """Count clocks first..last of the one raster unit idle while setup holds a triangle and the span
+    generator is idle: the iterator empty, the fragment unit (ready from clock `ready`) starved by setup
+    (upstream_cause: the span generator's last span was taken, so its hold clock is past)."""
+    if first > last:
+        return
+    counters[C_IT_EMPTY] += last - first + 1
+    f = max(first, ready)
+    if f <= last:
+        counters[C_ZU_EMPTY] += last - f + 1
+        counters[C_BY_SETUP] += last - f + 1
+
+
 # ---- the raster units, the tables and the pass's work counts ---------------------------------------
 
 @njit(cache=True, inline="always")
@@ -1024,21 +1039,47 @@ def clock_loop(span0, tri_rows, tri_tail, spans, zs, ids, code, z_buffer, previo
                 su_due = min(su_due, now + 1)
             bus_sync = now + 1
             bus_due = bus_next_clock(bus_, now, cmd.n, cmd_depth, T, bus_pass, bpc, tri_bytes)
-        # ---- the triangle just taken, at once, when the raster unit is idle and setup holds the next one
-        if trace is None and whole and taken and setf.n == 0 and su.tri >= 0 and ru[0, R_ACTIVE] == 0 \
-                and ru[0, R_SN] == 0 and ru[0, R_FN] == 0:
-            t = sg.tri
-            X, E, f, zw, iw, mod, done = triangle_run(
-                t, now, min(su_due, bus_due, max_cycles + 1), ru, it_credit, ppc, span0, spans, tri_rows, tri_tail,
-                row_clocks, span_depth, frag_depth, zs, (z_buffer, previous_z, item_buffer, ids[t], cover, record),
-                bank, bank_x, bank_y, mem, issue, (code, memo, memo_on, dreg, creg), counters, run_log, span_last)
-            if X >= 0:
+        # ---- a triangle the span generator has just taken, at once (triangle_run), when the raster unit is
+        # idle and setup holds the next one; then, in a display-list pass, while the raster unit and span
+        # generator stay idle between setup's triangles and the bus only refills the command FIFO, on from
+        # one setup finish to the next with the same step calls (else back to clock by clock)
+        run = trace is None and whole and taken and setf.n == 0 and su.tri >= 0 and raster_idle(ru, 1)
+        while trace is None and whole:
+            if run:
+                t = sg.tri
+                X, E, f, zw, iw, mod, done = triangle_run(
+                    t, now, min(su_due, bus_due, max_cycles + 1), ru, it_credit, ppc, span0, spans, tri_rows,
+                    tri_tail, row_clocks, span_depth, frag_depth, zs,
+                    (z_buffer, previous_z, item_buffer, ids[t], cover, record), bank, bank_x, bank_y, mem, issue,
+                    (code, memo, memo_on, dreg, creg), counters, run_log, span_last)
+                if X < 0:
+                    break
                 sg = triangle_done(sg, t, now, span0, spans, tri_rows, tri_tail, row_clocks)
                 sg_sync = E + 1
                 sg_due = NEVER
                 tally = Tally(tally.fragments + f, tally.z_writes + zw, tally.id_writes + iw, tally.modified or mod,
                               max(tally.last_done, done))
                 now = X
+            if not (not bus_pass and bus_due == NEVER and sg_due == NEVER and sg.tri < 0 and not sg.pending
+                    and setf.n == 0 and su.tri >= 0 and su.rem > 0 and su_due <= max_cycles and raster_idle(ru, 1)):
+                break
+            idle_raster(counters, now + 1, su_due, ru[0, R_NEXT])
+            now = su_due
+            su = su_catch_up(su, now - su_sync, counters)
+            su, cmd, setf, _, run, freed = setup(su, now, cmd_buf, cmd, cmd_depth, set_buf, setf, set_depth, tri_rows,
+                                                 setup_cycles, counters, trace, t0)
+            if run:
+                sg = sg_catch_up(sg, now + 1 - sg_sync, counters)
+                sg, setf = sg_take(sg, now, set_buf, setf, set_depth, span0, spans, tri_tail, row_clocks, counters)
+                sg_sync = now + 1
+                sg_due = sg_next(sg, now, setf.n, ru, unit_of, U, span_depth)
+            if freed and cmd.n > 0:
+                su, cmd = su_take(cmd_buf, cmd, cmd_depth, tri_rows, setup_cycles, counters)
+                bus_, cmd, _ = bus(bus_, now, cmd_buf, cmd, cmd_depth, T, bus_pass, bpc, tri_bytes, counters)
+                bus_sync = now + 1
+                bus_due = bus_next_clock(bus_, now, cmd.n, cmd_depth, T, bus_pass, bpc, tri_bytes)
+            su_sync = now + 1
+            su_due = su_next(su, now, cmd.n)
 
         if trace is not None:
             trace_clock(trace, now - t0, counters, before, cmd.n, setf.n)
