@@ -570,7 +570,11 @@ def triangle_run(t, c0, limit, ru, it_credit, ppc, span0, spans, tri_rows, tri_t
     if k1 > k0:
         nf = spans[k1 - 1, S_Z0] + spans[k1 - 1, S_HI] - spans[k1 - 1, S_LO] + 1 - spans[k0, S_Z0]
     zero = np.int64(0)
-    if E >= limit or nf > log.shape[0] or k1 - k0 > span_last.shape[0]:
+    if k1 > k0:                              # X is at least the last span's visible clock + its pixels
+        last_issue = c0 + row_clocks * (tri_rows[t] - tri_tail[t]) + 2 + spans[k1 - 1, S_HI] - spans[k1 - 1, S_LO] + 1
+    else:
+        last_issue = E
+    if max(E, last_issue) >= limit or nf > log.shape[0] or k1 - k0 > span_last.shape[0]:
         return np.int64(-1), E, zero, zero, zero, False, zero
     z_buffer, previous_z, item_buffer, fid, cover, record = frame
     code, memo, memo_on, dreg, creg = prog
@@ -588,7 +592,7 @@ def triangle_run(t, c0, limit, ru, it_credit, ppc, span0, spans, tri_rows, tri_t
     popped = 0
     gaps = zero
     i = 0
-    full = False
+    give_up = False                          # a span FIFO would fill, or X reaches limit
     for j in range(k1 - k0):
         k = k0 + j
         gaps += spans[k, S_GAP]
@@ -596,7 +600,7 @@ def triangle_run(t, c0, limit, ru, it_credit, ppc, span0, spans, tri_rows, tri_t
         while popped < j and span_last[popped] <= e:
             popped += 1
         if j - popped >= span_depth:
-            full = True
+            give_up = True
             break
         a = max(e + 2, free)                 # the iterator takes it
         it_empty += a - free
@@ -630,6 +634,9 @@ def triangle_run(t, c0, limit, ru, it_credit, ppc, span0, spans, tri_rows, tri_t
                     zu_mem += 1
                 q += 1
                 blocked = bank_wait(bank, b, q, wid, decide, reads_pz, shared, mp, mi)
+            if q >= limit:
+                give_up = True
+                break
             log[i, L_BANK] = b
             log[i, L_Z0] = bank[0, b, 0]
             log[i, L_Z1] = bank[0, b, 1]
@@ -651,10 +658,12 @@ def triangle_run(t, c0, limit, ru, it_credit, ppc, span0, spans, tri_rows, tri_t
             zi += 1
             i += 1
             p += 1
+        if give_up:
+            break
         span_last[j] = p - 1                 # its last pixel's push: it leaves the span FIFO
         free = p
     X = max(E, q)
-    if full or X >= limit:
+    if give_up or X >= limit:
         for n in range(i - 1, -1, -1):       # the banks as they were, last fragment first
             b = log[n, L_BANK]
             bank[mi, b, 0], bank[mi, b, 1] = log[n, L_I0], log[n, L_I1]
