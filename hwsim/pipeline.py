@@ -561,20 +561,19 @@ def triangle_run(t, c0, limit, ru, it_credit, ppc, span0, spans, tri_rows, tri_t
 
     Returns (X, E, tally increments: fragments, z writes, id writes, modified, last bank release), with
     memories, banks, `ru`, `it_credit` and `counters` as after clock X, the span generator's `triangle_done`
-    left to the caller; or X = -1 and nothing changed when the triangle is not done before `limit` or a span
-    FIFO would fill (the clock loop then steps it)."""
+    left to the caller; or X = -1 and nothing changed (but the flags memo) when the triangle is not done
+    before `limit` or a span FIFO would fill (the clock loop then steps it)."""
     k0 = span0[t]
     k1 = span0[t + 1]
     E = c0 + row_clocks * tri_rows[t]
-    nf = 0
-    if k1 > k0:
-        nf = spans[k1 - 1, S_Z0] + spans[k1 - 1, S_HI] - spans[k1 - 1, S_LO] + 1 - spans[k0, S_Z0]
     zero = np.int64(0)
-    if k1 > k0:                              # X is at least the last span's visible clock + its pixels
-        last_issue = c0 + row_clocks * (tri_rows[t] - tri_tail[t]) + 2 + spans[k1 - 1, S_HI] - spans[k1 - 1, S_LO] + 1
-    else:
-        last_issue = E
-    if max(E, last_issue) >= limit or nf > log.shape[0] or k1 - k0 > span_last.shape[0]:
+    nf = zero
+    at_least = E                             # a lower bound of X: the last span's visible clock + its pixels
+    if k1 > k0:
+        n_last = spans[k1 - 1, S_HI] - spans[k1 - 1, S_LO] + 1
+        nf = spans[k1 - 1, S_Z0] + n_last - spans[k0, S_Z0]
+        at_least = max(E, c0 + row_clocks * (tri_rows[t] - tri_tail[t]) + 2 + n_last)
+    if at_least >= limit or nf > log.shape[0] or k1 - k0 > span_last.shape[0]:
         return np.int64(-1), E, zero, zero, zero, False, zero
     z_buffer, previous_z, item_buffer, fid, cover, record = frame
     code, memo, memo_on, dreg, creg = prog
