@@ -81,34 +81,27 @@ def row_triangles(rows, cols, area2, width, height):
 
 
 @njit(cache=True, parallel=True)
-def _row_spans(row_ptr, row_tri, X, Y, bias, cols, one, width, span):
-    """Each (row, triangle) pair's columns to walk into span[j] = (lo, hi): the clipped bounding box of a
-    narrow triangle (tested pixel by pixel), else the covered pixels (`row_span`; empty: lo > hi).  Returns
-    per row the sum of its spans' lengths: at least the row's fragments."""
+def _row_room(row_ptr, row_tri, cols, width):
+    """Per row, the sum of its triangles' clipped column extents: at least the row's fragments."""
     height = row_ptr.shape[0] - 1
     room = np.empty(height, np.int64)
     for py in prange(height):
         total = 0
         for j in range(row_ptr[py], row_ptr[py + 1]):
             t = row_tri[j]
-            lo, hi = max(cols[t, 0], 0), min(cols[t, 1], width - 1)
-            if hi - lo >= NARROW:
-                lo, hi = row_span(X, Y, bias, t, py, one, width)
-            span[j, 0], span[j, 1] = lo, hi
-            total += max(hi - lo + 1, 0)
+            total += min(cols[t, 1], width - 1) - max(cols[t, 0], 0) + 1
         room[py] = total
     return room
 
 
 @njit(cache=True, parallel=True)
-def _walk_rows(X, Y, Z, ids, area2, bias, one, scale, width, height, row_ptr, row_tri, span, row_base, start,
+def _walk_rows(X, Y, Z, ids, area2, bias, cols, one, scale, width, height, row_ptr, row_tri, row_base, start,
                depth, face, layers, descending):
-    """Every covered pixel of every row, triangles in draw order (each over its `_row_spans` columns), in one
-    walk: a row's fragments go in draw order to scratch arrays, then by pixel (keeping draw order) to its
-    room depth/face[row_base[py] : row_base[py + 1]], pixel p's at start[p] : start[p + 1] (the last pixel's
-    up to the room's end), and
-    each pixel's list is put in peel order (`_peel_order`, layers[p] = distinct depths).  Returns the
-    fragments."""
+    """Every covered pixel of every row, triangles in draw order (a narrow one over its bounding box, a wide
+    one over its covered columns, `row_span`), in one walk: a row's fragments go in draw order to scratch
+    arrays, then by pixel (keeping draw order) to its room depth/face[row_base[py] : row_base[py + 1]], pixel
+    p's at start[p] : start[p + 1] (the last pixel's up to the room's end), and each pixel's list is put in
+    peel order (`_peel_order`, layers[p] = distinct depths).  Returns the fragments."""
     total = 0
     for py in prange(height):
         C = np.empty(3, np.int64)
@@ -121,10 +114,10 @@ def _walk_rows(X, Y, Z, ids, area2, bias, one, scale, width, height, row_ptr, ro
         count = np.zeros(width, np.int64)
         n = 0
         for j in range(row_ptr[py], row_ptr[py + 1]):
-            lo, hi = span[j, 0], span[j, 1]
-            if lo > hi:
-                continue
             t = row_tri[j]
+            lo, hi = max(cols[t, 0], 0), min(cols[t, 1], width - 1)
+            if hi - lo >= NARROW:
+                lo, hi = row_span(X, Y, bias, t, py, one, width)
             edge_setup(X, Y, t, one, C, A, B)
             b0, b1, b2 = bias[t, 0], bias[t, 1], bias[t, 2]
             e0 = C[0] + B[0] * py + A[0] * lo - b0
@@ -257,27 +250,35 @@ def _peel_order(depth, face, a, b, descending, tmp_d, tmp_f, runs):
     return m - a
 
 
+@njit(cache=True)
+def _lists(room, depth_like):
+    """The lists' depth (depth_like's dtype) and face arrays, `room` long, allocated by numba, so on the
+    system's ordinary pages: a row touches only the head of its room (its fragments), and numpy's huge
+    pages would be faulted, and zeroed, whole."""
+    depth = np.empty(room, depth_like.dtype)
+    return depth, np.empty(room, np.uint32)
+
+
 def layer_lists(tris, width: int, height: int, scale: float, descending: bool):
     """Every pixel's layers in peel order, from one rasterization of `tris` (hwsim.setup.Setup).
 
     Returns (start, layers, depth, face, fragments): pixel p's layers are depth/face[start[p] :
-    start[p] + layers[p]] (stored depths, float32 when the depth codes fit it exactly, else float64; ids); after them lie the fragments the strict compare drops,
-    and after a row's last pixel, unread room up to the next row's start (start[p + 1]);
-    `fragments` = every covered pixel of every triangle.
+    start[p] + layers[p]] (stored depths, float32 when the depth codes fit it exactly, else float64; ids);
+    after them lie the fragments the strict compare drops, and after a row's last pixel, unread room up to
+    the next row's start (start[p + 1]); `fragments` = every covered pixel of every triangle.
     """
     one = 1 << tris.subpixel_bits
     row_ptr, row_tri = row_triangles(tris.rows, tris.cols, tris.area2, width, height)
-    span = np.empty((len(row_tri), 2), np.int64)
     row_base = np.zeros(height + 1, np.int64)
-    np.cumsum(_row_spans(row_ptr, row_tri, tris.X, tris.Y, tris.bias, tris.cols, one, width, span), out=row_base[1:])
+    np.cumsum(_row_room(row_ptr, row_tri, tris.cols, width), out=row_base[1:])
     n_pixels = width * height
     start = np.empty(n_pixels + 1, np.int64)
     start[n_pixels] = row_base[height]
     layers = np.empty(n_pixels, np.int64)
-    room = int(row_base[height])
-    depth, face = np.empty(room, np.float32 if 0.0 < scale <= FLOAT32_EXACT else np.float64), np.empty(room, np.uint32)
-    n = _walk_rows(tris.X, tris.Y, tris.Z, tris.ids, tris.area2, tris.bias, one, scale, width, height, row_ptr,
-                   row_tri, span, row_base, start, depth, face, layers, descending)
+    exact32 = 0.0 < scale <= FLOAT32_EXACT
+    depth, face = _lists(int(row_base[height]), np.empty(0, np.float32 if exact32 else np.float64))
+    n = _walk_rows(tris.X, tris.Y, tris.Z, tris.ids, tris.area2, tris.bias, tris.cols, one, scale, width, height,
+                   row_ptr, row_tri, row_base, start, depth, face, layers, descending)
     return start, layers, depth, face, int(n)
 
 
