@@ -281,7 +281,7 @@ def _markdown(result: dict, repeat: int) -> list[str]:
              "run_scene's whole wall time (grid loading and prepare included). For the peel levels `unit s` is the "
              "time inside the unit (rasterize, compare, write, read back, not loading the faces; for the timed levels also the frame's "
              "timing: the analytic level's recurrences, the wait for the cycle level's last pass), `pass frag/s` = fragments tested / time inside start_pass (the replay "
-             "itself, no read back). `functional` rasterizes the frame once "
+             "itself and, in the first pass, the frame's one rasterization into the stream; no read back). `functional` rasterizes the frame once "
              "into a fragment stream and replays it every pass (same fragments, same order, same compares); "
              "`functional-raster` rasterizes every pass, as the hardware does. `cycle` with 1 thread simulates the "
              "passes one after another; with all cores its passes run in parallel on that many threads "
