@@ -204,7 +204,7 @@ def _join_seams(nodes, quads, cells, normal):
     boundary = np.flatnonzero((cells[:, 0] < 0) ^ (cells[:, 1] < 0))
     if len(boundary) == 0:
         return 0
-    keyed = _sorted_corners(nodes, quads[boundary])
+    keyed = sorted_corners(nodes, quads[boundary])
     order, first = equal_rows(keyed)
     joined = 0
     for g in np.flatnonzero(np.diff(first) == 2):
@@ -223,7 +223,7 @@ def _join_seams(nodes, quads, cells, normal):
 
 
 @njit(cache=True, parallel=True)
-def _sorted_corners(nodes, quads):
+def sorted_corners(nodes, quads):
     """(F, 12): each face's corner coordinates (quads (F, 4) node indices, -1 = none: inf), the corners
     in lexicographic (x, y, z) order, so faces with the same corner set get the same row bit for bit."""
     out = np.empty((quads.shape[0], 12))
@@ -343,7 +343,7 @@ def _nonconforming_seams(nodes, quads, cells, normal) -> np.ndarray:
     corners = np.concatenate([np.column_stack([edges[i], opposite[i], opposite[j]]), quads[quad]])
     if len(members) < 2:
         return np.zeros((0, 2), np.int64)
-    keyed = _sorted_corners(nodes, corners)
+    keyed = sorted_corners(nodes, corners)
     points = keyed.reshape(-1, 4, 3)
     distinct = np.all(np.any(points[:, 1:] != points[:, :-1], axis=2), axis=1)    # no collapsed corner
     keyed, members = keyed[distinct], members[distinct]

@@ -55,7 +55,7 @@ import numpy as np
 from numba import njit, prange
 
 from host.faces.rays import face_hit, far_cell, far_cell_of_triangle, ray_triangle, seam_partner, segment
-from host.faces.table import face_corners
+from host.faces.table import equal_rows, face_corners, sorted_corners
 
 TOL = 1e-9          # barycentric tolerance of the bounded ray-face test (dimensionless)
 LOOSE_TOL = 1e-3    # rescue tolerance when no face of a cell passes the strict test
@@ -87,24 +87,11 @@ def seam_twins(faces) -> np.ndarray:
     cand = np.flatnonzero(faces.valid & (cells[:, 0] >= 0) & (cells[:, 1] >= 0))
     if faces.seam_faces == 0 or len(cand) < 2:
         return twin
-    q = face_corners(faces.tri_nodes)[cand]
-    corners = faces.nodes[np.maximum(q, 0)]
-    corners[q < 0] = np.inf
-    order = np.lexsort((corners[..., 2], corners[..., 1], corners[..., 0]), axis=1)
-    keyed = np.take_along_axis(corners, order[..., None], axis=1).reshape(len(q), -1)
-    cpair = np.sort(cells[cand], axis=1).astype(np.float64)
-    keyed = np.ascontiguousarray(np.concatenate([keyed, cpair], axis=1))
-    keys = keyed.view(np.dtype((np.void, keyed.dtype.itemsize * keyed.shape[1]))).ravel()
-    _, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
-    inverse = inverse.ravel()
-    pair_groups = np.flatnonzero(counts == 2)
-    if len(pair_groups) == 0:
-        return twin
-    sel = np.isin(inverse, pair_groups)
-    members = cand[sel]
-    grp = inverse[sel]
-    srt = np.argsort(grp, kind="stable")
-    a, b = members[srt][0::2], members[srt][1::2]
+    corners = sorted_corners(faces.nodes, face_corners(faces.tri_nodes)[cand])
+    keyed = np.concatenate([corners, np.sort(cells[cand], axis=1).astype(np.float64)], axis=1)
+    order, first = equal_rows(keyed)
+    pair = first[:-1][np.diff(first) == 2]           # each pair group's first row in `order`
+    a, b = cand[order[pair]], cand[order[pair + 1]]
     twin[a], twin[b] = b, a
     return twin
 
