@@ -19,6 +19,14 @@ def bounds(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return cols.min(axis=1), cols.max(axis=1)
 
 
+def first_nonfinite_row(values: np.ndarray) -> int:
+    """The first row of values (N, k) holding a nan or inf, -1 when every number is finite (the flat array is
+    tested first: numpy's reduction over short rows is slow)."""
+    if np.isfinite(values.ravel()).all():
+        return -1
+    return int(np.argmax(~np.isfinite(values).all(axis=1)))
+
+
 @dataclass(frozen=True)
 class StructuredBlock:
     """One curvilinear block with node dims (ni, nj, nk)."""

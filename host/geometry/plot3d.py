@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from host.errors import DzsimError
-from host.geometry.grid import StructuredBlock, StructuredGrid
+from host.geometry.grid import StructuredBlock, StructuredGrid, first_nonfinite_row
 from host.scene.values import MAX_FACE_IDS
 from microcode.textfile import regular_file_size
 
@@ -226,11 +226,8 @@ def _check_block(path: Path, b: int, nblocks: int, dims: Dims, values: np.ndarra
     if min(dims) < 2:
         raise DzsimError(f"{path}: {name} has dims {' x '.join(map(str, dims))}; "
                          "expected every dimension to be at least 2")
-    if np.isfinite(values.ravel()).all():   # the common case, without numpy's slow short-row reduction
-        return
-    bad = ~np.isfinite(values).all(axis=1)
-    if bad.any():
-        n = int(np.argmax(bad))
+    n = first_nonfinite_row(values)
+    if n >= 0:
         ni, nj, _ = dims
         ijk = (n % ni, n // ni % nj, n // (ni * nj))
         raise DzsimError(f"{path}: {name} has a non-finite {what} at node (i, j, k) = {ijk} (0-based); "

@@ -20,7 +20,7 @@ from urllib.parse import unquote
 import numpy as np
 
 from host.errors import DzsimError
-from host.geometry.grid import CELL_NODES, UnstructuredGrid
+from host.geometry.grid import CELL_NODES, UnstructuredGrid, first_nonfinite_row
 
 MESHIO_SUFFIXES = (".vtk", ".vtu")
 VTK_ONLY_SUFFIXES = (".pvtu", ".vts", ".vtr", ".vti")
@@ -185,9 +185,9 @@ def load_vtk(path) -> UnstructuredGrid:
         raise DzsimError(f"{path}: points have shape {points.shape}, expected (N, 3)")
     if points.shape[1] == 2:
         points = np.column_stack([points, np.zeros(len(points))])
-    bad = ~np.isfinite(points).all(axis=1) if not np.isfinite(points.ravel()).all() else np.zeros(1, bool)
-    if bad.any():
-        raise DzsimError(f"{path}: point {int(np.argmax(bad))} (0-based) has a non-finite coordinate, "
+    bad = first_nonfinite_row(points)
+    if bad >= 0:
+        raise DzsimError(f"{path}: point {bad} (0-based) has a non-finite coordinate, "
                          "expected finite coordinates")
 
     cells, kept_rows, ignored = [], [], {}
