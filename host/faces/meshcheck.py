@@ -247,10 +247,10 @@ def _pieces_overlap(grid, faces) -> tuple[int, int, int]:
     own = np.where(c[boundary, 0] >= 0, c[boundary, 0], c[boundary, 1])
     centroids = np.concatenate([corners.mean(axis=1) for _, corners in cell_corner_blocks(grid)])
     edge_cells = np.unique(own)
-    samples = [np.concatenate([centroids[edge_cells[label[edge_cells] == b]],
-                               faces.nodes[np.unique(tris[tri_piece == b])]]) for b in range(n_pieces)]
-    lo = np.array([faces.nodes[np.unique(tris[tri_piece == b])].min(axis=0) for b in range(n_pieces)])
-    hi = np.array([faces.nodes[np.unique(tris[tri_piece == b])].max(axis=0) for b in range(n_pieces)])
+    piece_nodes = [faces.nodes[np.unique(tris[tri_piece == b])] for b in range(n_pieces)]
+    samples = [np.concatenate([centroids[edge_cells[label[edge_cells] == b]], piece_nodes[b]])
+               for b in range(n_pieces)]
+    lo, hi = (np.array(side) for side in zip(*(bounds(p) for p in piece_nodes)))
     overlapping, inside = 0, 0
     for a in range(n_pieces):
         ta = np.ascontiguousarray(tris[tri_piece == a])

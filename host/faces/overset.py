@@ -12,6 +12,7 @@ from numba import njit
 
 from host.faces.ids import KIND_GRID, IdTable
 from host.faces.table import FaceTable
+from host.geometry.grid import bounds
 
 
 @njit(cache=True)
@@ -101,7 +102,7 @@ def _bin_members(tlo, thi, n):
 
 
 def _bin(tets):
-    lo, hi = tets.reshape(-1, 3).min(axis=0), tets.reshape(-1, 3).max(axis=0)
+    lo, hi = bounds(tets)
     n = max(1, int(round(len(tets) ** (1 / 3))))
     dims = np.full(3, n, np.int64)
     size = np.maximum((hi - lo) / n, 1e-300) * (1 + 1e-9)
