@@ -29,12 +29,17 @@ class SurfaceSpec:
     first_id: int | None = None
 
 
-def parse_surfaces(tables, name: str, base: Path) -> tuple[SurfaceSpec, ...]:
+def _array_of_tables(tables, name: str, key: str) -> list[tuple[dict, str]]:
+    """A scene's [[key]] array (None: absent) -> (table, where) per entry; a one-line error unless tables."""
     if tables is None:
-        return ()
+        return []
     if not isinstance(tables, list) or not all(isinstance(t, dict) for t in tables):
-        raise DzsimError(f"{name} [[surfaces]]: should be one or more tables")
-    return tuple(_surface(t, f"{name} [[surfaces]] #{n + 1}", base) for n, t in enumerate(tables))
+        raise DzsimError(f"{name} [[{key}]]: should be one or more tables")
+    return [(t, f"{name} [[{key}]] #{n + 1}") for n, t in enumerate(tables)]
+
+
+def parse_surfaces(tables, name: str, base: Path) -> tuple[SurfaceSpec, ...]:
+    return tuple(_surface(t, where, base) for t, where in _array_of_tables(tables, name, "surfaces"))
 
 
 def _surface(t: dict, where: str, base: Path) -> SurfaceSpec:
@@ -103,11 +108,7 @@ class PrimitiveSpec:
 
 
 def parse_primitives(tables, name: str, base: Path) -> tuple[PrimitiveSpec, ...]:
-    if tables is None:
-        return ()
-    if not isinstance(tables, list) or not all(isinstance(t, dict) for t in tables):
-        raise DzsimError(f"{name} [[primitives]]: should be one or more tables")
-    return tuple(_primitive(t, f"{name} [[primitives]] #{n + 1}") for n, t in enumerate(tables))
+    return tuple(_primitive(t, where) for t, where in _array_of_tables(tables, name, "primitives"))
 
 
 def _primitive(t: dict, where: str) -> PrimitiveSpec:
