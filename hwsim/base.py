@@ -114,8 +114,7 @@ class Unit:
                 pixel, depth, face = np.empty(n, np.int64), np.empty(n), np.empty(n, np.uint32)
                 rasterize(t.X, t.Y, t.Z, t.ids, t.area2, t.bias, t.rows, t.cols, self.one, self.depth.scale,
                           self.width, self.height, pixel, depth, face)
-                if 0 < self.depth.bits <= 24:        # codes below 2^24: exact in float32, fewer bytes a pass
-                    depth = depth.astype(np.float32)
+                depth = depth.astype(self.depth.exact_dtype, copy=False)     # fewer bytes a pass, same values
                 self._stream = by_rows(pixel, depth, face, self.width, self.height)
         return self._stream or None
 

@@ -33,7 +33,6 @@ from microcode.errors import UserError
 from microcode.execute import truth_table
 
 RUN = 16        # pixel lists up to this long are insertion-sorted
-FLOAT32_EXACT = float(1 << 24)      # depth codes up to this scale (z_bits <= 24) are exact in float32
 
 
 @njit(cache=True, inline="always")
@@ -259,13 +258,14 @@ def _lists(room, depth_like):
     return depth, np.empty(room, np.uint32)
 
 
-def layer_lists(tris, width: int, height: int, scale: float, descending: bool):
-    """Every pixel's layers in peel order, from one rasterization of `tris` (hwsim.setup.Setup).
+def layer_lists(tris, width: int, height: int, depth_format, descending: bool):
+    """Every pixel's layers in peel order, from one rasterization of `tris` (hwsim.setup.Setup), stored
+    depths in `depth_format` (hwsim.zunit.DepthFormat).
 
     Returns (start, layers, depth, face, fragments): pixel p's layers are depth/face[start[p] :
-    start[p] + layers[p]] (stored depths, float32 when the depth codes fit it exactly, else float64; ids);
-    after them lie the fragments the strict compare drops, and after a row's last pixel, unread room up to
-    the next row's start (start[p + 1]); `fragments` = every covered pixel of every triangle.
+    start[p] + layers[p]] (stored depths, in the format's `exact_dtype`; ids); after them lie the fragments
+    the strict compare drops, and after a row's last pixel, unread room up to the next row's start
+    (start[p + 1]); `fragments` = every covered pixel of every triangle.
     """
     one = 1 << tris.subpixel_bits
     row_ptr, row_tri = row_triangles(tris.rows, tris.cols, tris.area2, width, height)
@@ -275,10 +275,9 @@ def layer_lists(tris, width: int, height: int, scale: float, descending: bool):
     start = np.empty(n_pixels + 1, np.int64)
     start[n_pixels] = row_base[height]
     layers = np.empty(n_pixels, np.int64)
-    exact32 = 0.0 < scale <= FLOAT32_EXACT
-    depth, face = _lists(int(row_base[height]), np.empty(0, np.float32 if exact32 else np.float64))
-    n = _walk_rows(tris.X, tris.Y, tris.Z, tris.ids, tris.area2, tris.bias, tris.cols, one, scale, width, height,
-                   row_ptr, row_tri, row_base, start, depth, face, layers, descending)
+    depth, face = _lists(int(row_base[height]), np.empty(0, depth_format.exact_dtype))
+    n = _walk_rows(tris.X, tris.Y, tris.Z, tris.ids, tris.area2, tris.bias, tris.cols, one, depth_format.scale,
+                   width, height, row_ptr, row_tri, row_base, start, depth, face, layers, descending)
     return start, layers, depth, face, int(n)
 
 
@@ -315,7 +314,7 @@ class LayersUnit(Unit):
     def load_faces(self, triangles: np.ndarray) -> None:
         super().load_faces(triangles)
         self._start, self._layers, self._depth, self._face, n = layer_lists(
-            self.tris, self.width, self.height, self.depth.scale, self.program.order == "back_to_front")
+            self.tris, self.width, self.height, self.depth, self.program.order == "back_to_front")
         self.fragments_per_pass = n
         self.dropped_ties = int(n - self._layers.sum())
         self.max_layers = int(self._layers.max(initial=0))

@@ -44,6 +44,12 @@ class DepthFormat:
         """Bytes of one stored depth word (float mode counted as 4-byte IEEE single words)."""
         return (self.bits + 7) // 8 if self.bits else 4
 
+    @property
+    def exact_dtype(self):
+        """The narrowest float dtype that holds every stored depth exactly: float32 for codes below 2^24
+        (z_bits <= 24), else float64 (32-bit codes, and the float mode's normalized depths)."""
+        return np.float32 if 0 < self.bits <= 24 else np.float64
+
     def start_values(self, order: str) -> tuple[float, float]:
         """(previous_z start, z_buffer clear value) for a peel order."""
         return (self.hither, self.yon) if order == "front_to_back" else (self.yon, self.hither)
