@@ -3,13 +3,22 @@
 Each scene (and the built-in default scene) is rendered at 64x64 at the functional, analytic and
 cycle levels.  For every run the file records the SHA-256 of the EXR image, of each layer dump
 (functional level), and of the stats with wall-clock times removed (cycles, every counter, passes,
-fragments, compositing counters).  A structure change must leave every entry unchanged:
+fragments, compositing counters).  Beside the hashes, `golden_numbers.json` keeps those numbers
+themselves, so that a differing stats hash is shown as the keys and values that differ.  A
+structure change must leave every entry unchanged:
 
     python tests/golden_outputs.py record tests/golden_outputs.json     # on the commit before
     python tests/golden_outputs.py check tests/golden_outputs.json      # on the change
 
-`check` prints each differing entry and exits 1; it never rewrites the file.  An intended change
-of outputs is recorded again by hand, with the reason in the commit message.
+`check` prints each differing entry, and each differing number, and exits 1; it never rewrites the
+files.  An intended change of outputs is recorded again by hand, with the reason in the commit message.
+
+Every hashed number is bit-exact on every machine: none depends on the platform.  The geometry and
+camera take no BLAS call (`host.geometry.grid.dot3`, `norm3`), because OpenBLAS picks its kernel per
+processor (and by OPENBLAS_CORETYPE, which some machines set) and the kernels round differently;
+tests/test_golden.py renders one scene under two OpenBLAS kernels to hold this.  Wall-clock times
+are the only platform-dependent figures in the stats, and they are left out of the hash (`WALL_KEYS`,
+and any key ending in `_wall_seconds`).
 """
 from __future__ import annotations
 
@@ -64,34 +73,86 @@ def _run(name: str, path: str | None, level: str, tmp: Path) -> dict:
     image, stats = run_scene(scene, fidelity=level, layers_dir=layers, progress=False, timed=level != "functional")
     exr = tmp / f"{name}_{level}.exr"
     output.write_image(exr, image)
-    entry = {"image": _sha(exr),
-             "stats": hashlib.sha256(json.dumps(_numeric(stats), sort_keys=True).encode()).hexdigest()}
+    numbers = _numeric(stats)
+    entry = {"image": _sha(exr), "stats": stats_hash(numbers)}
     if layers is not None:
         entry["layers"] = {p.name: _sha(p) for p in sorted(layers.glob("*.exr"))}
-    return entry
+    return entry, numbers
 
 
-def collect() -> dict:
+def stats_hash(numbers: dict) -> str:
+    """The SHA-256 of a run's numeric stats (`_numeric`), as recorded in golden_outputs.json."""
+    return hashlib.sha256(json.dumps(numbers, sort_keys=True).encode()).hexdigest()
+
+
+def flatten(numbers, prefix: str = "") -> dict:
+    """Nested numeric stats as {"counters_per_pass[3].zunit.fragments": value, ...}."""
+    if isinstance(numbers, dict):
+        items = ((f"{prefix}.{k}" if prefix else str(k), v) for k, v in numbers.items())
+    elif isinstance(numbers, list):
+        items = ((f"{prefix}[{i}]", v) for i, v in enumerate(numbers))
+    else:
+        return {prefix: numbers}
     out = {}
+    for key, value in items:
+        out.update(flatten(value, key))
+    return out
+
+
+def collect() -> tuple[dict, dict]:
+    """(hashes, numbers) of every run, keyed "scene/level"."""
+    hashes, numbers = {}, {}
     with tempfile.TemporaryDirectory() as d:
         for name, path in _scenes():
             for level in LEVELS:
                 key = f"{name}/{level}"
                 try:
-                    out[key] = _run(name, path, level, Path(d))
+                    hashes[key], numbers[key] = _run(name, path, level, Path(d))
                 except Exception as e:      # a level a scene does not support is recorded as its error
-                    out[key] = {"error": f"{type(e).__name__}: {e}"}
+                    hashes[key] = {"error": f"{type(e).__name__}: {e}"}
                 print(f"golden: {key}", file=sys.stderr)
-    return out
+    return hashes, numbers
 
 
-def compare(golden: dict, now: dict) -> list[str]:
+MAX_NUMBER_LINES = 12       # differing numbers shown per run
+
+
+def number_diffs(recorded: dict | None, now: dict | None) -> list[str]:
+    """The keys whose values differ between two runs' numeric stats, as "key: recorded A, now B" lines."""
+    if recorded is None or now is None:
+        return []
+    a, b = flatten(recorded), flatten(now)
+    keys = [k for k in sorted(set(a) | set(b)) if a.get(k, "absent") != b.get(k, "absent")]
+    lines = [f"  {k}: recorded {a.get(k, 'absent')}, now {b.get(k, 'absent')}" for k in keys[:MAX_NUMBER_LINES]]
+    if len(keys) > MAX_NUMBER_LINES:
+        lines.append(f"  ... {len(keys) - MAX_NUMBER_LINES} more numbers differ")
+    return lines
+
+
+def compare(golden: dict, now: dict, golden_numbers: dict | None = None, now_numbers: dict | None = None) -> list[str]:
+    """One text per differing run: its recorded and current hashes, then (when both runs' numbers are at
+    hand) the numbers that differ."""
+    golden_numbers, now_numbers = golden_numbers or {}, now_numbers or {}
     diffs = []
     for key in sorted(set(golden) | set(now)):
         g, n = golden.get(key), now.get(key)
         if g != n:
-            diffs.append(f"{key}: recorded {json.dumps(g)[:200]} now {json.dumps(n)[:200]}")
+            text = f"{key}: recorded {json.dumps(g)[:200]} now {json.dumps(n)[:200]}"
+            if (g or {}).get("stats") != (n or {}).get("stats"):
+                text = "\n".join([text, *number_diffs(golden_numbers.get(key), now_numbers.get(key))])
+            diffs.append(text)
     return diffs
+
+
+def numbers_path(hashes_file) -> Path:
+    """golden_numbers.json beside the hashes file."""
+    return Path(hashes_file).with_name("golden_numbers.json")
+
+
+def write_numbers(path: Path, numbers: dict) -> None:
+    """One run per line: compact, and a re-recording's diff shows which runs changed."""
+    lines = [f"{json.dumps(k)}: {json.dumps(numbers[k], sort_keys=True, separators=(',', ':'))}" for k in sorted(numbers)]
+    path.write_text("{\n" + ",\n".join(lines) + "\n}\n")
 
 
 def main(argv=None) -> int:
@@ -99,12 +160,15 @@ def main(argv=None) -> int:
     p.add_argument("mode", choices=("record", "check"))
     p.add_argument("file")
     a = p.parse_args(argv)
-    now = collect()
+    now, now_numbers = collect()
     if a.mode == "record":
         Path(a.file).write_text(json.dumps(now, indent=1, sort_keys=True) + "\n")
-        print(f"golden: recorded {len(now)} runs in {a.file}", file=sys.stderr)
+        write_numbers(numbers_path(a.file), now_numbers)
+        print(f"golden: recorded {len(now)} runs in {a.file} and {numbers_path(a.file)}", file=sys.stderr)
         return 0
-    diffs = compare(json.loads(Path(a.file).read_text()), now)
+    numbers_file = numbers_path(a.file)
+    golden_numbers = json.loads(numbers_file.read_text()) if numbers_file.exists() else {}
+    diffs = compare(json.loads(Path(a.file).read_text()), now, golden_numbers, now_numbers)
     for d in diffs:
         print(f"golden: DIFFERS {d}")
     print(f"golden: {len(now) - len(diffs)} of {len(now)} runs unchanged", file=sys.stderr)

@@ -13,7 +13,7 @@ import numpy as np
 from numba import njit, prange
 
 from host.errors import DzsimError
-from host.geometry.grid import StructuredGrid, UnstructuredGrid
+from host.geometry.grid import StructuredGrid, UnstructuredGrid, dot3
 from host.scene.values import MAX_FACE_IDS
 from hwsim.memory import decode_rgb, encode_rgb  # noqa: F401  (the id buffer's word layout)
 from hwsim.setup import ITEM_BLOCK
@@ -215,7 +215,7 @@ def _join_seams(nodes, quads, cells, normal):
         cell_a, cell_b = cells[a, 1 - side_a], cells[b, 1 - side_b]
         dir_missing_a = normal[a] * (1 if side_a == 1 else -1)
         dir_cell_b = normal[b] * (-1 if side_b == 1 else 1)
-        if np.dot(dir_missing_a, dir_cell_b) > 0:     # b's cell lies on a's open side: one interior face
+        if dot3(dir_missing_a, dir_cell_b) > 0:     # b's cell lies on a's open side: one interior face
             cells[a, side_a] = cell_b
             cells[b, side_b] = cell_a
             joined += 2
@@ -361,7 +361,7 @@ def _nonconforming_seams(nodes, quads, cells, normal) -> np.ndarray:
                 a, b = mp[0], mq[0]
                 dir_missing_a = normal[a] * (1 if cells[a, 1] < 0 else -1)
                 dir_cell_b = normal[b] * (-1 if cells[b, 1] < 0 else 1)
-                if np.dot(dir_missing_a, dir_cell_b) > 0:        # opposite sides of one surface
+                if dot3(dir_missing_a, dir_cell_b) > 0:        # opposite sides of one surface
                     pairs += [(x, y) for x in mp for y in mq] + [(y, x) for x in mp for y in mq]
     return np.unique(np.array(pairs, np.int64).reshape(-1, 2), axis=0)
 

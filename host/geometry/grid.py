@@ -5,6 +5,7 @@ Structured node order is PLOT3D's: i fastest, node index n = i + ni * (j + nj * 
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -17,6 +18,21 @@ def bounds(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     transpose (numpy's min(axis=0) over an (N, 3) array is about 20x slower)."""
     cols = np.ascontiguousarray(np.asarray(points).reshape(-1, 3).T)
     return cols.min(axis=1), cols.max(axis=1)
+
+
+def dot3(points, v) -> np.ndarray:
+    """points (..., 3) dotted with v (3,), summed as (p0 v0 + p1 v1) + p2 v2 in float64.
+
+    The same bits on every machine: numpy's `@`, `np.dot` and `np.linalg.norm` of a vector call BLAS,
+    whose kernel is chosen per processor (and by OPENBLAS_CORETYPE) and rounds in its own order."""
+    p = np.asarray(points, dtype=np.float64)
+    return (p[..., 0] * v[0] + p[..., 1] * v[1]) + p[..., 2] * v[2]
+
+
+def norm3(v) -> float:
+    """Euclidean length of one 3-vector by `math.hypot`: the same bits on every machine (see `dot3`), and no
+    overflow or underflow of the squares."""
+    return math.hypot(*(float(c) for c in v))
 
 
 def first_nonfinite_row(values: np.ndarray) -> int:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from host.geometry.grid import dot3, norm3
 from host.geometry.surfaces import Mesh
 from host.scene.items import PrimitiveSpec
 
@@ -18,11 +19,11 @@ def primitive_mesh(p: PrimitiveSpec) -> Mesh:
     """Side facets, then caps; each triangle with its outward normal."""
     a, b = np.asarray(p.start, np.float64), np.asarray(p.end, np.float64)
     axis = b - a
-    length = np.linalg.norm(axis)
+    length = norm3(axis)
     k = axis / length
     helper = np.array([1.0, 0.0, 0.0]) if abs(k[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
     u = np.cross(k, helper)
-    u /= np.linalg.norm(u)
+    u /= norm3(u)
     w = np.cross(k, u)
     phi = np.linspace(0.0, 2 * np.pi, p.segments, endpoint=False)
     ring = np.cos(phi)[:, None] * u + np.sin(phi)[:, None] * w          # (S, 3) unit
@@ -47,7 +48,7 @@ def primitive_mesh(p: PrimitiveSpec) -> Mesh:
     n = np.cross(pts[:, 1] - pts[:, 0], pts[:, 2] - pts[:, 0])
     centroid = pts.mean(axis=1)
     # Outward: away from the axis for side facets, along -k / +k for the start / end caps.
-    t_along = (centroid - a) @ k
+    t_along = dot3(centroid - a, k)
     foot = a + np.outer(t_along, k)
     away = centroid - foot
     cap0 = np.any(tris == ca, axis=1)

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from host.errors import DzsimError
+from host.geometry.grid import norm3
 from host.scene.items import SurfaceSpec
 
 
@@ -54,10 +55,10 @@ def box_mesh(centre, size) -> Mesh:
 
 def plane_mesh(centre, normal, size) -> Mesh:
     n = np.asarray(normal, np.float64)
-    n /= np.linalg.norm(n)
+    n /= norm3(n)
     helper = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
     u = np.cross(n, helper)
-    u /= np.linalg.norm(u)
+    u /= norm3(u)
     w = np.cross(n, u)
     h = size / 2
     c = np.asarray(centre)

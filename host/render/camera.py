@@ -13,7 +13,7 @@ import numpy as np
 from numba import njit, prange
 
 from host.errors import DzsimError
-from host.geometry.grid import bounds
+from host.geometry.grid import bounds, dot3, norm3
 
 
 @dataclass(frozen=True)
@@ -61,14 +61,14 @@ class Camera:
 
     def depth(self, points: np.ndarray) -> np.ndarray:
         """Depth d of world points (..., 3) along v from the ray-start plane or the eye."""
-        return (points - self.eye) @ self.view
+        return dot3(points - self.eye, self.view)
 
     def project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """World points (N, 3) -> screen x, y (pixels) and normalized depth z."""
         rel = points - self.eye
-        d = rel @ self.view
-        u = rel @ self.right
-        w = rel @ self.up
+        d = dot3(rel, self.view)
+        u = dot3(rel, self.right)
+        w = dot3(rel, self.up)
         if self.projection == "perspective":
             k = self._tan_scale
             u = u / (d * k)
@@ -113,7 +113,7 @@ def make_camera(nodes: np.ndarray, projection="orthographic", azimuth=30.0, elev
     """The SPEC §4 camera for a set of grid nodes (N, 3), hither/yon hugging them."""
     lo, hi = bounds(nodes)
     centre = (lo + hi) / 2
-    radius = float(np.linalg.norm(hi - lo) / 2)
+    radius = norm3(hi - lo) / 2
     if not radius > 0:
         raise DzsimError(f"{where}: the grid has zero extent (all nodes at one point)")
     az, el = math.radians(azimuth), math.radians(elevation)
@@ -121,7 +121,7 @@ def make_camera(nodes: np.ndarray, projection="orthographic", azimuth=30.0, elev
     v = -e
     up_hint = np.array([0.0, 1.0, 0.0]) if abs(elevation) > 89.9 else np.array([0.0, 0.0, 1.0])
     right = np.cross(v, up_hint)
-    right /= np.linalg.norm(right)
+    right /= norm3(right)
     up = np.cross(right, v)
     cam = Camera(projection, width, height, centre, radius, v, right, up, fov, 0.0, 1.0, zoom)
     d = cam.depth(nodes)

@@ -20,7 +20,7 @@ from host.faces.ids import IdTable, id_table, relevant_ids
 from host.faces.overset import apply_priority
 from host.faces.table import FaceTable, check_id_capacity, decode_rgb
 from host.geometry.fields import node_scalar
-from host.geometry.grid import bounds
+from host.geometry.grid import bounds, norm3
 from host.geometry.loaders import load_grid_uses, scene_scalars
 from host.geometry.synthetic import make_triangle_soup
 from host.render.camera import Camera, make_camera
@@ -72,7 +72,7 @@ class Prepared:
         """The grids' bounding-box diagonal (every node's when the scene has no grid): the mixed compositor's D."""
         nodes = self.faces.nodes[:self.ids.grid_nodes] if self.ids.grid_nodes else self.faces.nodes
         lo, hi = bounds(nodes)
-        return float(np.linalg.norm(hi - lo))
+        return norm3(hi - lo)
 
 
 def screen_triangles(faces: FaceTable, camera: Camera) -> np.ndarray:

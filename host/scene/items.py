@@ -2,10 +2,9 @@
 the overset keys of [[grids]], parsed and checked into frozen records."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
-
-import numpy as np
 
 from host.errors import DzsimError
 from host.scene.transfer import parse_transfer
@@ -79,7 +78,7 @@ def _surface(t: dict, where: str, base: Path) -> SurfaceSpec:
             raise DzsimError(f"{where}: size = {list(g['size'])} should be > 0 on every axis")
     else:
         g["normal"] = vector(t, "normal", (0.0, 0.0, 1.0), where)
-        if np.linalg.norm(g["normal"]) == 0:
+        if math.hypot(*g["normal"]) == 0:
             raise DzsimError(f"{where}: normal = {list(g['normal'])} should not be zero")
         g["size"] = number(t, "size", 1.0, where, positive=True)
     return SurfaceSpec(where, None, kind, g, color, opacity, first_id)
@@ -122,7 +121,7 @@ def _primitive(t: dict, where: str) -> PrimitiveSpec:
         if k not in t:
             raise DzsimError(f"{where}: needs {k} = [x, y, z] (an end of the axis)")
     start, end = vector(t, "start", None, where), vector(t, "end", None, where)
-    if np.linalg.norm(np.subtract(end, start)) == 0:
+    if math.hypot(*(e - s for s, e in zip(start, end))) == 0:
         raise DzsimError(f"{where}: start and end should differ (the axis has zero length)")
     if shape == "cylinder":
         if "radii" in t:
