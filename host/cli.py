@@ -5,6 +5,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from host.errors import is_interrupt
 from microcode.errors import UserError
 
 
@@ -332,7 +333,9 @@ def main(argv=None) -> int:
     except UserError as e:
         print(f"dzsim: error: {e}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:           # outputs were discarded by their OutputSet
+    except (KeyboardInterrupt, SystemError) as e:      # outputs were discarded by their OutputSet
+        if not is_interrupt(e):
+            raise
         print("dzsim: interrupted", file=sys.stderr)
         return 130
 

@@ -167,3 +167,28 @@ def test_outputs_get_the_usual_permissions(tmp_path, capsys):
     umask = os.umask(0)
     os.umask(umask)
     assert (tmp_path / "a.exr").stat().st_mode & 0o777 == 0o666 & ~umask
+
+
+def _raise_inside_a_kernel_call(args):
+    """What CPython raises when Ctrl-C arrives while a compiled kernel's dispatcher runs."""
+    try:
+        raise KeyboardInterrupt
+    except KeyboardInterrupt as e:
+        raise SystemError("CPUDispatcher(<function f>) returned a result with an exception set") from e
+
+
+def test_ctrl_c_inside_a_kernel_call_is_an_interrupt(monkeypatch, capsys):
+    import host.cli
+    monkeypatch.setattr(host.cli, "_render", _raise_inside_a_kernel_call)
+    assert main(["render", "-o", "x.exr"]) == 130
+    assert capsys.readouterr().err.strip().splitlines() == ["dzsim: interrupted"]
+
+
+def test_a_system_error_of_another_cause_is_not_an_interrupt(monkeypatch):
+    import host.cli
+
+    def fail(args):
+        raise SystemError("something else")
+    monkeypatch.setattr(host.cli, "_render", fail)
+    with pytest.raises(SystemError):
+        main(["render", "-o", "x.exr"])

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from host.errors import DzsimError
+from host.errors import DzsimError, is_interrupt
 from host.errors import one_line as _one_line
 from host.render.output import OutputSet
 from host.render.passes import MAX_JOBS, connect_cluster
@@ -711,8 +711,8 @@ def _run(sweep, out, journal, csv_tmp, side_tmp, jobs, scheduler, quiet, retry_e
                 pending = pending[:limit] if limit is not None else pending
                 if pending:
                     ran = _execute(sweep, pending, backend, journal, done, quiet)
-        except KeyboardInterrupt:       # the journal keeps the finished points; a rerun resumes and writes the CSV
-            interrupted = True
+        except (KeyboardInterrupt, SystemError) as e:   # the journal keeps the finished points; a rerun resumes
+            interrupted = is_interrupt(e)
             raise
         finally:
             backend.close(now=interrupted)
