@@ -13,7 +13,7 @@ if _REPO not in sys.path:
     sys.path.insert(0, _REPO)
 
 
-from host.geometry.loaders import data_dir  # noqa: E402,F401  (the shared data folder: $DZSIM_DATA or ../shared/data)
+from host.geometry.loaders import data_dir  # noqa: E402  (the shared data folder: $DZSIM_DATA or ../shared/data)
 from host.render.output import psnr  # noqa: E402,F401
 from host.geometry.plot3d import write_plot3d  # noqa: E402,F401
 from host.geometry.synthetic import box_nodes  # noqa: E402,F401

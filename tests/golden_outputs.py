@@ -108,7 +108,7 @@ def collect() -> tuple[dict, dict]:
                 key = f"{name}/{level}"
                 try:
                     hashes[key], numbers[key] = _run(name, path, level, Path(d))
-                except Exception as e:      # a level a scene does not support is recorded as its error
+                except Exception as e:      # noqa: BLE001 - a level a scene does not support is recorded as its error
                     hashes[key] = {"error": f"{type(e).__name__}: {e}"}
                 print(f"golden: {key}", file=sys.stderr)
     return hashes, numbers

@@ -72,7 +72,7 @@ def test_peer_vtk_renders_the_same_picture(tmp_path, capsys):
     out = tmp_path / "bench"
     try:
         code = main(["bench", "--sizes", "32", "--repeat", "2", "--peer", "vtk", "--out", str(out)])
-    except Exception as e:          # no EGL / OpenGL on this machine
+    except Exception as e:          # noqa: BLE001 - no EGL / OpenGL on this machine
         pytest.skip(f"VTK cannot render offscreen here: {e}")
     assert code == 0
     data = json.loads((out / "bench.json").read_text())

@@ -17,7 +17,7 @@ from host.faces.meshcheck import mesh_warnings
 from host.render.run import run_scene
 from host.scene.scene import load_scene
 from host.geometry.synthetic import box_nodes, tetrahedralize, warped_box, warped_box_tets
-from host.geometry.vtkmesh import VTK_EXTRA, load_vtk
+from host.geometry.vtkmesh import load_vtk
 
 HEX = np.array([0, 1, 3, 2, 4, 5, 7, 6])          # box_nodes corner order (i fastest) -> VTK hexahedron order
 

@@ -22,12 +22,12 @@ import pytest
 
 pytest.importorskip("amaranth", reason="the rtl extra is not installed (pip install -e '.[rtl]')")
 
-from host.render.driver import prepare, run_peel  # noqa: E402
-from host.scene.scene import parse_scene  # noqa: E402
-from hwsim.config import load_config  # noqa: E402
-from hwsim.rtl import RtlError  # noqa: E402
-from hwsim.unit import make_unit  # noqa: E402
-from microcode.assembler import BUILTIN_PROGRAMS, builtin_program  # noqa: E402
+from host.render.driver import prepare, run_peel
+from host.scene.scene import parse_scene
+from hwsim.config import load_config
+from hwsim.rtl import RtlError
+from hwsim.unit import make_unit
+from microcode.assembler import BUILTIN_PROGRAMS, builtin_program
 
 SCENES = {
     "cell": '[grid]\nsynthetic = "warped_box"\ndims = [2, 2, 2]\n[camera]\nwidth = 12\nheight = 12\n',

@@ -159,7 +159,7 @@ def scene_scalars(grids, specs) -> tuple[np.ndarray, np.ndarray | None]:
 def load_iblank(path: Path, where: str) -> np.ndarray:
     try:
         arr = np.load(path) if path.suffix.lower() == ".npy" else np.loadtxt(path, dtype=np.float64, ndmin=1)
-    except Exception as e:     # numpy raises ValueError, OSError, pickle errors...
+    except Exception as e:     # noqa: BLE001 - numpy raises ValueError, OSError, pickle errors...
         raise DzsimError(f"{where}: iblank = {path.name!r}: cannot read it ({e})") from None
     arr = np.asarray(arr).ravel()
     if arr.dtype.kind == "f" and not np.all(arr == np.round(arr)):

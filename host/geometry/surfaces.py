@@ -70,7 +70,7 @@ def file_mesh(path: Path, where: str) -> Mesh:
     import meshio
     try:
         m = meshio.read(path)
-    except Exception as e:      # meshio raises many kinds
+    except Exception as e:      # noqa: BLE001 - meshio raises many kinds
         raise DzsimError(f"{where}: cannot read {path.name} as a VTK mesh ({e})") from None
     tris = []
     for block in m.cells:

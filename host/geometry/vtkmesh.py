@@ -73,7 +73,7 @@ def _meshio(path: Path) -> _Raw:
         warnings.simplefilter("ignore")
         try:
             mesh = reader(str(path))
-        except Exception as e:   # meshio raises many kinds (ReadError, ValueError, KeyError, AssertionError ...)
+        except Exception as e:   # noqa: BLE001 - meshio raises many kinds (ReadError, ValueError, KeyError, AssertionError ...)
             raise _Unreadable(" ".join(str(e).split()) or f"meshio {type(e).__name__} while parsing") from None
     decode = unquote if path.suffix.lower() == ".vtk" else str        # XML names are not encoded
     cell_data = {}

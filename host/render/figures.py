@@ -120,7 +120,7 @@ def read_layers(folder) -> tuple[np.ndarray, np.ndarray]:
     for f in files:
         try:
             ch = read_exr(f)
-        except Exception as e:             # OpenEXR raises plain exceptions for damaged files
+        except Exception as e:             # noqa: BLE001 - OpenEXR raises plain exceptions for damaged files
             raise DzsimError(f"{f}: cannot read it as OpenEXR ({e})") from None
         if "id" not in ch or "z" not in ch:
             raise DzsimError(f"{f}: expected channels id and z (SPEC §6 layer dump), got {sorted(ch)}")

@@ -155,7 +155,7 @@ class RasterUnits(Elaboratable):
         """Unit u's Z iterator: the head span's pixels of the unit, one per clock into the fragment
         FIFO while it has room; the span leaves its FIFO with its last pixel.  Returns `active`
         (a span in hand)."""
-        s, U, W = self.spec, self.spec.units, self.spec.width
+        U, W = self.spec.units, self.spec.width
         xw = bits(W - 1) + bits(U)
         fw = bits(max(self.zs.depth - 1, 1)) + bits(U)
         head = self.layout.unpack(sf.r_data)
