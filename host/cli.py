@@ -178,7 +178,8 @@ def _bench(args) -> int:
         print(f"{v['size']}x{v['size']} vtk: first {v['first_seconds']:.3f} s, warm {v['warm_seconds']:.3f} s "
               f"(median {v['warm_seconds_median']:.3f}); dzsim exact {v['dzsim_exact_seconds']:.3f} s (median "
               f"{v['dzsim_exact_seconds_median']:.3f}) = {v['ratio_dzsim_to_vtk_warm']:.2f}x VTK warm "
-              f"(medians: {v['ratio_dzsim_to_vtk_warm_median']:.2f}x, median per round: {v['ratio_per_round_median']:.2f}x); "
+              f"(medians: {v['ratio_dzsim_to_vtk_warm_median']:.2f}x, "
+              f"median per round: {v['ratio_per_round_median']:.2f}x); "
               f"dzsim warm {v['dzsim_warm_seconds']:.3f} s (median {v['dzsim_warm_seconds_median']:.3f}) = "
               f"{v['ratio_warm_to_vtk_warm']:.2f}x VTK warm (medians: {v['ratio_warm_to_vtk_warm_median']:.2f}x, "
               f"median per round: {v['ratio_warm_per_round_median']:.2f}x)")

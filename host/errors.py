@@ -9,7 +9,8 @@ class DzsimError(UserError):
 def is_interrupt(e: BaseException) -> bool:
     """Ctrl-C: a KeyboardInterrupt, or the SystemError that CPython raises in its place when it arrives while a
     compiled kernel's dispatcher runs (the KeyboardInterrupt is its cause)."""
-    return isinstance(e, KeyboardInterrupt) or (isinstance(e, SystemError) and isinstance(e.__cause__, KeyboardInterrupt))
+    return isinstance(e, KeyboardInterrupt) or (isinstance(e, SystemError)
+                                                and isinstance(e.__cause__, KeyboardInterrupt))
 
 
 def one_line(e: BaseException) -> str:

@@ -19,7 +19,8 @@ def add_parser(sub) -> None:
     rs = p.add_subparsers(dest="rtl_command", required=True)
     s = rs.add_parser("synth", help="synthesize every variant; writes perf_reports/rtl/")
     s.add_argument("--seeds", default="1,2,3,4,5", help="nextpnr placer seeds, comma separated (default 1,2,3,4,5)")
-    s.add_argument("--quick", action="store_true", help="one variant pair (classic, double_z) at 24 bits, the first seed only")
+    s.add_argument("--quick", action="store_true",
+                   help="one variant pair (classic, double_z) at 24 bits, the first seed only")
     s.add_argument("--families", default="ice40,ecp5", help="FPGA families, comma separated (default ice40,ecp5)")
     s.add_argument("--out", default="perf_reports", help="parent folder (default perf_reports)")
     s.add_argument("--name", default="rtl", help="report folder name (default rtl)")
@@ -79,7 +80,8 @@ def synth_rows(seeds, families, quick: bool, log=print) -> list[dict]:
                              "generic_flops": sum(n for c, n in r.generic_cells.items() if "DFF" in c),
                              "fabric_luts": sum(n for c, n in cells.items() if "LUT" in c),
                              "fabric_carries": sum(n for c, n in cells.items() if "CARRY" in c or "CCU" in c),
-                             "fabric_flops": sum(n for c, n in cells.items() if "DFF" in c or c.startswith("TRELLIS_FF")),
+                             "fabric_flops": sum(n for c, n in cells.items()
+                                                 if "DFF" in c or c.startswith("TRELLIS_FF")),
                              "seeds": " ".join(str(s) for s in seeds),
                              "fmax_mhz": " ".join(f"{x:.2f}" for x in f),
                              "fmax_median_mhz": statistics.median(f), "fmax_min_mhz": min(f), "fmax_max_mhz": max(f)})
@@ -400,7 +402,8 @@ def _bench(args) -> int:
                             "rtl sim only", "cycle clocks/s", "cycle / rtl"],
                            [[r["preset"], r["scene"], r["triangles"], r["raster_units"], r["rtl_cycles"],
                              f"{r['rtl_cycles_per_s']:,.0f}", f"{r['rtl_sim_cycles_per_s']:,.0f}",
-                             f"{r['cycle_cycles_per_s']:,.0f}", f"{r['cycle_cycles_per_s'] / r['rtl_cycles_per_s']:,.0f}x"]
+                             f"{r['cycle_cycles_per_s']:,.0f}",
+                             f"{r['cycle_cycles_per_s'] / r['rtl_cycles_per_s']:,.0f}x"]
                             for r in rows])
         _commit(rep, "RTL level speed", "dzsim rtl bench")
     print(f"dzsim: {out_root / 'rtl_bench' / 'rtl.md'}", file=sys.stderr)

@@ -62,7 +62,8 @@ class AutoUnit(AnalyticUnit):
             if k in picks:
                 out[k] = exact.draw_from(k, replay.previous_z if k == 0 else replay.z_buffer)
                 ana = self.passes[k]
-                if (out[k].fragments, out[k].z_writes, out[k].id_writes) != (ana.fragments, ana.z_writes, ana.id_writes):
+                if ((out[k].fragments, out[k].z_writes, out[k].id_writes)
+                        != (ana.fragments, ana.z_writes, ana.id_writes)):
                     raise RuntimeError(f"auto: pass {k} differs between the analytic and cycle levels (a bug)")
             if k < picks[-1]:
                 replay.start_pass()

@@ -10,9 +10,9 @@ peel, bit for bit, in one sort instead of one rasterization per pass.
 
 The work runs in parallel over image rows (numba prange): each row walks, in draw order, the
 triangles that touch it (a row -> triangles table) once, groups its fragments by pixel and sorts
-its pixels' lists while they are in cache, so every pixel's list depends only on its row, never on the thread count.  Coverage and
-stored depths are those of hwsim.functional (`edge_setup`, `row_span`, `stored_depth`): the same
-integers and float ops.
+its pixels' lists while they are in cache, so every pixel's list depends only on its row, never on the
+thread count.  Coverage and stored depths are those of hwsim.functional (`edge_setup`, `row_span`,
+`stored_depth`): the same integers and float ops.
 
 Not modeled: the z and id writes a pass spends on fragments that a nearer one later overwrites;
 `z_writes` and `id_writes` here count the pixels written (the peel's counts are >= these).

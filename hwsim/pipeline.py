@@ -57,8 +57,8 @@ pixel per clock, a triangle the span generator takes while the raster unit is id
 down the next one is done at once (`triangle_run`: span by span and fragment by fragment, the clocks
 between counted in closed form) when it ends before setup's or the bus's next event; otherwise it is
 stepped.  In a display-list pass the loop then goes from setup finish to setup finish while nothing
-after setup has work between them.  Results are those of evaluating every clock (skip_quiet_clocks = False), which the tests
-compare against.
+after setup has work between them.  Results are those of evaluating every clock (skip_quiet_clocks =
+False), which the tests compare against.
 
 `execute_mode`: "every" runs microcode.execute.execute on every fragment; "memo" (default)
 runs it on a fragment whose (z, Z_buffer, previous_Z) order relation has not yet occurred in
@@ -1222,7 +1222,8 @@ class CycleUnit(SpanUnit):
         counters.update(zip(tr.FRAGMENT_COUNTERS, (int(x) for x in delta[stats.N_COUNTERS:])))
         return tr.Trace(req.pass_index, req.first, trace[:max(0, min(req.last, pass_cycles) - req.first)],
                         units, banks, shared,
-                        {"cmd_fifo": int(c.get("host.command_fifo_depth")), "setup_fifo": int(c.get("setup.fifo_depth")),
+                        {"cmd_fifo": int(c.get("host.command_fifo_depth")),
+                         "setup_fifo": int(c.get("setup.fifo_depth")),
                          "span_fifo": int(c.get("span_gen.fifo_depth")),
                          "fragment_fifo": int(c.get("zunit.fragment_fifo_depth"))},
                         tr.condition_names(self.program), self.timing.period_ns, pass_cycles, counters)

@@ -35,7 +35,8 @@ def make_unit(fidelity: str, config: HardwareConfig, program: Program, width: in
     level when a sampled pass is off by more than T (relative; hwsim.auto)."""
     name, colon, tolerance = fidelity.partition(":")
     if name not in MODULES or (name == "auto") != bool(colon):
-        raise ValueError(f"unknown fidelity {fidelity!r}; expected one of {', '.join(FIDELITIES + RESTRICTED_FIDELITIES)}")
+        raise ValueError(f"unknown fidelity {fidelity!r}; "
+                         f"expected one of {', '.join(FIDELITIES + RESTRICTED_FIDELITIES)}")
     importlib.import_module(MODULES[name])
     cls = LEVELS[name]
     if name == "auto":

@@ -151,7 +151,8 @@ def numbers_path(hashes_file) -> Path:
 
 def write_numbers(path: Path, numbers: dict) -> None:
     """One run per line: compact, and a re-recording's diff shows which runs changed."""
-    lines = [f"{json.dumps(k)}: {json.dumps(numbers[k], sort_keys=True, separators=(',', ':'))}" for k in sorted(numbers)]
+    lines = [f"{json.dumps(k)}: {json.dumps(numbers[k], sort_keys=True, separators=(',', ':'))}"
+             for k in sorted(numbers)]
     path.write_text("{\n" + ",\n".join(lines) + "\n}\n")
 
 

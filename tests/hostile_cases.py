@@ -142,8 +142,8 @@ def base_only() -> list[Case]:
                         files=files, ok=True, outputs=("out/s.json",)))
         out.append(Case(f"base_{preset}_render", "base only", _render("--hw", "h.toml", "--fidelity", "analytic"),
                         files=files, ok=True, outputs=("out/o.exr",)))
-    out.append(Case("base_unknown", "base only", _render("--hw", "h.toml"), files={**SCENE, "h.toml": 'base = "cray"\n'},
-                    expect="not a built-in preset"))
+    out.append(Case("base_unknown", "base only", _render("--hw", "h.toml"),
+                    files={**SCENE, "h.toml": 'base = "cray"\n'}, expect="not a built-in preset"))
     out.append(Case("base_not_string", "base only", _render("--hw", "h.toml"), files={**SCENE, "h.toml": "base = 3\n"},
                     expect="not a built-in preset"))
     return out
@@ -192,7 +192,8 @@ def hardware_extremes() -> list[Case]:
                 continue                                # 8-bit ids cannot number the tiny grid's faces
             out.append(Case(f"extreme_{key}_{tag}", "hardware extremes",
                             ["simulate", "s.toml", "--stats", "out/s.json", "--quiet", "--set", f"{key}={raw}", *extra],
-                            ok=True, outputs=("out/s.json",), sub=tag == "hi", slow=tag == "hi" or key.startswith("zunit")))
+                            ok=True, outputs=("out/s.json",), sub=tag == "hi",
+                            slow=tag == "hi" or key.startswith("zunit")))
     out.append(Case("extreme_bus_slowest_cycle", "hardware extremes",
                     ["simulate", "s.toml", "--stats", "out/s.json", "--quiet", "--set", "host.bus_bytes_per_s=1000",
                      "--set", "host.triangle_bytes=4096", "--set", "host.display_list=false"],
@@ -230,7 +231,8 @@ def cpu_values() -> list[Case]:
 
 def _scene_with(table: str, body: str) -> str:
     """TINY with [table] replaced by `body` lines."""
-    parts = {"grid": '[grid]\nsynthetic = "warped_box"\ndims = [3, 3, 3]\n', "camera": "[camera]\nwidth = 16\nheight = 12\n"}
+    parts = {"grid": '[grid]\nsynthetic = "warped_box"\ndims = [3, 3, 3]\n',
+             "camera": "[camera]\nwidth = 16\nheight = 12\n"}
     if table in parts:
         parts[table] = body
         return "".join(parts.values())
@@ -306,12 +308,14 @@ def scene_shapes() -> list[Case]:
                     files={"x.toml": '[[surfaces]]\nsynthetic = "box"\nfirst_id = 2000000\n[camera]\nwidth = 8\n'},
                     expect="16-bit id buffer"))
     out.append(Case("primitive_first_id_huge", "scene shapes", _render(scene="x.toml"),
-                    files={"x.toml": '[[primitives]]\nshape = "cylinder"\nstart = [0, 0, 0]\nend = [0, 0, 1]\nradius = 0.5\nfirst_id = 4294967295\n[camera]\nwidth = 8\n'},
+                    files={"x.toml": '[[primitives]]\nshape = "cylinder"\nstart = [0, 0, 0]\nend = [0, 0, 1]\n'
+                                     'radius = 0.5\nfirst_id = 4294967295\n[camera]\nwidth = 8\n'},
                     expect="first_id"))
     out.append(Case("optimized_with_grid", "scene shapes", _render(scene="x.toml"),
                     files={"x.toml": TINY + '[render]\ntransparency = "optimized"\n'}, expect="optimized"))
     out.append(Case("optimized_polygons_ok", "scene shapes", _render(scene="x.toml"),
-                    files={"x.toml": '[[surfaces]]\nsynthetic = "box"\nopacity = 0.5\n[camera]\nwidth = 12\nheight = 8\n'
+                    files={"x.toml": '[[surfaces]]\nsynthetic = "box"\nopacity = 0.5\n'
+                                     '[camera]\nwidth = 12\nheight = 8\n'
                                      '[render]\ntransparency = "optimized"\n'}, ok=True, outputs=("out/o.exr",)))
     out.append(Case("many_grids_over_limit", "scene shapes", _render(scene="x.toml"),
                     files={"x.toml": '[[grids]]\nsynthetic = "warped_box"\ndims = [2, 2, 2]\n' * 5000}, expect="4,096"))
@@ -401,7 +405,8 @@ def commands() -> list[Case]:
                     files={**poly, "w.toml": 'scenes = ["p.toml"]\n[vary]\n"grid.dims" = [[3, 3, 3]]\n'}, ok=True,
                     outputs=("w.csv",)))
     for raw in ("0", "-1", "x", "100000", "", "256,-3"):
-        out.append(Case(f"bench_sizes={raw!r}", "commands", ["bench", "--sizes", raw, "--out", "out/b"], expect="--sizes"))
+        out.append(Case(f"bench_sizes={raw!r}", "commands", ["bench", "--sizes", raw, "--out", "out/b"],
+                        expect="--sizes"))
     out.append(Case("bench_repeat_0", "commands", ["bench", "--sizes", "16", "--repeat", "0", "--out", "out/b"],
                     expect="--repeat"))
     out.append(Case("bench_out_is_file", "commands", ["bench", "--sizes", "16", "--repeat", "1", "--out", "s.toml/b"],

@@ -153,4 +153,5 @@ def test_analytic_follows_the_config():
     assert ra == pytest.approx(rc, rel=0.05) and ra > 1.5
     bus_a, bus_c = both("ws1991", FTB, tris, w, h, sets=["host.bus_bytes_per_s=4e6"], passes=1)
     assert abs(rel_err(bus_a, bus_c)) < 0.02
-    assert bus_a.passes[0].counters["analytic.stage_cycles.bus"] >= bus_a.passes[0].counters["analytic.stage_cycles.fragment"]
+    assert (bus_a.passes[0].counters["analytic.stage_cycles.bus"]
+            >= bus_a.passes[0].counters["analytic.stage_cycles.fragment"])

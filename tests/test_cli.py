@@ -117,9 +117,9 @@ def _badwrite_plot3d(kind, path):
         path.write_bytes(path.read_bytes() + b"\x01")
 
 
-@pytest.mark.parametrize("kind,expect", [("nan", "non-finite coordinate"), ("inf", "non-finite coordinate"), ("inverted", "inverted"),
-                                         ("zero", "g.bin"), ("flat", "g.bin"), ("truncated", "bytes"),
-                                         ("extra_byte", "bytes")])
+@pytest.mark.parametrize("kind,expect", [("nan", "non-finite coordinate"), ("inf", "non-finite coordinate"),
+                                         ("inverted", "inverted"), ("zero", "g.bin"), ("flat", "g.bin"),
+                                         ("truncated", "bytes"), ("extra_byte", "bytes")])
 def test_bad_plot3d_is_one_line_and_writes_nothing(kind, expect, tmp_path, capsys):
     grid = tmp_path / "g.bin"
     _badwrite_plot3d(kind, grid)

@@ -211,7 +211,8 @@ def _interrupt(args, cwd: Path, after_s: float) -> tuple[int, str]:
     return p.returncode, err
 
 
-SLOW_SCENE = ('[grid]\nsynthetic = "warped_box"\ndims = [40, 40, 40]\n[camera]\nwidth = 512\nheight = 512\n')   # 10 s or more of work: Ctrl-C at 4 s lands mid-run
+SLOW_SCENE = ('[grid]\nsynthetic = "warped_box"\ndims = [40, 40, 40]\n'
+              '[camera]\nwidth = 512\nheight = 512\n')   # 10 s or more of work: Ctrl-C at 4 s lands mid-run
 
 
 @pytest.mark.parametrize("cmd", ["render", "simulate", "sweep"])

@@ -120,7 +120,8 @@ def _cycles(graph: dict) -> list[list[str]]:
 
 def test_imports_follow_the_declared_layers():
     graph = collect()
-    assert any(t == "hwsim.unit" for _, t in graph["host.render.driver"]), "the collector should see the driver's imports"
+    assert any(t == "hwsim.unit" for _, t in graph["host.render.driver"]), \
+        "the collector should see the driver's imports"
     assert violations(graph) == []
 
 

@@ -44,7 +44,8 @@ def test_disjoint_grids_equal_the_single_grid_compositor():
     origin, direction = prep.camera.rays()
     f = prep.ids.table
     comp = GridCompositor(f, prep.scalar, prep.transfer_points, prep.transfer_lo, prep.transfer_hi, prep.diagonal,
-                          origin, direction, False, True, LayerDepth(DepthFormat.parse(s.render["z_bits"]), prep.camera))
+                          origin, direction, False, True,
+                          LayerDepth(DepthFormat.parse(s.render["z_bits"]), prep.camera))
     run_peel(build_unit(prep, config, resolve_program(s), "functional"), prep.triangles, comp)
     assert img[..., 3].max() > 0.05
     assert psnr(img, comp.rgba) >= 60.0

@@ -62,7 +62,8 @@ def run_once(preset, prog, tris, w, h, z_bits=24, sets=(), fidelity="cycle"):
 @pytest.mark.parametrize("order", ["front_to_back", "back_to_front"])
 def test_peel_images_bit_identical_to_functional(z_bits, order):
     w, h = 64, 48
-    tris = random_triangles(250, w, h, seed=zlib.crc32(f"{z_bits} {order}".encode()) % 1000, layers=40 if z_bits == 16 else None)
+    tris = random_triangles(250, w, h, seed=zlib.crc32(f"{z_bits} {order}".encode()) % 1000,
+                            layers=40 if z_bits == 16 else None)
     prog = PROGRAMS[order]
     cfg = load_config("ws1991", ["zunit.raster_units=3"])
     ref = peel(make_unit("functional", cfg, prog, w, h, z_bits), tris)

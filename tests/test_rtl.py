@@ -122,7 +122,8 @@ def test_rtl_matches_at_other_depth_widths_and_multi_beat_words(z_bits, prepared
 def test_rtl_shared_banks_match(prepared):
     cfg = load_config("modern", ["zunit.raster_units=2", "memory.banks_x=2", "memory.banks_y=1"])
     prog, p = builtin_program("double_z_back_to_front"), prepared["soup"]
-    Scoreboard(Monitor("functional", cfg, prog, p), Monitor("cycle", cfg, prog, p), Monitor("rtl", cfg, prog, p)).check()
+    Scoreboard(Monitor("functional", cfg, prog, p), Monitor("cycle", cfg, prog, p),
+               Monitor("rtl", cfg, prog, p)).check()
 
 
 def test_rtl_refuses_large_images_and_float_depths():

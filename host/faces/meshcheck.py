@@ -212,7 +212,8 @@ def _winding(points, tris, nodes, out):
 def _pieces_overlap(grid, faces) -> tuple[int, int, int]:
     """(pieces, ordered pairs (a, b) where b has points inside a, points found inside another piece)."""
     if isinstance(grid, StructuredGrid) and len(grid.blocks) == 1:
-        return min(len(faces.cell_active), 1), 0, 0     # one block's cells are one piece (lattice neighbours share faces)
+        return min(len(faces.cell_active), 1), 0, 0     # one block's cells are one piece (lattice neighbours
+                                                        # share faces)
     c = faces.cells
     valid = faces.valid
     inner = valid & (c[:, 0] >= 0) & (c[:, 1] >= 0)
@@ -289,8 +290,9 @@ def mesh_warnings(grid, faces, where: str) -> list[str]:
                      f"rays composite both there")
     if faces.nonconforming_faces:
         notes.append(f"{where}: non-conforming seam: {faces.nonconforming_faces:,} boundary faces cover each "
-                     f"other without being the same faces (split with different diagonals, or a quadrilateral against two "
-                     f"triangles); joined as one interior surface (results there are within tolerance, not exact)")
+                     f"other without being the same faces (split with different diagonals, or a quadrilateral "
+                     f"against two triangles); joined as one interior surface (results there are within tolerance, "
+                     f"not exact)")
     return notes
 
 

@@ -150,7 +150,8 @@ def _cell_name(grid, n: int) -> str:
 
 
 def scene_scalars(grids, specs) -> tuple[np.ndarray, np.ndarray | None]:
-    """(node values of all grids, cell values or None): a cell array (host.geometry.fields.grid_scalar) only for one grid."""
+    """(node values of all grids, cell values or None): a cell array (host.geometry.fields.grid_scalar) only
+    for one grid."""
     if len(grids) == 1:
         return grid_scalar(grids[0], specs[0].scalar, specs[0].where)
     return np.concatenate([node_scalar(g, s.scalar, s.where) for g, s in zip(grids, specs)]), None

@@ -1,5 +1,5 @@
-"""VTK unstructured meshes (docs/meshes.md): legacy .vtk (versions 2 to 5.1, ASCII or binary) and XML .vtu through meshio;
-files meshio cannot parse (and the other XML datasets .pvtu, .vts, .vtr, .vti) through VTK's own readers,
+"""VTK unstructured meshes (docs/meshes.md): legacy .vtk (versions 2 to 5.1, ASCII or binary) and XML .vtu through
+meshio; files meshio cannot parse (and the other XML datasets .pvtu, .vts, .vtr, .vti) through VTK's own readers,
 the optional extra `dzsim[vtk]`.
 
 Only linear volume cells are kept: tetra, hexahedron (and voxel, reordered as a hexahedron), wedge,

@@ -2,9 +2,9 @@
 
 No rasterizer, no depth codes, no peel: each pixel's ray is tested against every triangle of
 every id (discarded or not) in double precision, the hits are sorted by distance, and the
-rules of docs/additional-uses.md ("Compositing: the stated rules") are applied to the sorted list in a different formulation from
-`host.render.mixed.composite_stack`: each grid's own segments (consecutive hits touching the grid,
-far cell active) and each region's inside intervals are listed first, then every elementary
+rules of docs/additional-uses.md ("Compositing: the stated rules") are applied to the sorted list in a
+different formulation from `host.render.mixed.composite_stack`: each grid's own segments (consecutive
+hits touching the grid, far cell active) and each region's inside intervals are listed first, then every elementary
 interval between consecutive hits takes the winning grid and region whose lists contain it.
 `dzsim render --method raycast` renders this for a mixed scene.
 """

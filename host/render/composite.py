@@ -30,9 +30,9 @@ def fold(rgba, py, px, face, depth, o, dv, norm, tri_nodes, cells, far_normal, n
          last_k, counts):
     """One layer at one pixel: face `face` (> 0) at decoded world depth `depth`, after the pixel's previous
     layer (last = its face, 0 for none; last_d, last_s, last_k its depth, value and triangle).  Composites
-    the segment between the two and returns this layer's (d, s, k); norm = |dv| (`ray_norm`).  A segment's value is the mean of its
-    end values, or its cell's value when `cell_scalar` (n_cells,) is given (length 0: node values); a face
-    that leads out of the grid continues across a non-conforming seam (`far_cell_across`).  counts as
+    the segment between the two and returns this layer's (d, s, k); norm = |dv| (`ray_norm`).  A segment's value
+    is the mean of its end values, or its cell's value when `cell_scalar` (n_cells,) is given (length 0: node
+    values); a face that leads out of the grid continues across a non-conforming seam (`far_cell_across`).  counts as
     `composite_layer`'s."""
     t, s, k = face_hit(o, dv, face, tri_nodes, nodes, scalar)
     d = t if (exact or np.isnan(depth)) else depth

@@ -172,7 +172,8 @@ def load(scene: Scene, config: HardwareConfig) -> Loaded:
     ids.streamed = relevant_ids(ids) if discard else table.valid.copy()
     streamed = replace(table, valid=ids.streamed) if discard else table
     if scene.is_mixed:
-        scalar = np.concatenate([node_scalar(g, s.scalar, s.where) for g, s in zip(grids, scene.grids)] or [np.zeros(0)])
+        scalar = np.concatenate([node_scalar(g, s.scalar, s.where) for g, s in zip(grids, scene.grids)]
+                                or [np.zeros(0)])
         cell_scalar = None
         lo, hi, how = data_range(scene, scalar)
         scalar = np.concatenate([scalar, np.zeros(len(table.nodes) - len(scalar))])

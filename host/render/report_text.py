@@ -26,7 +26,8 @@ def summary(stats: dict) -> str:
                      f"(period {stats['clock_period_ns']:.2f} ns, set by {stats.get('critical_stage', '?')}) = "
                      f"{stats['simulated_seconds'] * 1e3:.3f} ms simulated; with readback "
                      f"{stats.get('frame_seconds', stats['simulated_seconds']) * 1e3:.3f} ms")
-        lines.append(f"  {_si(stats['polys_per_second'], 'polys/s')}, {_si(stats['fragments_per_second'], 'fragments/s')}, "
+        lines.append(f"  {_si(stats['polys_per_second'], 'polys/s')}, "
+                     f"{_si(stats['fragments_per_second'], 'fragments/s')}, "
                      f"{stats.get('cycles_per_fragment_measured', 0):.2f} cycles/fragment per raster unit")
         stalls = {k: v for k, v in stats.get("stall_cycles", {}).items() if v}
         if stalls:
@@ -39,7 +40,8 @@ def summary(stats: dict) -> str:
             lines.append("  memory: " + ", ".join(f"{k} {_bytes(v)}" for k, v in mem.items()))
     if "auto" in stats:
         a = stats["auto"]
-        lines.append(f"  auto: {a['level']} cycles ({a['reason']}; passes {a['sampled_passes']} checked at the cycle level)")
+        lines.append(f"  auto: {a['level']} cycles ({a['reason']}; passes {a['sampled_passes']} "
+                     f"checked at the cycle level)")
     if stats.get("analytic_out_of_range"):
         lines.append(f"  warning: analytic level out of range, its cycles are not within its bound: "
                      f"{stats['analytic_out_of_range'][0]}")

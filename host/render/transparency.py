@@ -93,7 +93,8 @@ def run_optimized(prepared, config, fidelity, writer=None, bar=None) -> tuple[np
     after_opaque = None if writer is None else (lambda k, ids, z: writer(len(pa) + k, ids, z))
     pb = run_peel(ub, tris[transparent], comp, after_opaque, bar, previous_z=stored if bound == "previous_z" else None)
     h, w = p.height, p.width
-    record = {"mode": "optimized", "opaque_triangles": int(opaque.sum()), "transparent_triangles": int(transparent.sum()),
+    record = {"mode": "optimized", "opaque_triangles": int(opaque.sum()),
+              "transparent_triangles": int(transparent.sum()),
               "opaque_passes": len(pa), "transparent_passes": len(pb), "bound": bound,
               "host_depth_write_bytes": int(h * w * ub.depth.word_bytes) if bound == "previous_z" else 0}
     return comp.finish(), peel_stats(p, [(ua, pa), (ub, pb)], comp, record)

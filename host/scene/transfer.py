@@ -104,7 +104,8 @@ def data_range(scene, scalar: np.ndarray) -> tuple[float, float, str]:
 
 
 def parse_transfer(tr: dict, w: str):
-    """[transfer] -> (range or None, percentiles or None, points, colormap name or None); the colormap form expanded here."""
+    """[transfer] -> (range or None, percentiles or None, points, colormap name or None); the colormap form
+    expanded here."""
     if not isinstance(tr, dict):
         raise DzsimError(f"{w}: should be a table")
     unknown(tr, {"range", "percentiles", "points", "colormap", "opacity"}, w)

@@ -7,7 +7,8 @@ from pathlib import Path
 
 from host.errors import DzsimError
 
-MAX_FACE_IDS = 1 << 21        # the host's tables are indexed by face id: ~750 bytes per id at peak (1.1 GB for 80^3 nodes)
+MAX_FACE_IDS = 1 << 21        # the host's tables are indexed by face id: ~750 bytes per id at peak
+                              # (1.1 GB for 80^3 nodes)
 
 
 def type_name(t):

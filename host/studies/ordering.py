@@ -104,7 +104,8 @@ def ordering_comparison(scene: Scene, hw: str | None = None, overrides=(), fidel
 
 def describe(r: dict) -> str:
     rc, dz = r["raycast"], r["double_z"]
-    return (f"{Path(r['scene']).name}: ray casting {rc['total_seconds']:.3g} s (stepping {rc['stepping_share']:.0%} of it); "
+    return (f"{Path(r['scene']).name}: ray casting {rc['total_seconds']:.3g} s "
+            f"(stepping {rc['stepping_share']:.0%} of it); "
             f"Double Z ordering {dz['ordering_seconds']:.3g} s over {r['passes']} passes = "
             f"{_ratio(r['ordering_over_stepping'], '.3f')} of stepping (paper: < 0.1); total "
             f"{dz['total_seconds']:.3g} s = {_ratio(r['total_over_raycast'], '.2f')} of ray casting "

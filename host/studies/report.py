@@ -192,7 +192,8 @@ def section_polygon_size(rep: Report) -> None:
         ana = [r for r in rows if r["config"] == label and r["fidelity"] == "analytic"]
         line, = ax.plot([r["pixels"] for r in cyc], [r["polys_per_second"] for r in cyc], "o-", label=label)
         ax.plot([r["pixels"] for r in ana], [r["polys_per_second"] for r in ana], ":", color=line.get_color())
-    bound = {r["pixels"]: r["bound"] for r in rows if r["config"] == "classic, hardwired" and r["fidelity"] == "analytic"}
+    bound = {r["pixels"]: r["bound"] for r in rows
+             if r["config"] == "classic, hardwired" and r["fidelity"] == "analytic"}
     setup_px = [p for p in sizes if bound.get(p) in ("setup", "bus", "span_gen")]
     if setup_px:
         ax.axvspan(min(sizes) * 0.8, max(setup_px) * 1.25, color="0.9", zorder=0)
@@ -213,7 +214,8 @@ def section_polygon_size(rep: Report) -> None:
                "double-Z programs on the ws1991 presets; the shaded band is setup-limited, the rest fill-limited")
     rep.markdown_table(["pixels", "classic hw", "double-Z hw", "pipelined AND", "classic mc", "double-Z mc",
                         "bound (classic hw)"],
-                       [[p] + [f"{next(r['polys_per_second'] for r in rows if r['pixels'] == p and r['config'] == c[3] and r['fidelity'] == 'cycle'):,.0f}"
+                       [[p] + [format(next(r['polys_per_second'] for r in rows if r['pixels'] == p
+                                           and r['config'] == c[3] and r['fidelity'] == 'cycle'), ",.0f")
                                for c in configs] + [bound.get(p, "")] for p in sizes])
 
 
@@ -264,7 +266,8 @@ def section_grid_size(rep: Report) -> None:
     rep.markdown_table(["grid", "n", "cells", "passes", "estimate", "passes / estimate", "simulated ms"],
                        [[x["grid"], x["n"], x["cells"], x["passes"],
                          f"{x['max_dimension'] if x['grid'] == 'warped_box' else x['cube_root_cells']:.1f}",
-                         f"{x['passes'] / (x['max_dimension'] if x['grid'] == 'warped_box' else x['cube_root_cells']):.2f}",
+                         format(x['passes'] / (x['max_dimension'] if x['grid'] == 'warped_box'
+                                               else x['cube_root_cells']), ".2f"),
                          f"{x['simulated_seconds'] * 1e3:.1f}"] for x in rows])
 
 
@@ -368,8 +371,10 @@ def section_accuracy(rep: Report) -> None:
     rep.markdown_table(["scene", "z_bits", "exact fast path wall s", "cycle, passes in parallel wall s",
                         "cycle, one pass after another wall s", "cycle simulated s", "PSNR (dB)"],
                        [[x["scene"], x["z_bits"], f"{x['wall_seconds']:.3f}",
-                         *(f"{c['wall_seconds']:.3f}" for c in cycle if (c["scene"], c["z_bits"]) == (x["scene"], x["z_bits"])),
-                         f"{next(c['simulated_seconds'] for c in cycle if (c['scene'], c['z_bits']) == (x['scene'], x['z_bits'])):.3f}",
+                         *(f"{c['wall_seconds']:.3f}" for c in cycle
+                           if (c["scene"], c["z_bits"]) == (x["scene"], x["z_bits"])),
+                         format(next(c['simulated_seconds'] for c in cycle
+                                     if (c['scene'], c['z_bits']) == (x['scene'], x['z_bits'])), ".3f"),
                          f"{x['psnr_db']:.1f}"] for x in fast])
     worst = {}
     for x in rows:
@@ -377,7 +382,8 @@ def section_accuracy(rep: Report) -> None:
         worst[k] = min(worst.get(k, 1e9), x["psnr_db"])
     rep.markdown_table(["scene", "z_bits", "worst PSNR over margins and thickness (dB)", "PSNR at margin 0, zbuffer"],
                        [[s, b, f"{worst[(s, b)]:.1f}",
-                         f"{next(x['psnr_db'] for x in rows if x['scene'] == s and x['z_bits'] == b and x['depth_margin'] == 0.0 and x['thickness'] == 'zbuffer'):.1f}"]
+                         format(next(x['psnr_db'] for x in rows if x['scene'] == s and x['z_bits'] == b
+                                     and x['depth_margin'] == 0.0 and x['thickness'] == 'zbuffer'), ".1f")]
                         for (s, b) in worst])
 
 
@@ -486,10 +492,11 @@ def section_ordering(rep: Report) -> None:
         rows.append(row(f"Blunt Fin {size}x{size}", ordering_comparison(data_scene("Blunt Fin", size), cpu=cpu)))
     rep.table_csv("ordering.csv", rows)
     rep.section("7. Ordering against ray casting (Garrity 1990)",
-                f"The reference ray caster (`host/reference/raycast.py`) counts its stepping work (ray-triangle exit and "
-                f"re-entry tests) and its interpolation and shading work; the Double Z host counts the same "
+                f"The reference ray caster (`host/reference/raycast.py`) counts its stepping work (ray-triangle "
+                f"exit and re-entry tests) and its interpolation and shading work; the Double Z host counts the same "
                 f"interpolations and segments plus one decode per layer pixel. Operation counts become seconds "
-                f"on a 1991 CPU through `host/studies/presets/cpu1991.toml` ({cpu['flops_per_second'] / 1e6:.1f} MFLOPS "
+                f"on a 1991 CPU through `host/studies/presets/cpu1991.toml` "
+                f"({cpu['flops_per_second'] / 1e6:.1f} MFLOPS "
                 f"sustained; {cpu['flops_per_exit_test']:.0f} flops per exit test, "
                 f"{cpu['flops_per_interpolation']:.0f} per interpolation, {cpu['flops_per_segment']:.0f} per "
                 f"segment); the ordering itself is the ws1991 unit's simulated time for all passes with readback. "
@@ -551,7 +558,8 @@ def section_uses(rep: Report) -> None:
     rep.section("9. The paper's additional uses")
     lines = [line for line in text.splitlines() if not line.startswith("# ") and not line.startswith("Generated by")]
     rep.md += ["Computed by this run (`host/studies/uses_report.py`, 96 x 96 or the report size if smaller, float z)."]
-    rep.md += ["#" + line if line.startswith("## ") else (line.replace("](", "](uses/") if line.startswith("![") else line)
+    rep.md += ["#" + line if line.startswith("## ")
+               else (line.replace("](", "](uses/") if line.startswith("![") else line)
                for line in lines] + [""]
 
 

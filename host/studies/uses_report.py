@@ -104,7 +104,8 @@ def markdown(r: dict) -> str:
         L += ["", f"## Transparency, full vs optimized ({name})", "",
               f"Same image both ways: optimized vs full {_fmt(rec['optimized_vs_full_db'])} dB, optimized vs "
               f"reference {_fmt(rec['optimized_psnr_vs_sorted_reference_db'])} dB.", "",
-              "| way | level | passes | fragments | cycles | frame cycles (with readback) |", "|---|---|---|---|---|---|"]
+              "| way | level | passes | fragments | cycles | frame cycles (with readback) |",
+              "|---|---|---|---|---|---|"]
         for way in ("full", "optimized"):
             for level in ("analytic", "cycle"):
                 row = rec.get(f"{way}_{level}")

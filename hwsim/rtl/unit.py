@@ -28,7 +28,8 @@ from hwsim.rtl.spec import MAX_FRAGMENTS, RtlSpec
 from hwsim.span_generator import S_GAP, S_HI, S_LO, S_ROW, S_Z0
 from hwsim.stats import (C_BUS_BUSY, C_BUS_FULL, C_BUS_TRIS, C_DL_TRIS, C_PASS_CYCLES, C_SG_BUSY, C_SG_EMPTY, C_SG_FULL,
                          C_SG_ROWS, C_SG_SPANS, C_SG_TRIS, C_SU_BUSY, C_SU_CULLED, C_SU_EMPTY, C_SU_FULL, C_SU_TRIS)
-from hwsim.timing import F_BUS_BPC, F_TRI_BYTES, P_BUS_PASS, P_CMD_D, P_MAXCYC, P_SETUP, P_SETUP_D, P_SPAN, kernel_params
+from hwsim.timing import (F_BUS_BPC, F_TRI_BYTES, P_BUS_PASS, P_CMD_D, P_MAXCYC, P_SETUP, P_SETUP_D, P_SPAN,
+                          kernel_params)
 
 
 class SpanSource:
@@ -205,7 +206,8 @@ class RtlUnit(CycleUnit):
         t = self.tris
         span0, rows, tail, spans, zs = self._frame_spans()
         if len(zs) > MAX_FRAGMENTS:
-            raise RtlError(f"the rtl level simulates frames of at most {MAX_FRAGMENTS} fragments; this one has {len(zs)}")
+            raise RtlError(f"the rtl level simulates frames of at most {MAX_FRAGMENTS} fragments; "
+                           f"this one has {len(zs)}")
         bus_pass = index == 0 or not bool(self.config.get("host.display_list"))
         ip, fp = kernel_params(self.config, self.program, self.timing, bus_pass, True, self.width, self.height,
                                t.count, False)
