@@ -358,12 +358,15 @@ def _effective(scene, columns) -> dict:
 
 
 def _resolve_hardware(label: str, sweep_dir: Path, where: str) -> str:
-    from hwsim.config import ConfigError, load_config, presets
+    from hwsim.config import load_config, presets
+    from microcode.errors import UserError
     is_path = label not in presets() and ("/" in label or label.endswith(".toml"))
     spec = str((sweep_dir / label).resolve()) if is_path else label
     try:
         load_config(spec, where=f"{where} hardware")
-    except ConfigError as e:        # say which hardware label
+    except DzsimError:
+        raise
+    except UserError as e:          # ConfigError is a UserError too; say which knob
         raise DzsimError(f"{where}: hardware = {label!r}: {e}") from None
     return spec
 

@@ -17,7 +17,6 @@ from dataclasses import replace
 from pathlib import Path
 
 
-from host.errors import DzsimError
 from host.render.driver import resolve_config
 from host.render.output import OutputSet, psnr
 from host.render.run import run_scene
@@ -49,7 +48,7 @@ def _measure(size: int, fidelities) -> dict:
         s = replace(s, camera={**s.camera, "width": size, "height": size}).with_render(z_bits="float")
         try:
             img, st = run_scene(s, progress=False)
-        except DzsimError as e:      # a scene whose data set is absent
+        except Exception as e:       # noqa: BLE001 - a scene whose data set is absent
             result["scenes"][path.stem] = {"error": str(e)}
             continue
         ref, _ = run_scene(s, method="raycast", progress=False)
