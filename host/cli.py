@@ -30,6 +30,28 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def _fidelity(levels: tuple[str, ...]):
+    """--fidelity's type: one of `levels`, or sampled[:E] (E checked by hwsim.sampled.parse_target)."""
+    def check(text: str) -> str:
+        name, colon, option = text.partition(":")
+        if name == "sampled":
+            if colon:
+                from hwsim.sampled import parse_target
+                try:
+                    parse_target(option)
+                except UserError as e:
+                    raise argparse.ArgumentTypeError(str(e)) from None
+            return text
+        if text not in levels:
+            raise argparse.ArgumentTypeError(f"invalid choice {text!r} (choose from {', '.join(levels)}, sampled[:E])")
+        return text
+    return check
+
+
+SAMPLED_HELP = ("sampled[:E]: the cycle level on a sample of the passes, the rest estimated from their exact counts, "
+                "to a 95 %% interval of half-width E of the cycles (default 0.01; in the stats' `sampled`)")
+
+
 def _scene_arg(p) -> None:
     p.add_argument("scene", nargs="?", help="scene TOML (omit for the built-in default scene)")
 
@@ -52,11 +74,11 @@ def _render_parser(sub) -> None:
     r.add_argument("--figure", help="also write a captioned figure (image, transfer-function colour bar), .png")
     r.add_argument("--method", choices=("peel", "raycast"), default="peel",
                    help="peel: the Double Z Item Buffer; raycast: the reference ray caster")
-    r.add_argument("--fidelity", choices=("exact", "functional", "layers", "analytic", "cycle", "rtl", "auto"),
+    r.add_argument("--fidelity", type=_fidelity(("exact", "functional", "layers", "analytic", "cycle", "rtl", "auto")),
                    default="exact",
                    help="exact (default): the cheapest level whose image is the literal peel's bit for bit (layers: "
                         "one sort per pixel, for the double-Z programs; else functional); functional: the literal "
-                        "pass-by-pass peel; layers, analytic, cycle, rtl (small scenes); or auto")
+                        "pass-by-pass peel; layers, analytic, cycle, rtl (small scenes); auto; or " + SAMPLED_HELP)
     _hardware_args(r)
     r.add_argument("--quiet", action="store_true", help="no progress line")
     r.add_argument("--threads", help=THREADS_HELP)
@@ -68,8 +90,9 @@ def _simulate_parser(sub) -> None:
     _hardware_args(s)
     s.add_argument("--stats", required=True, help="write stats JSON here")
     s.add_argument("-o", "--output", help="also write the image, .exr")
-    s.add_argument("--fidelity", choices=("analytic", "cycle", "rtl", "auto"), default="cycle",
-                   help="cycle (default), analytic, rtl (small scenes), or auto: the cheapest level within --tolerance")
+    s.add_argument("--fidelity", type=_fidelity(("analytic", "cycle", "rtl", "auto")), default="cycle",
+                   help="cycle (default), analytic, rtl (small scenes), auto: the cheapest level within --tolerance, "
+                        "or " + SAMPLED_HELP)
     s.add_argument("--tolerance", type=float, default=0.05,
                    help="auto: largest relative error of cycles against the cycle level (default 0.05)")
     s.add_argument("--trace", action="append", default=[], metavar="OUT",
@@ -78,10 +101,10 @@ def _simulate_parser(sub) -> None:
     s.add_argument("--trace-pass", type=int, default=0, metavar="K", help="pass to trace (default 0)")
     s.add_argument("--trace-cycles", default="0:20000", metavar="A:B",
                    help="clocks A to B-1 of the pass (default 0:20000; at most 200,000 clocks)")
-    s.add_argument("--jobs", type=int, help="cycle level: passes simulated on this many threads at once "
-                   "(default: all cores; 1 = one after another)")
-    s.add_argument("--scheduler", metavar="ADDRESS", help="cycle level: simulate the passes on a Dask cluster "
-                   "(distributed scheduler address)")
+    s.add_argument("--jobs", type=int, help="cycle and sampled levels: passes simulated on this many threads at "
+                   "once (default: all cores; 1 = one after another)")
+    s.add_argument("--scheduler", metavar="ADDRESS", help="cycle and sampled levels: simulate the passes on a Dask "
+                   "cluster (distributed scheduler address)")
     s.add_argument("--quiet", action="store_true", help="no progress line")
     s.add_argument("--threads", help=THREADS_HELP)
 

@@ -52,6 +52,7 @@ class Unit:
     """Base: frame memories, the program and the resident triangles; subclasses draw."""
 
     fidelity = "functional"
+    sorts = False       # True: every layer comes from one per-pixel sort (layer_lists, pass_results), not previous_Z
     fragment_cache_limit = FRAGMENT_CACHE_LIMIT    # fragments; 0 = rasterize every pass
 
     def __init__(self, config: HardwareConfig, program: Program, width: int, height: int,

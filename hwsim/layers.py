@@ -303,6 +303,7 @@ class LayersUnit(Unit):
     """Images exact (the peel's layers), counts of fragments exact, writes counted per pixel."""
 
     fidelity = "layers"
+    sorts = True
 
     def __init__(self, config, program, width, height, z_bits, subpixel_bits=16):
         super().__init__(config, program, width, height, z_bits, subpixel_bits)

@@ -337,10 +337,12 @@ def upstream_params(ip, fp):
             fp[F_BUS_BPC], fp[F_TRI_BYTES], fp[F_PPC])
 
 
-def summarize(timing: Timing, passes, config: HardwareConfig) -> dict:
-    """Whole-frame timing of a run (the timed units' `timing_summary`)."""
-    counters = stats.total(p.counters for p in passes)
-    cycles = int(sum(p.cycles or 0 for p in passes))
+def summarize(timing: Timing, passes, config: HardwareConfig, cycles: int | None = None,
+              counters: dict | None = None) -> dict:
+    """Whole-frame timing of a run (the timed units' `timing_summary`): `cycles` and `counters` are the passes'
+    sums unless given (the sampled level's estimates), and every figure derived from them follows them."""
+    counters = stats.total(p.counters for p in passes) if counters is None else counters
+    cycles = int(sum(p.cycles or 0 for p in passes)) if cycles is None else cycles
     host = int(counters.get("readback.cycles", 0) + counters.get("clear.cycles", 0))
     period_s = timing.period_ns * 1e-9
     seconds = cycles * period_s

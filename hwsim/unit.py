@@ -5,6 +5,8 @@
   analytic    (hwsim.analytic) the functional images plus cycles from event-time recurrences
   cycle       (hwsim.pipeline) the program executed per fragment in a cycle-by-cycle pipeline
   auto:T      (hwsim.auto) analytic, checked on sampled passes against cycle; cycle when off by > T
+  sampled:E   (hwsim.sampled) cycle on a sample of passes, the rest estimated from exact per-pass counts (95 % CI
+              half-width E)
   rtl         (hwsim.rtl.unit) the raster units as Amaranth RTL in Amaranth's simulator (small scenes)
 so the host drives any of them the same way.  Each level registers itself in `hwsim.base.LEVELS`;
 `make_unit` imports the level's module and looks the name up.
@@ -21,7 +23,7 @@ from microcode.assembler import Program
 
 # The module that registers each level (imported when the level is first asked for).
 MODULES = {"functional": "hwsim.base", "layers": "hwsim.layers", "analytic": "hwsim.analytic",
-           "cycle": "hwsim.pipeline", "auto": "hwsim.auto", "rtl": "hwsim.rtl.unit"}
+           "cycle": "hwsim.pipeline", "auto": "hwsim.auto", "sampled": "hwsim.sampled", "rtl": "hwsim.rtl.unit"}
 
 FIDELITIES = ("functional", "layers", "analytic", "cycle")
 # Not in FIDELITIES (the levels every scene can use): rtl, which takes small integer-depth scenes.
@@ -32,15 +34,25 @@ def make_unit(fidelity: str, config: HardwareConfig, program: Program, width: in
               z_bits, subpixel_bits: int = 16) -> Unit:
     """The unit at a fidelity level (functional | layers | analytic | cycle | rtl), or "auto:T": the
     analytic level checked against the cycle level on sampled passes, falling back to the cycle
-    level when a sampled pass is off by more than T (relative; hwsim.auto)."""
-    name, colon, tolerance = fidelity.partition(":")
-    if name not in MODULES or (name == "auto") != bool(colon):
-        raise ValueError(f"unknown fidelity {fidelity!r}; expected one of {', '.join(FIDELITIES + RESTRICTED_FIDELITIES)}")
-    importlib.import_module(MODULES[name])
+    level when a sampled pass is off by more than T (relative; hwsim.auto), or "sampled[:E]": the cycle
+    level on a sample of the passes, the rest estimated to a 95 % interval of half-width E (hwsim.sampled)."""
+    name, colon, option = fidelity.partition(":")
+    if name not in MODULES or (name == "auto") != bool(colon) and name != "sampled" or (colon and not option):
+        raise ValueError(f"unknown fidelity {fidelity!r}; expected one of "
+                         f"{', '.join(FIDELITIES + RESTRICTED_FIDELITIES)}, sampled[:E]")
+    module = importlib.import_module(MODULES[name])
     cls = LEVELS[name]
     if name == "auto":
-        return cls(config, program, width, height, z_bits, subpixel_bits, tolerance=float(tolerance))
+        return cls(config, program, width, height, z_bits, subpixel_bits, tolerance=float(option))
+    if name == "sampled":
+        target = module.parse_target(option) if colon else module.DEFAULT_TARGET
+        return cls(config, program, width, height, z_bits, subpixel_bits, target=target)
     return cls(config, program, width, height, z_bits, subpixel_bits)
+
+
+def is_sampled(fidelity: str) -> bool:
+    """Whether `fidelity` names the sampled level ("sampled" or "sampled:E")."""
+    return fidelity.partition(":")[0] == "sampled"
 
 
 def fidelity_levels() -> dict:

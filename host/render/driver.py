@@ -223,14 +223,17 @@ def resolve_config(scene: Scene, hw: str | None = None, overrides=()) -> Hardwar
 
 def build_unit(prepared: Prepared, config: HardwareConfig, program: Program, fidelity: str, pool=None) -> Unit:
     """The unit at `fidelity`; with a `pool` (host.render.passes) the cycle level with its passes on the
-    pool's workers (hwsim.parallel.ParallelCycleUnit)."""
+    pool's workers (hwsim.parallel.ParallelCycleUnit), or the sampled level with its sampled passes there."""
     r = prepared.scene.render
     if max(prepared.width, prepared.height) > MAX_IMAGE_SIDE:
         raise DzsimError(f"image side should be at most {MAX_IMAGE_SIDE} pixels")
-    if pool is not None:
+    if pool is not None and fidelity == "cycle":
         return ParallelCycleUnit(config, program, prepared.width, prepared.height, r["z_bits"], r["subpixel_bits"],
                                  pool=pool)
-    return make_unit(fidelity, config, program, prepared.width, prepared.height, r["z_bits"], r["subpixel_bits"])
+    unit = make_unit(fidelity, config, program, prepared.width, prepared.height, r["z_bits"], r["subpixel_bits"])
+    if pool is not None:
+        unit.pool = pool
+    return unit
 
 
 def compositor_for(prepared: Prepared) -> Compositor | None:

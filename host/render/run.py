@@ -22,7 +22,7 @@ from host.render.transparency import run_optimized
 from host.scene.scene import Scene
 from hwsim.config import HardwareConfig
 from hwsim.layers import supports
-from hwsim.unit import choose_fidelity
+from hwsim.unit import choose_fidelity, is_sampled
 from microcode.assembler import builtin_program
 
 
@@ -74,12 +74,12 @@ def run_scene(scene: Scene, *, method: str = "peel", fidelity: str = "functional
         check_machine(trace, config)
         body = partial(_render, trace=trace)
     pool = None
-    if fidelity == "cycle" and method == "peel" and trace is None and not scene.is_mixed:
+    if (fidelity == "cycle" or is_sampled(fidelity)) and method == "peel" and trace is None and not scene.is_mixed:
         pool = open_pool(jobs, scheduler)
         body = partial(_render, pool=pool)
     elif scheduler:
-        raise DzsimError(f"{scene.path}: --scheduler needs the cycle level (--fidelity cycle), a scene of one grid "
-                         f"and no --trace")
+        raise DzsimError(f"{scene.path}: --scheduler needs the cycle or sampled level (--fidelity cycle | sampled), "
+                         f"a scene of one grid and no --trace")
     body = partial(body, kept=kept)
     bar = Progress(f"dzsim {Path(scene.path).name}", progress)
     writer = LayerWriter(layers_dir) if layers_dir is not None else None
@@ -116,12 +116,12 @@ def _render(scene, config, program, method, fidelity, writer, bar, trace=None, p
         image, stats = run_optimized(prepared, config, fidelity, writer, bar)
     else:
         unit = build_unit(prepared, config, program, fidelity, pool)
-        if pool is not None:
+        if hasattr(unit, "on_collect"):
             unit.on_collect = lambda done, n: bar.update(f"cycle level: {done} of {n} passes simulated")
         if trace is not None:
             unit.trace_request = trace
         comp = compositor_for(prepared)
-        one_sort = fidelity == "layers" and not scene.is_mixed      # the mixed compositor folds layers, not lists
+        one_sort = unit.sorts and not scene.is_mixed      # the mixed compositor folds layers, not lists
         passes = (run_sorted if one_sort else run_peel)(unit, prepared.triangles, comp, writer, bar)
         image = comp.finish() if comp is not None else np.zeros((prepared.height, prepared.width, 4))
         stats = peel_stats(prepared, [(unit, passes)], comp)

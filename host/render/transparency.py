@@ -85,6 +85,8 @@ def run_optimized(prepared, config, fidelity, writer=None, bar=None) -> tuple[np
     rgb, stored = ua.read_back()
     # 2. the transparent polygons, back to front, bounded by the opaque depth
     ub = build_unit(p, config, builtin_program("double_z_back_to_front"), fidelity)
+    if ub.sorts and ub.fidelity == "sampled":      # the bound below needs a level that reads previous_Z
+        ub = ub.unsorted()
     # The bound: a host depth write into previous_Z (yon where no opaque polygon).  A level that
     # derives its layers without reading previous_Z (the layers level) cannot take it; there the
     # host drops the layers at or behind the opaque depth instead, and the peel runs its passes.
