@@ -20,7 +20,8 @@ estimated (in the spirit of SMARTS, Wunderlich et al. 2003, and SimPoint):
   interval   each interior stepped pass is predicted from its neighbours as if it were not
              stepped (leave-one-out, across a gap twice as wide as the ones predicted); a gap's
              error variance is the mean squared leave-one-out error at its two ends, at least
-             the mean over all of them; the errors of a gap's passes are taken as fully
+             the mean over all of them, and at least the square of `fragment_latency_cycles` (the
+             hold of one writing fragment: a difference that the counts do not see); the errors of a gap's passes are taken as fully
              correlated, gaps as independent; the 95 % interval uses Student's t with one degree
              of freedom fewer than the leave-one-out errors
   sequential while the interval's half-width is over E of the estimate, the gaps holding the
@@ -100,9 +101,10 @@ def weights(stepped: np.ndarray, x: np.ndarray, first: int) -> np.ndarray:
     return w
 
 
-def interval(stepped: np.ndarray, y: np.ndarray, x: np.ndarray, first: int, n: int):
-    """(half-width of the 95 % interval of the total of y over passes first..n-1, {gap (a, b): its error
-    variance}) from the stepped passes' y (`y` indexed by pass; only stepped entries are read)."""
+def interval(stepped: np.ndarray, y: np.ndarray, x: np.ndarray, floor: float):
+    """(half-width of the 95 % interval of the total of y over the passes from stepped[0] to stepped[-1], {gap
+    (a, b): its error variance}) from the stepped passes' y (`y` indexed by pass; only stepped entries are read).
+    `floor`: the smallest error (standard deviation) a predicted pass is taken to have."""
     inner = stepped[1:-1]
     loo = {}
     for i, j in enumerate(inner, start=1):
@@ -115,7 +117,7 @@ def interval(stepped: np.ndarray, y: np.ndarray, x: np.ndarray, first: int, n: i
         m = int(b - a - 1)
         if m:
             ends = [loo[int(j)] ** 2 for j in (a, b) if int(j) in loo]
-            gaps[int(a), int(b)] = m * m * max(float(np.mean(ends)) if ends else pooled, pooled)
+            gaps[int(a), int(b)] = m * m * max(float(np.mean(ends)) if ends else pooled, pooled, floor * floor)
     if not gaps:
         return 0.0, gaps
     return t975(max(1, len(loo) - 1)) * math.sqrt(sum(gaps.values())), gaps
@@ -217,7 +219,7 @@ class SampledUnit(SpanUnit):
             stepped = np.array(sorted(k for k in done if k >= first))
             w = weights(stepped, x, first)
             estimate = float(y[:first].sum() + w @ y[stepped])
-            half, gaps = interval(stepped, y, x, first, n)
+            half, gaps = interval(stepped, y, x, self.timing.fragment_latency)
             if len(done) == n or half <= self.target * estimate:
                 break
             order = sorted(gaps, key=gaps.get, reverse=True)

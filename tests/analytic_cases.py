@@ -108,6 +108,41 @@ def cases(n: int, seed: int = 9) -> list[Case]:
     return out
 
 
+def _deep_workload(rng) -> tuple:
+    """A workload of many passes at DEEP_SIZE: warped boxes, shells and tetrahedralized boxes seen along a
+    random direction, or soups of high depth complexity."""
+    kind = rng.choice(["soup", "box", "box", "shell", "tets"])
+    if kind == "soup":
+        pixels = float(rng.choice([5, 12, 30, 50, 120]))
+        depth = float(rng.uniform(8.0, 24.0))
+        return ("soup", int(min(3000, depth * DEEP_SIZE * DEEP_SIZE / pixels)), pixels, int(rng.integers(1, 1000)))
+    az, el = float(rng.uniform(0, 360)), float(rng.uniform(-60, 60))
+    if kind == "box":
+        return ("box", tuple(int(v) for v in rng.integers(8, 19, 3)), az, el)
+    if kind == "shell":
+        return ("shell", (int(rng.integers(6, 11)), int(rng.integers(17, 33)), int(rng.integers(9, 17))), az, el)
+    n = int(rng.integers(6, 10))
+    return ("tets", (n, n, n), az, el)
+
+
+DEEP_SIZE = 40          # image side of the deep cases (pixels)
+
+
+def deep_cases(n: int, seed: int = 19) -> list[Case]:
+    """`n` cases of many passes (the sampled level's test): every preset in turn, a double-Z program, a deep
+    workload (`_deep_workload`) and a knob change on 3 of 4."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n):
+        program = str(rng.choice(PROGRAMS[1:]))
+        sets: tuple = ()
+        if rng.uniform() < 0.75:
+            key = str(rng.choice(list(KNOBS)))
+            sets = (f"{key}={rng.choice(KNOBS[key])}",)
+        out.append(Case(_deep_workload(rng), PRESETS[k % len(PRESETS)], program, sets))
+    return out
+
+
 def run_case(case: Case, fidelity: str, **unit_attrs):
     """The unit at `fidelity` after drawing the case's whole peel (at most 64 passes)."""
     cfg = load_config(case.preset, list(case.sets))

@@ -62,11 +62,26 @@ def _merge_timing(a: dict, b: dict) -> dict:
     for k in ("memory_bytes", "stall_cycles"):
         if isinstance(a.get(k), dict) and isinstance(b.get(k), dict):
             out[k] = {n: a[k].get(n, 0) + b[k].get(n, 0) for n in set(a[k]) | set(b[k])}
+    if "sampled" in a and "sampled" in b:
+        out["sampled"] = _merge_sampled(a["sampled"], b["sampled"])
     s = out.get("simulated_seconds", 0.0)
     out["polys_per_second"] = out.get("triangles_total", 0) / s if s else 0.0
     out["fragments_per_second"] = out.get("fragments_total", 0) / s if s else 0.0
     fs = out.get("frame_seconds", 0.0)
     out["polys_per_second_with_readback"] = out.get("triangles_total", 0) / fs if fs else 0.0
+    return out
+
+
+def _merge_sampled(a: dict, b: dict) -> dict:
+    """The sampled levels' records of two units run one after the other: the intervals add (the second unit's
+    passes numbered after the first's)."""
+    out = dict(b)
+    out["ci95"] = [a["ci95"][0] + b["ci95"][0], a["ci95"][1] + b["ci95"][1]]
+    out["half_width"] = a["half_width"] + b["half_width"]
+    out["stepped"] = a["stepped"] + [a["passes"] + k for k in b["stepped"]]
+    for k in ("passes", "passes_sampled"):
+        out[k] = a[k] + b[k]
+    out["exact"] = a["exact"] and b["exact"]
     return out
 
 
