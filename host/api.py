@@ -30,8 +30,8 @@ from microcode.errors import UserError
 __all__ = ["load_scene", "render", "SceneRenderer", "simulate", "sweep", "hardware", "presets", "preview",
            "UserError", "DzsimError", "ConfigError", "RENDER_FIDELITIES", "SIMULATE_FIDELITIES"]
 
-RENDER_FIDELITIES = ("exact", *FIDELITIES, *RESTRICTED_FIDELITIES, "auto")      # `dzsim render --fidelity`
-SIMULATE_FIDELITIES = ("analytic", "cycle", *RESTRICTED_FIDELITIES, "auto")      # `dzsim simulate --fidelity`
+RENDER_FIDELITIES = ("exact", *FIDELITIES, *RESTRICTED_FIDELITIES, "auto", "sampled")  # `dzsim render --fidelity`
+SIMULATE_FIDELITIES = ("analytic", "cycle", *RESTRICTED_FIDELITIES, "auto", "sampled")  # `dzsim simulate --fidelity`
 
 
 def load_scene(source=None, *, base_dir=None) -> Scene:
@@ -73,6 +73,11 @@ def presets() -> list[str]:
 
 
 def _check(what: str, value, options) -> None:
+    """A one-line error unless `value` is one of `options` ("sampled:E" counts as "sampled", E checked)."""
+    if isinstance(value, str) and value.startswith("sampled:") and "sampled" in options:
+        from hwsim.sampled import parse_target
+        parse_target(value.partition(":")[2])
+        return
     if value not in options:
         raise DzsimError(f"{what} = {value!r}; expected one of {', '.join(options)}")
 

@@ -11,7 +11,7 @@ CAM = dict(width=48, height=48, azimuth=35.0, elevation=25.0, projection="perspe
 
 
 def test_levels_are_listed_cheapest_first_and_auto_picks_by_need():
-    assert list(fidelity_levels()) == ["functional", "layers", "analytic", "cycle"]
+    assert list(fidelity_levels()) == ["functional", "layers", "analytic", "sampled", "cycle"]
     assert choose_fidelity(False, "hardwired", 0.05) == "functional"
     assert choose_fidelity(True, "hardwired", 0.05) == "auto:0.05"
     assert choose_fidelity(True, "microcoded", 0.02) == "auto:0.02"

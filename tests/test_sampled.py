@@ -216,3 +216,28 @@ def test_sampled_on_a_mixed_scene_with_optimized_transparency():
     assert got["transparency"]["bound"] == ref["transparency"]["bound"] == "previous_z"
     assert got["sampled"]["passes"] == got["passes"] == ref["passes"]
     assert _check(ref["cycles"], got)
+
+
+def test_dask_local_cluster_takes_the_sampled_passes(tmp_path):
+    distributed = pytest.importorskip("distributed", reason="dask distributed (the test extra) is not installed")
+    from host.scene.scene import parse_scene
+    scene = parse_scene(synthetic_scene("warped_box", "dims = [14, 12, 14]", dict(width=32, height=32)),
+                        str(tmp_path / "t.toml"))
+    _, local = run_scene(scene, fidelity="sampled", timed=True, progress=False, jobs=1)
+    with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address=":0") as c:
+        _, remote = run_scene(scene, fidelity="sampled", timed=True, progress=False, scheduler=c.scheduler_address)
+    assert not local["sampled"]["exact"]
+    for key in ("cycles", "sampled", "cycles_per_pass", "counters_per_pass", "counters", "polys_per_second"):
+        assert remote[key] == local[key], key
+
+
+def test_report_fidelity_section_has_the_sampled_level(tmp_path):
+    import csv
+    require_data("bluntfin/bluntfinxyz.bin")
+    assert main(["report", "--quick", "--sections", "6", "--size", "24", "--out", str(tmp_path)]) == 0
+    rows = {r["fidelity"]: r for r in csv.DictReader((tmp_path / "report" / "fidelity.csv").open())}
+    assert set(rows) == {"functional", "layers", "analytic", "sampled", "cycle"}
+    s = rows["sampled"]
+    assert s["image_identical"] == "True" and float(s["cycles_rel_error"]) <= 0.02 and float(s["wall_seconds"]) > 0
+    lo, hi = json.loads(s["ci95"])
+    assert lo <= int(rows["cycle"]["cycles"]) <= hi and int(s["passes_stepped"]) <= int(s["passes"])

@@ -78,7 +78,7 @@ def run_scene(scene: Scene, *, method: str = "peel", fidelity: str = "functional
         pool = open_pool(jobs, scheduler)
         body = partial(_render, pool=pool)
     elif scheduler:
-        raise DzsimError(f"{scene.path}: --scheduler needs the cycle or sampled level (--fidelity cycle | sampled), "
+        raise DzsimError(f"{scene.path}: --scheduler needs the cycle level (--fidelity cycle) or the sampled level, "
                          f"a scene of one grid and no --trace")
     body = partial(body, kept=kept)
     bar = Progress(f"dzsim {Path(scene.path).name}", progress)

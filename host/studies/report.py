@@ -432,9 +432,11 @@ def measure_fidelity(size: int, names) -> list[dict]:
     for name in names:
         scene = data_scene(name, size)
         ref_img, ref = run_scene(scene, fidelity="cycle", progress=False)
-        for fid in ("functional", "layers", "analytic", "cycle"):
+        for fid in ("functional", "layers", "analytic", "sampled", "cycle"):
             img, s = (ref_img, ref) if fid == "cycle" else run_scene(scene, fidelity=fid, progress=False)
             rows.append({"scene": name, "fidelity": fid, "wall_seconds": s["wall_seconds"],
+                         "ci95": s["sampled"]["ci95"] if "sampled" in s else "",
+                         "passes_stepped": s["sampled"]["passes_sampled"] if "sampled" in s else "",
                          "image_identical": bool(np.array_equal(img, ref_img)), "passes": s["passes"],
                          "cycles": s.get("cycles", ""), "cycles_rel_error":
                              abs(s["cycles"] - ref["cycles"]) / ref["cycles"] if "cycles" in s else "",
@@ -451,8 +453,9 @@ def section_fidelity(rep: Report) -> list[dict]:
                 "Each level renders the shared data sets; the cycle level is the reference. functional: the "
                 "truth-table peel replaying the frame's fragment stream, no timing. layers: every layer from one "
                 "per-pixel sort. analytic: the functional images plus cycles from the cycle level's rules evaluated "
-                "as event-time recurrences (no clock loop) on the same config. All four give the same image bit "
-                "for bit; `--fidelity auto` runs the analytic level and checks sampled passes against the cycle "
+                "as event-time recurrences (no clock loop) on the same config. sampled: the cycle level on a sample of "
+                "the passes, the rest estimated from their exact counts, with a 95 % interval (`--fidelity "
+                "sampled`, default target 1 %). All five give the same image bit for bit; `--fidelity auto` runs the analytic level and checks sampled passes against the cycle "
                 "level (hwsim/auto.py). Wall times are one render "
                 "each on a shared machine whose speed varies up to 2x between runs; `dzsim bench` repeats renders "
                 "and gives the fastest and the median.")
