@@ -19,11 +19,12 @@ estimated (in the spirit of SMARTS, Wunderlich et al. 2003, and SimPoint):
              the stepped passes' values (`weights`)
   interval   each interior stepped pass is predicted from its neighbours as if it were not
              stepped (leave-one-out, across a gap twice as wide as the ones predicted); a gap's
-             error variance is the mean squared leave-one-out error at its two ends, at least
-             the mean over all of them, and at least the square of `fragment_latency_cycles` (the
-             hold of one writing fragment: a difference that the counts do not see); the errors of a gap's passes are taken as fully
-             correlated, gaps as independent; the 95 % interval uses Student's t with one degree
-             of freedom fewer than the leave-one-out errors
+             error variance per pass is the mean square of the leave-one-out errors at its two
+             ends, or of all of them where that is larger, and at least the square of
+             `fragment_latency_cycles` (the hold of one writing fragment: a difference the counts
+             do not see); the errors of a gap's passes are taken as fully correlated, gaps as
+             independent; the 95 % interval uses Student's t with one degree of freedom fewer
+             than the leave-one-out errors
   sequential while the interval's half-width is over E of the estimate, the gaps holding the
              largest error variance (half of the total) are split at their middle pass and
              those passes stepped; when every pass is stepped the cycles are exact and the
@@ -49,7 +50,7 @@ from hwsim.timing import summarize
 from microcode.errors import UserError
 
 DEFAULT_TARGET = 0.01       # relative half-width of the 95 % interval asked for by `sampled`
-INITIAL_PASSES = 10         # stepped in the first round (when the frame has more)
+INITIAL_PASSES = 6          # stepped in the first round (when the frame has more)
 MODEL = ("piecewise linear in each pass's z_writes between the stepped passes around it; 95 % interval from "
          "leave-one-out errors of the stepped passes (Student's t), each gap's errors fully correlated")
 
