@@ -241,3 +241,13 @@ def test_report_fidelity_section_has_the_sampled_level(tmp_path):
     assert s["image_identical"] == "True" and float(s["cycles_rel_error"]) <= 0.02 and float(s["wall_seconds"]) > 0
     lo, hi = json.loads(s["ci95"])
     assert lo <= int(rows["cycle"]["cycles"]) <= hi and int(s["passes_stepped"]) <= int(s["passes"])
+
+
+def test_api_takes_the_sampled_level_and_its_target():
+    from host import api
+    scene = {"grid": {"synthetic": "warped_box", "dims": [6, 6, 6]}, "camera": {"width": 24, "height": 24}}
+    _, stats = api.simulate(scene, fidelity="sampled:0.05", jobs=1)
+    assert stats["fidelity"] == "sampled" and stats["sampled"]["target"] == 0.05
+    for bad in ("sampled:2", "sampled:x"):
+        with pytest.raises(api.UserError, match="sampled"):
+            api.simulate(scene, fidelity=bad)
