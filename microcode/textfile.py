@@ -14,7 +14,9 @@ from pathlib import Path
 
 from microcode.errors import UserError
 
-MAX_TEXT_BYTES = 64 << 20           # 64 MiB: far above any scene, program or config
+# 16 MiB: a scene's largest table, 65,536 transfer points at full float precision, is 6.5 MiB; grids and
+# other data live in their own files.  The size is checked before a byte is parsed.
+MAX_TEXT_BYTES = 16 << 20
 
 
 def regular_file_size(path: str | Path, what: str, error: type[UserError] = UserError,
@@ -41,7 +43,8 @@ def read_text(path: str | Path, what: str, error: type[UserError] = UserError,
     path = Path(path)
     size = regular_file_size(path, what, error)
     if size > max_bytes:
-        raise error(f"{path}: the {what} is {size:,} bytes; at most {max_bytes:,} bytes expected")
+        raise error(f"{path}: the {what} is {size:,} bytes; at most {max_bytes:,} bytes ({max_bytes / 2**20:g} MiB) "
+                    f"expected")
     try:
         with open(path, "rb") as f:
             data = f.read(max_bytes + 1)

@@ -432,9 +432,95 @@ def commands() -> list[Case]:
     return out
 
 
+def _plot3d(n: int = 4, bad: bytes | None = None) -> bytes:
+    """A whole-file, big-endian, 4-byte n^3 PLOT3D grid of unit cells; `bad` replaces node 5's x bytes (a bit
+    flip or a byte-order mix-up)."""
+    import numpy as np
+    k, j, i = np.meshgrid(*(np.arange(n),) * 3, indexing="ij")
+    reals = np.concatenate([i.ravel(), j.ravel(), k.ravel()]).astype(">f4")
+    data = bytearray(np.array([n, n, n], ">i4").tobytes() + reals.tobytes())
+    if bad is not None:
+        data[12 + 4 * 5:12 + 4 * 6] = bad
+    return bytes(data)
+
+
+def _plot3d_q(n: int = 4, bad: bytes | None = None) -> bytes:
+    """The solution file for `_plot3d(n)`: a 4-real header, then 5 unit fields; `bad` replaces field 1 at node 5."""
+    import numpy as np
+    data = bytearray(np.array([n, n, n], ">i4").tobytes() + np.ones(4 + 5 * n ** 3, ">f4").tobytes())
+    if bad is not None:
+        data[12 + 16 + 4 * 5:12 + 16 + 4 * 6] = bad
+    return bytes(data)
+
+
+SNAN, QNAN, INF = (bytes.fromhex(h) for h in ("7f800001", "ffc00000", "7f800000"))    # big-endian float32
+BOX5 = '[grid]\nsynthetic = "warped_box"\ndims = [5, 5, 5]\n{extra}[camera]\nwidth = 16\nheight = 12\n'
+HUGE_TRANSFER = TINY + "[transfer]\npoints = [\n" + "[0.5, 0.5, 0.5, 0.5, 0.5],\n" * 1_500_000 + "]\n"
+
+
+def numeric_extremes() -> list[Case]:
+    """Issue 18 item 4: coordinates beyond float64's comfortable range, IBLANK values beyond int32, NaN and Inf
+    bit patterns in PLOT3D files (no numpy warning may reach stderr), and text files too large to parse."""
+    out = []
+    for tag, extra, expect in (("scale_1e300", "scale = 1e300\n", "at most 1e+100 in magnitude"),
+                               ("scale_1e-300", "scale = 1e-300\n", "at least 1e-100"),
+                               ("translate_1e308", "translate = [1e308, 0, 0]\n", "translate"),
+                               ("translate_after_scale", "scale = 1e99\ntranslate = [1e100, 0, 0]\n",
+                                "after scale = 1e+99 and translate = [1e+100, 0.0, 0.0]")):
+        out.append(Case(f"grid_{tag}", "numeric extremes", _render(scene="x.toml"),
+                        files={"x.toml": BOX5.format(extra=extra)}, expect=expect, sub=True))
+    out.append(Case("grid_scale_1e90_ok", "numeric extremes", _render(scene="x.toml"),
+                    files={"x.toml": BOX5.format(extra="scale = 1e90\ntranslate = [-1e90, 0, 0]\n")}, ok=True,
+                    outputs=("out/o.exr",), sub=True))
+    out.append(Case("primitive_start_1e300", "numeric extremes", _render(scene="x.toml"),
+                    files={"x.toml": '[[primitives]]\nshape = "cylinder"\nstart = [1e300, 0, 0]\nend = [0, 0, 1]\n'
+                                     'radius = 1.0\n[camera]\nwidth = 8\n'}, expect="start"))
+    out.append(Case("sphere_radius_1e300", "numeric extremes", _render(scene="x.toml"),
+                    files={"x.toml": '[[surfaces]]\nsynthetic = "sphere"\nradius = 1e300\n[camera]\nwidth = 8\n'},
+                    expect="radius"))
+    iblank_scene = '[[grids]]\nfile = "g.bin"\niblank = "ib.npy"\n[camera]\nwidth = 8\nheight = 8\n'
+    for tag, values in (("1e20", "1e20"), ("inf", "inf"), ("nan", "nan"), ("minus_1e10", "-1e10")):
+        out.append(Case(f"iblank_npy_{tag}", "numeric extremes", _render(scene="b.toml"),
+                        files={"b.toml": iblank_scene, "g.bin": _plot3d(), "ib.npy": _npy(float(values), 64)},
+                        expect="iblank", sub=True))
+    out.append(Case("iblank_npy_int_ok", "numeric extremes", _render(scene="b.toml"),
+                    files={"b.toml": iblank_scene, "g.bin": _plot3d(), "ib.npy": _npy(-7.0, 64)}, ok=True,
+                    outputs=("out/o.exr",), sub=True))
+    grid_scene = '[grid]\nfile = "g.bin"\n{q}[camera]\nwidth = 8\nheight = 8\n'
+    for tag, grid, q, expect in (("xyz_snan", _plot3d(bad=SNAN), None, "non-finite coordinate"),
+                                 ("xyz_inf", _plot3d(bad=INF), None, "non-finite coordinate"),
+                                 ("q_snan", _plot3d(), _plot3d_q(bad=SNAN), "non-finite solution value"),
+                                 ("xyz_quiet_nan", _plot3d(bad=QNAN), None, "non-finite coordinate"),
+                                 ("q_inf", _plot3d(), _plot3d_q(bad=INF), "non-finite solution value")):
+        files = {"g.toml": grid_scene.format(q='q = "g.q"\n' if q else ""), "g.bin": grid}
+        if q:
+            files["g.q"] = q
+        out.append(Case(f"plot3d_{tag}", "numeric extremes", _render(scene="g.toml"), files=files, expect=expect,
+                        sub=True))
+    out.append(Case("scene_1_5M_transfer_rows", "numeric extremes", _render(scene="big.toml"),
+                    files={"big.toml": HUGE_TRANSFER}, expect=f"big.toml: the scene file is {len(HUGE_TRANSFER):,} bytes; at most"))
+    out.append(Case("sweep_file_oversized", "numeric extremes", ["sweep", "w.toml", "--jobs", "1", "--quiet"],
+                    files={**SCENE, "w.toml": 'scenes = ["s.toml"]\n' + "# padding\n" * 2_000_000},
+                    expect="the sweep file is 20,000,020 bytes"))
+    out.append(Case("hw_file_oversized", "numeric extremes", _render("--hw", "h.toml"),
+                    files={**SCENE, "h.toml": 'base = "ws1991"\n' + "# padding\n" * 2_000_000},
+                    expect="the hardware config is 20,000,016 bytes"))
+    return out
+
+
+def _npy(value: float, n: int) -> bytes:
+    """A .npy file of n float64 copies of value."""
+    import io
+
+    import numpy as np
+    buf = io.BytesIO()
+    np.save(buf, np.full(n, value))
+    return buf.getvalue()
+
+
 def all_cases() -> list[Case]:
     cases = (output_paths() + non_utf8() + base_only() + hardware_values() + hardware_extremes() + cpu_values()
-             + scene_shapes() + memory_and_files() + programs() + commands())
+             + scene_shapes() + memory_and_files() + programs() + commands() + numeric_extremes())
     ids = [c.id for c in cases]
     assert len(ids) == len(set(ids)), [i for i in ids if ids.count(i) > 1]
     return cases

@@ -22,6 +22,7 @@ import hashlib
 import io
 import json
 import os
+import re
 import resource
 import signal
 import subprocess
@@ -161,6 +162,7 @@ def run_case(case, tmp_path: Path) -> None:
             os.chmod(d / name, 0o755)
     after = snapshot(d)
     assert "Traceback" not in err, err[-3000:]
+    assert not re.search(r"\b[A-Z]\w*Warning: ", err), err[-3000:]          # numpy's RuntimeWarning, ...
     assert seconds < TIMEOUT
     if not case.sub:
         peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
@@ -258,6 +260,29 @@ def test_a_per_pass_list_too_long_for_csv_goes_to_the_side_file(tmp_path):
     assert got[0]["cycles_per_pass"] == "" and got[0]["passes"] == "40000"
     side = json.loads(per_pass_path(out).read_text())
     assert side["cycles_per_pass"] == list(range(40_000))
+
+
+def test_an_oversized_scene_is_refused_at_once(tmp_path):
+    """Issue 18: a 40 MB scene of 1.5 M transfer rows is refused by its size, before it is parsed."""
+    case = next(c for c in CASES if c.id == "scene_1_5M_transfer_rows")
+    _make(case, tmp_path)
+    code, err, seconds = run_inprocess(case.args, tmp_path)
+    assert code == 2 and len(err.strip().splitlines()) == 1 and case.expect in err, err[-2000:]
+    assert seconds < 0.5, seconds
+
+
+def test_a_power_of_two_scale_renders_the_unscaled_picture(tmp_path):
+    """The camera fits the box: scale = 2^200 (exact in float64, within MAX_COORDINATE) changes no pixel."""
+    from host.render.output import read_exr
+    from hostile_cases import BOX5
+    (tmp_path / "a.toml").write_text(BOX5.format(extra=""))
+    (tmp_path / "b.toml").write_text(BOX5.format(extra=f"scale = {2.0 ** 200!r}\n"))
+    for name in ("a", "b"):
+        code, err, _ = run_inprocess(["render", f"{name}.toml", "-o", f"{name}.exr", "--quiet"], tmp_path)
+        assert code == 0, err
+    a, b = read_exr(tmp_path / "a.exr"), read_exr(tmp_path / "b.exr")
+    assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
+    assert np.any(a["A"] > 0)
 
 
 def test_two_thousand_small_grids_render_in_time(tmp_path):

@@ -22,6 +22,7 @@ from host.errors import DzsimError
 from host.faces.meshcheck import check_grids
 from host.faces.table import FaceTable, check_id_capacity, check_table_size, face_table, merge_tables
 from host.geometry.grid import UnstructuredGrid
+from host.geometry.loaders import check_coordinates
 from host.geometry.primitives import primitive_mesh
 from host.geometry.surfaces import surface_mesh
 
@@ -94,6 +95,7 @@ def id_table(scene, grids, iblanks, id_bits: int | None = None) -> IdTable:
                 raise DzsimError(f"{spec.where}: its {len(mesh.tris)} triangles take ids {first}..{last}, which "
                                  f"overlap ids {lo}..{hi} of {who}; ids must be unique (choose another first_id)")
         ranges.append((first, last, spec.where))
+        check_coordinates([mesh.nodes], spec.where)
         item_ids.append((spec.where, first, last))
         placed.append((first, mesh, kd, own))
         next_id = max(next_id, last + 1)

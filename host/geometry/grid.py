@@ -19,6 +19,13 @@ def bounds(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return cols.min(axis=1), cols.max(axis=1)
 
 
+def as_float64(values) -> np.ndarray:
+    """A C-contiguous float64 copy of user data, without numpy's "invalid value" warning for a signalling NaN
+    (a bit flip): the caller's finite check (`first_nonfinite_row`, ...) follows and names the bad value."""
+    with np.errstate(invalid="ignore"):
+        return np.array(values, np.float64, order="C")
+
+
 def first_nonfinite_row(values: np.ndarray) -> int:
     """The first row of values (N, k) holding a nan or inf, -1 when every number is finite (the flat array is
     tested first: numpy's reduction over short rows is slow)."""

@@ -11,9 +11,10 @@ from numba import njit, prange
 from host.errors import DzsimError
 from host.geometry import synthetic, vtkmesh
 from host.geometry.fields import grid_scalar, node_scalar
-from host.geometry.grid import StructuredGrid
+from host.geometry.grid import StructuredGrid, bounds
 from host.geometry.plot3d import load_plot3d
 from host.scene.scene import GridSpec
+from host.scene.values import MAX_COORDINATE
 
 
 def data_dir() -> Path:
@@ -32,8 +33,27 @@ def load_grid(spec: GridSpec):
         grid = vtkmesh.load_vtk(spec.file)
     else:
         grid = load_plot3d(spec.file, spec.q)
+    check_coordinates(grid_nodes(grid), spec.where)
     check_cells(grid, spec.where)
     return grid
+
+
+def grid_nodes(grid) -> list[np.ndarray]:
+    """The (N, 3) node arrays of a grid: one per block, or the unstructured points."""
+    return [b.xyz for b in grid.blocks] if isinstance(grid, StructuredGrid) else [grid.points]
+
+
+def check_coordinates(nodes: list[np.ndarray], where: str, how: str = "") -> None:
+    """A one-line error unless every coordinate of the (N, 3) arrays `nodes` is at most MAX_COORDINATE in
+    magnitude (world units; an inf or nan is over it); `how` says what put them there."""
+    reach = 0.0
+    for xyz in nodes:
+        if len(xyz):
+            lo, hi = bounds(xyz)
+            reach = max(reach, float(np.max(np.maximum(np.abs(lo), np.abs(hi)))))
+    if not reach <= MAX_COORDINATE:
+        raise DzsimError(f"{where}: node coordinates reach {reach:.3g}{how}; at most {MAX_COORDINATE:g} in "
+                         f"magnitude (world units)")
 
 
 def _tet_volumes(p0, p1, p2, p3):
@@ -162,8 +182,13 @@ def load_iblank(path: Path, where: str) -> np.ndarray:
     except Exception as e:     # numpy raises ValueError, OSError, pickle errors...
         raise DzsimError(f"{where}: iblank = {path.name!r}: cannot read it ({e})") from None
     arr = np.asarray(arr).ravel()
-    if arr.dtype.kind == "f" and not np.all(arr == np.round(arr)):
+    if arr.dtype.kind not in "biuf" or (arr.dtype.kind == "f" and not np.all(arr == np.round(arr))):
         raise DzsimError(f"{where}: iblank = {path.name!r} should hold integers")
+    lo, hi = np.iinfo(np.int32).min, np.iinfo(np.int32).max
+    if len(arr) and not (lo <= arr.min() and arr.max() <= hi):
+        bad = arr[(arr < lo) | (arr > hi)][0]
+        raise DzsimError(f"{where}: iblank = {path.name!r} holds {bad.item()!r}; IBLANK values are integers between "
+                         f"{lo:,} and {hi:,} (1 active, 0 blanked, < 0 interpolation or seam nodes)")
     return arr.astype(np.int32)
 
 
@@ -174,7 +199,13 @@ def load_grid_uses(spec):
         return grid, None
     s = spec.scale if spec.scale is not None else 1.0
     t = np.asarray(spec.translate if spec.translate is not None else (0.0, 0.0, 0.0))
-    moved = spec.scale is not None or spec.translate is not None
+    if spec.scale is not None or spec.translate is not None:
+        with np.errstate(over="ignore", invalid="ignore"):      # an overflow is refused just below
+            grid = (replace(grid, blocks=tuple(replace(b, xyz=b.xyz * s + t) for b in grid.blocks))
+                    if isinstance(grid, StructuredGrid) else replace(grid, points=grid.points * s + t))
+        placed = " and ".join(f"{k} = {v:g}" if k == "scale" else f"{k} = {list(v)}"
+                              for k, v in (("scale", spec.scale), ("translate", spec.translate)) if v is not None)
+        check_coordinates(grid_nodes(grid), spec.where, f" after {placed}")
     ib = load_iblank(spec.iblank, spec.where) if spec.iblank is not None else None
     if isinstance(grid, StructuredGrid):
         n = sum(b.n_nodes for b in grid.blocks)
@@ -183,18 +214,15 @@ def load_grid_uses(spec):
                              f"{n:,} nodes; expected one IBLANK value per node")
         blocks, off = [], 0
         for b in grid.blocks:
-            xyz = b.xyz * s + t if moved else b.xyz
             iblank = b.iblank
             if ib is not None:
                 own = ib[off:off + b.n_nodes]
                 iblank = own if iblank is None else np.where(own == 0, 0, iblank).astype(np.int32)
-            blocks.append(replace(b, xyz=xyz, iblank=iblank))
+            blocks.append(replace(b, iblank=iblank))
             off += b.n_nodes
         return StructuredGrid(tuple(blocks), grid.source), None
     n = len(grid.points)
     if ib is not None and len(ib) != n:
         raise DzsimError(f"{spec.where}: iblank = {spec.iblank.name!r} has {len(ib):,} values but the grid has "
                          f"{n:,} nodes; expected one IBLANK value per node")
-    if moved:
-        grid = replace(grid, points=grid.points * s + t)
     return grid, ib

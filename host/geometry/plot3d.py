@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from host.errors import DzsimError
-from host.geometry.grid import StructuredBlock, StructuredGrid, first_nonfinite_row
+from host.geometry.grid import StructuredBlock, StructuredGrid, as_float64, first_nonfinite_row
 from host.scene.values import MAX_FACE_IDS
 from microcode.textfile import regular_file_size
 
@@ -142,7 +142,7 @@ def _parse(buf: bytes, layout: Layout, kind: str, padded: bool) -> list[tuple]:
         if kind == "xyz":
             start = cur.record(n * (3 * layout.real + (4 if layout.iblank else 0)))
             values = np.frombuffer(buf, f"{layout.endian}f{layout.real}", 3 * n, start)
-            xyz = np.ascontiguousarray(values.reshape(3, n).T, dtype=np.float64)
+            xyz = as_float64(values.reshape(3, n).T)
             iblank = None
             if layout.iblank:
                 iblank = np.frombuffer(buf, layout.endian + "i4", n, start + 3 * n * layout.real)
@@ -150,7 +150,7 @@ def _parse(buf: bytes, layout: Layout, kind: str, padded: bool) -> list[tuple]:
             blocks.append((d, xyz, iblank))
         else:
             header = tuple(float(v) for v in cur.reals(4))
-            q = np.ascontiguousarray(cur.reals(5 * n).reshape(5, n).T, dtype=np.float64)
+            q = as_float64(cur.reals(5 * n).reshape(5, n).T)
             blocks.append((d, q, header))
     return blocks
 

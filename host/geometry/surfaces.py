@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from host.errors import DzsimError
+from host.geometry.grid import as_float64
 from host.scene.items import SurfaceSpec
 
 
@@ -85,7 +86,7 @@ def file_mesh(path: Path, where: str) -> Mesh:
                              f"(volume meshes belong in [[grids]])")
     if not tris:
         raise DzsimError(f"{where}: {path.name} has no triangle or quad cells")
-    return Mesh(np.asarray(m.points, np.float64)[:, :3], np.concatenate(tris))
+    return Mesh(as_float64(m.points)[:, :3], np.concatenate(tris))
 
 
 def surface_mesh(spec: SurfaceSpec) -> Mesh:

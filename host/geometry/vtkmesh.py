@@ -20,7 +20,7 @@ from urllib.parse import unquote
 import numpy as np
 
 from host.errors import DzsimError
-from host.geometry.grid import CELL_NODES, UnstructuredGrid, first_nonfinite_row
+from host.geometry.grid import CELL_NODES, UnstructuredGrid, as_float64, first_nonfinite_row
 
 MESHIO_SUFFIXES = (".vtk", ".vtu")
 VTK_ONLY_SUFFIXES = (".pvtu", ".vts", ".vtr", ".vti")
@@ -116,7 +116,7 @@ def _vtk(path: Path, why: str) -> _Raw:
         append.SetInputData(data)
         append.Update()
         data = append.GetOutput()
-    points = vtk_to_numpy(data.GetPoints().GetData()).astype(np.float64)
+    points = as_float64(vtk_to_numpy(data.GetPoints().GetData()))
     cells = data.GetCells()
     conn = vtk_to_numpy(cells.GetConnectivityArray()).astype(np.int64)
     offsets = vtk_to_numpy(cells.GetOffsetsArray()).astype(np.int64)
@@ -156,10 +156,11 @@ def _scalar_arrays(arrays: dict, n: int, keep=None) -> dict:
         values = np.asarray(values)
         if values.dtype.kind not in "biuf" or len(values) != n:
             continue
-        values = values.astype(np.float64).reshape(n, -1)
+        values = as_float64(values).reshape(n, -1)
         if keep is not None:
             values = values[keep]
-        out[name] = values[:, 0].copy() if values.shape[1] == 1 else np.linalg.norm(values, axis=1)
+        with np.errstate(over="ignore"):        # an overflowing magnitude is inf: the scalar's finite check names it
+            out[name] = values[:, 0].copy() if values.shape[1] == 1 else np.linalg.norm(values, axis=1)
     return out
 
 
@@ -180,7 +181,7 @@ def load_vtk(path) -> UnstructuredGrid:
         except _Unreadable as e:
             raw = _vtk(path, f"meshio cannot read it ({e})")
 
-    points = np.asarray(raw.points, dtype=np.float64)
+    points = as_float64(raw.points)
     if points.ndim != 2 or points.shape[1] not in (2, 3):
         raise DzsimError(f"{path}: points have shape {points.shape}, expected (N, 3)")
     if points.shape[1] == 2:

@@ -14,6 +14,7 @@ from numba import njit, prange
 
 from host.errors import DzsimError
 from host.geometry.grid import bounds
+from host.scene.values import MIN_EXTENT
 
 
 @dataclass(frozen=True)
@@ -113,9 +114,11 @@ def make_camera(nodes: np.ndarray, projection="orthographic", azimuth=30.0, elev
     """The SPEC §4 camera for a set of grid nodes (N, 3), hither/yon hugging them."""
     lo, hi = bounds(nodes)
     centre = (lo + hi) / 2
+    across = float(np.max(hi - lo))
+    if not across >= MIN_EXTENT:
+        raise DzsimError(f"{where}: the grid's bounding box is {across:.3g} across (world units; 0: all nodes at "
+                         f"one point); at least {MIN_EXTENT:g}")
     radius = float(np.linalg.norm(hi - lo) / 2)
-    if not radius > 0:
-        raise DzsimError(f"{where}: the grid has zero extent (all nodes at one point)")
     az, el = math.radians(azimuth), math.radians(elevation)
     e = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
     v = -e

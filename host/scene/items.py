@@ -9,7 +9,7 @@ import numpy as np
 
 from host.errors import DzsimError
 from host.scene.transfer import parse_transfer
-from host.scene.values import MAX_FACE_IDS, existing_file, integer, number, vector
+from host.scene.values import MAX_COORDINATE, MAX_FACE_IDS, existing_file, integer, number, vector
 
 SURFACE_KEYS = {"file", "synthetic", "centre", "radius", "segments", "size", "normal", "color", "opacity",
                 "first_id"}
@@ -69,19 +69,19 @@ def _surface(t: dict, where: str, base: Path) -> SurfaceSpec:
     if extra:
         raise DzsimError(f"{where}: unknown key {sorted(extra)[0]!r} for synthetic {kind!r}; expected "
                          f"{', '.join(sorted(allowed))}")
-    g = {"centre": vector(t, "centre", (0.0, 0.0, 0.0), where)}
+    g = {"centre": vector(t, "centre", (0.0, 0.0, 0.0), where, limit=MAX_COORDINATE)}
     if kind == "sphere":
-        g["radius"] = number(t, "radius", 1.0, where, positive=True)
+        g["radius"] = number(t, "radius", 1.0, where, positive=True, limit=MAX_COORDINATE)
         g["segments"] = integer(t, "segments", 24, where, 4, 1024)
     elif kind == "box":
-        g["size"] = vector(t, "size", (1.0, 1.0, 1.0), where)
+        g["size"] = vector(t, "size", (1.0, 1.0, 1.0), where, limit=MAX_COORDINATE)
         if any(s <= 0 for s in g["size"]):
             raise DzsimError(f"{where}: size = {list(g['size'])} should be > 0 on every axis")
     else:
         g["normal"] = vector(t, "normal", (0.0, 0.0, 1.0), where)
         if np.linalg.norm(g["normal"]) == 0:
             raise DzsimError(f"{where}: normal = {list(g['normal'])} should not be zero")
-        g["size"] = number(t, "size", 1.0, where, positive=True)
+        g["size"] = number(t, "size", 1.0, where, positive=True, limit=MAX_COORDINATE)
     return SurfaceSpec(where, None, kind, g, color, opacity, first_id)
 
 
@@ -121,13 +121,13 @@ def _primitive(t: dict, where: str) -> PrimitiveSpec:
     for k in ("start", "end"):
         if k not in t:
             raise DzsimError(f"{where}: needs {k} = [x, y, z] (an end of the axis)")
-    start, end = vector(t, "start", None, where), vector(t, "end", None, where)
+    start, end = (vector(t, k, None, where, limit=MAX_COORDINATE) for k in ("start", "end"))
     if np.linalg.norm(np.subtract(end, start)) == 0:
         raise DzsimError(f"{where}: start and end should differ (the axis has zero length)")
     if shape == "cylinder":
         if "radii" in t:
             raise DzsimError(f"{where}: a cylinder takes radius = r, not radii")
-        r = number(t, "radius", None, where, positive=True)
+        r = number(t, "radius", None, where, positive=True, limit=MAX_COORDINATE)
         if r is None:
             raise DzsimError(f"{where}: a cylinder needs radius = r")
         radii = (r, r)
@@ -136,7 +136,7 @@ def _primitive(t: dict, where: str) -> PrimitiveSpec:
             raise DzsimError(f"{where}: a cone takes radii = [r_start, r_end], not radius")
         if "radii" not in t:
             raise DzsimError(f"{where}: a cone needs radii = [r_start, r_end]")
-        radii = vector(t, "radii", None, where, n=2)
+        radii = vector(t, "radii", None, where, n=2, limit=MAX_COORDINATE)
         if min(radii) < 0 or max(radii) <= 0:
             raise DzsimError(f"{where}: radii = {list(radii)} should be >= 0 with at least one > 0")
     segments = integer(t, "segments", 32, where, 3, 4096)
@@ -176,7 +176,7 @@ def parse_grid_uses_keys(t: dict, where: str, base: Path) -> dict:
     if "iblank" in t:
         out["iblank"] = existing_file(t, "iblank", where, base, "a .npy or text file")
     if "translate" in t:
-        out["translate"] = vector(t, "translate", None, where)
+        out["translate"] = vector(t, "translate", None, where, limit=MAX_COORDINATE)
     if "scale" in t:
         out["scale"] = number(t, "scale", None, where, positive=True)
     return out

@@ -8,6 +8,10 @@ from pathlib import Path
 from host.errors import DzsimError
 
 MAX_FACE_IDS = 1 << 21        # the host's tables are indexed by face id: ~750 bytes per id at peak (1.1 GB for 80^3 nodes)
+# |x|, |y|, |z| of any node, world units: products of three coordinate differences (cell volumes, the
+# camera's and the mesh checks' arithmetic) stay finite in float64.
+MAX_COORDINATE = 1e100
+MIN_EXTENT = 1e-100           # the scene's bounding box, across its widest axis: squared lengths stay normal numbers
 
 
 def type_name(t):
@@ -45,7 +49,8 @@ def short(v) -> str:
     return r if len(r) <= 60 else r[:57] + "..."
 
 
-def number(table, key, default, where, positive=False, unit_range=False):
+def number(table, key, default, where, positive=False, unit_range=False, limit=None):
+    """A finite number; `limit`: at most that in magnitude."""
     if key not in table:
         return default
     v = table[key]
@@ -56,10 +61,13 @@ def number(table, key, default, where, positive=False, unit_range=False):
         raise DzsimError(f"{where}: {key} = {v!r} should be > 0")
     if unit_range and not 0.0 <= v <= 1.0:
         raise DzsimError(f"{where}: {key} = {v!r} should be between 0 and 1")
+    if limit is not None and not abs(v) <= limit:
+        raise DzsimError(f"{where}: {key} = {v!r} should be at most {limit:g} in magnitude")
     return v
 
 
-def vector(table, key, default, where, n=3, unit_range=False):
+def vector(table, key, default, where, n=3, unit_range=False, limit=None):
+    """A list of n finite numbers; `limit`: each at most that in magnitude."""
     if key not in table:
         return default
     v = table[key]
@@ -68,6 +76,8 @@ def vector(table, key, default, where, n=3, unit_range=False):
         raise DzsimError(f"{where}: {key} = {v!r} should be a list of {n} finite numbers")
     if unit_range and any(not 0.0 <= x <= 1.0 for x in v):
         raise DzsimError(f"{where}: {key} = {v!r} should have values between 0 and 1")
+    if limit is not None and any(not abs(x) <= limit for x in v):
+        raise DzsimError(f"{where}: {key} = {v!r} should have values at most {limit:g} in magnitude")
     return tuple(float(x) for x in v)
 
 
