@@ -32,6 +32,12 @@ def _parser() -> argparse.ArgumentParser:
 
 def _scene_arg(p) -> None:
     p.add_argument("scene", nargs="?", help="scene TOML (omit for the built-in default scene)")
+    _memory_arg(p)
+
+
+def _memory_arg(p) -> None:
+    p.add_argument("--memory-limit", metavar="SIZE", help="memory budget, e.g. 8G, 512M or bytes (default: "
+                   "$DZSIM_MEMORY_LIMIT, else the memory available to the process); see docs/outputs.md")
 
 
 def _hardware_args(p, hw_help="hardware preset or TOML (default: the scene's [hardware] or ws1991)") -> None:
@@ -97,6 +103,7 @@ def _ordering_parser(sub) -> None:
 
 def _report_parser(sub) -> None:
     rp = sub.add_parser("report", help="write a throughput report to perf_reports/NAME/ (Markdown, PNG, CSV)")
+    _memory_arg(rp)
     rp.add_argument("--name", default="report", help="report folder name under --out (default: report)")
     rp.add_argument("--out", default="perf_reports", help="parent folder (default: perf_reports)")
     rp.add_argument("--size", type=int, default=128, help="image size for the data-set sections (default 128)")
@@ -106,6 +113,7 @@ def _report_parser(sub) -> None:
 
 def _bench_parser(sub) -> None:
     b = sub.add_parser("bench", help="time the simulator on Blunt Fin; writes perf_reports/bench/")
+    _memory_arg(b)
     b.add_argument("--sizes", default="256,512", help="image sizes, comma separated (default 256,512)")
     b.add_argument("--fidelity", default="functional", help="comma separated: functional,analytic,cycle")
     b.add_argument("--out", default="perf_reports/bench", help="output folder")
@@ -118,6 +126,7 @@ def _bench_parser(sub) -> None:
 
 def _sweep_parser(sub) -> None:
     w = sub.add_parser("sweep", help="run a sweep file's points in parallel into one CSV (resumable)")
+    _memory_arg(w)
     w.add_argument("sweep", help="sweep TOML (see docs/sweeps.md)")
     w.add_argument("--jobs", type=int, help="local worker processes (default: all cores; 1 = in this process)")
     w.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster (distributed scheduler address)")
@@ -135,6 +144,7 @@ def _layers_parser(sub) -> None:
 
 def _gallery_parser(sub) -> None:
     g = sub.add_parser("gallery", help="render the example scenes of the shared data sets to small PNGs")
+    _memory_arg(g)
     g.add_argument("dir", help="output folder (created, with its parents, if absent)")
     g.add_argument("--size", type=int, default=256, help="longer image side in pixels, aspect kept (default 256)")
     g.add_argument("--background", default="0.32,0.34,0.43", metavar="COLOUR", help="as for render")
@@ -327,8 +337,11 @@ def main(argv=None) -> int:
         if hasattr(args, "threads"):
             from host.threads import set_threads
             set_threads(args.threads)
-        return {"render": _render, "simulate": _simulate, "bench": _bench, "sweep": _sweep, "ordering": _ordering,
-                "report": _report, "layers": _layers, "gallery": _gallery, "rtl": _rtl}[args.command](args)
+        from host.budget import memory_limit
+        with memory_limit(getattr(args, "memory_limit", None)):
+            return {"render": _render, "simulate": _simulate, "bench": _bench, "sweep": _sweep,
+                    "ordering": _ordering, "report": _report, "layers": _layers, "gallery": _gallery,
+                    "rtl": _rtl}[args.command](args)
     except UserError as e:
         print(f"dzsim: error: {e}", file=sys.stderr)
         return 2

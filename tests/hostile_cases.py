@@ -30,6 +30,7 @@ class Case:
     sparse: dict = field(default_factory=dict)      # name -> (header bytes, total size): a sparse file
     read_only: tuple[str, ...] = ()         # folders made read-only (skipped when running as root)
     slow: bool = False                      # only in the fuzz run
+    env: dict = field(default_factory=dict)         # environment variables for a subprocess case
 
 
 def _render(*extra, scene="s.toml"):
@@ -274,7 +275,7 @@ def scene_shapes() -> list[Case]:
                             files={"x.toml": _scene_with("camera", body)}, expect=key))
     out.append(Case("camera_pixels_over_limit", "scene shapes", _render(scene="x.toml"),
                     files={"x.toml": _scene_with("camera", "[camera]\nwidth = 8192\nheight = 8192\n")},
-                    expect="4,194,304"))
+                    expect="67,108,864 pixels need about"))
     transfer_bad = {"points": ("[[0, 1e308, 0, 0, 1], [1, 1, 1, 1, 1]]", "[[0, 0, 0, 0, 1e308], [1, 1, 1, 1, 1]]",
                                "[[0, -1, 0, 0, 1], [1, 1, 1, 1, 1]]", "[[0, nan, 0, 0, 1]]", "[[0, 0, 0, 0, -1]]",
                                "[[0.5, 0, 0, 0, 1], [0.2, 0, 0, 0, 1]]", "[[0, 0, 0]]", "[]", '"ramp"',
@@ -297,7 +298,10 @@ def scene_shapes() -> list[Case]:
     for key, raw in (("count", "1000000000"), ("count", "0"), ("pixels", "1e308"), ("pixels", "nan"), ("seed", "-1")):
         out.append(Case(f"soup_{key}={raw}", "scene shapes", _render(scene="x.toml"),
                         files={"x.toml": _scene_with("grid", soup + f"{key} = {raw}\n")}, expect=key))
-    for raw in ("4294967295", "2097152", "0", "-1", "1.5"):
+    out.append(Case("surface_first_id=2097152_ok", "scene shapes", _render(scene="x.toml"),      # within 24 bits
+                    files={"x.toml": '[[surfaces]]\nsynthetic = "box"\nfirst_id = 2097152\n[camera]\nwidth = 8\n'},
+                    ok=True, outputs=("out/o.exr",)))
+    for raw in ("4294967295", "4294967296", "0", "-1", "1.5"):
         out.append(Case(f"surface_first_id={raw}", "scene shapes", _render(scene="x.toml"),
                         files={"x.toml": f'[[surfaces]]\nsynthetic = "box"\nfirst_id = {raw}\n[camera]\nwidth = 8\n'},
                         expect="first_id"))
@@ -355,6 +359,30 @@ def memory_and_files() -> list[Case]:
     out.append(Case("first_id_allowed_max_memory", "memory", _render(scene="x.toml"),
                     files={"x.toml": '[[surfaces]]\nsynthetic = "box"\nfirst_id = 2097140\n[camera]\nwidth = 8\n'},
                     ok=True, outputs=("out/o.exr",), sub=True))
+    box160 = b"".join(int(v).to_bytes(4, "big") for v in (160, 160, 160))
+    out.append(Case("plot3d_160_cubed_over_budget", "memory", _render("--memory-limit", "1G", scene="g.toml"),
+                    files={"g.toml": '[grid]\nfile = "big.xyz"\n'}, sparse={"big.xyz": (box160, 12 + 12 * 160 ** 3)},
+                    expect="the header's 4,096,000 nodes need about 6.9 GiB, over the memory budget of 1.0 GiB "
+                           "(--memory-limit / DZSIM_MEMORY_LIMIT)"))
+    out.append(Case("synthetic_100_cubed_over_budget", "memory", _render("--memory-limit", "512M", scene="x.toml"),
+                    files={"x.toml": _scene_with("grid", '[grid]\nsynthetic = "warped_box"\ndims = [100, 100, 100]\n')},
+                    expect="dims = [100, 100, 100]: 1,000,000 nodes need about 1.7 GiB, over the memory budget of "
+                           "512.0 MiB"))
+    out.append(Case("soup_over_budget", "memory", _render("--memory-limit", "100M", scene="x.toml"),
+                    files={"x.toml": _scene_with("grid", '[grid]\nsynthetic = "triangle_soup"\ncount = 1000000\n')},
+                    expect="count = 1,000,000 triangles"))
+    out.append(Case("pixels_over_budget", "memory", _render("--memory-limit", "100M", scene="x.toml"),
+                    files={"x.toml": _scene_with("camera", "[camera]\nwidth = 1024\nheight = 1024\n")},
+                    expect="1,048,576 pixels need about 250.0 MiB, over the memory budget of 100.0 MiB"))
+    out.append(Case("memory_limit_ok", "memory", _render("--memory-limit", "8G"), ok=True, outputs=("out/o.exr",)))
+    out.append(Case("memory_limit_bytes_ok", "memory", ["simulate", "s.toml", "--stats", "out/s.json", "--quiet",
+                                                        "--memory-limit", "1500000000"], ok=True,
+                    outputs=("out/s.json",)))
+    for raw in ("x", "0", "-1", "1e3", "8Q", "", "nan", "99999999T"):
+        out.append(Case(f"memory_limit={raw!r}", "memory", _render("--memory-limit", raw), expect="--memory-limit"))
+    for raw in ("lots", "0", "-5G"):
+        out.append(Case(f"memory_limit_env={raw!r}", "memory", ["render", "s.toml", "-o", "out/o.exr"],
+                        env={"DZSIM_MEMORY_LIMIT": raw}, expect="DZSIM_MEMORY_LIMIT", sub=True))
     for raw in ("10000", "0", "-1", "x", "1e3"):
         out.append(Case(f"sweep_jobs={raw}", "memory", ["sweep", "w.toml", "--jobs", raw, "--quiet"],
                         files={**SCENE, "w.toml": 'scenes = ["s.toml"]\n'}, expect="--jobs"))

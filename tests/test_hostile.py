@@ -6,8 +6,8 @@ Each case of tests/hostile_cases.py runs `dzsim` in a fresh folder and must:
 - or, for valid input, exit 0 and write its outputs: strict JSON without NaN or Infinity, finite
   EXR pixels, no temporary names left;
 - finish within 60 s (a SIGALRM in-process, subprocess timeout otherwise);
-- stay under 2 GB: subprocess cases run under RLIMIT_AS = 2 GiB, in-process cases check the
-  process's peak RSS.
+- stay under 2 GB: subprocess cases run under RLIMIT_AS = 2 GiB (so their memory budget, host.budget, is
+  what that limit leaves), in-process cases with DZSIM_MEMORY_LIMIT = 2 GiB check the process's peak RSS.
 
 Most cases run in-process through `host.cli.main` (fast: numba compiles once).  Cases that may
 block (FIFOs, /dev/zero), allocate (size limits) or need a signal run in a subprocess.
@@ -94,6 +94,8 @@ def run_inprocess(args, cwd: Path) -> tuple[int, str, float]:
     from host.cli import main
     err, out = io.StringIO(), io.StringIO()
     old_dir, old_handler = os.getcwd(), signal.signal(signal.SIGALRM, _alarm)
+    old_limit = os.environ.get("DZSIM_MEMORY_LIMIT")
+    os.environ["DZSIM_MEMORY_LIMIT"] = old_limit or str(MEMORY)     # the memory budget is what the test allows
     os.chdir(cwd)
     signal.alarm(TIMEOUT)
     t0 = time.perf_counter()
@@ -104,6 +106,8 @@ def run_inprocess(args, cwd: Path) -> tuple[int, str, float]:
         signal.alarm(0)
         signal.signal(signal.SIGALRM, old_handler)
         os.chdir(old_dir)
+        if old_limit is None:
+            os.environ.pop("DZSIM_MEMORY_LIMIT")
     return code, err.getvalue(), time.perf_counter() - t0
 
 
@@ -111,17 +115,17 @@ def _limit_memory():
     resource.setrlimit(resource.RLIMIT_AS, (MEMORY, MEMORY))
 
 
-def _env():
-    env = dict(os.environ)
+def _env(extra=None):
+    env = dict(os.environ, **(extra or {}))
     env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
     return env
 
 
-def run_subprocess(args, cwd: Path) -> tuple[int, str, float]:
+def run_subprocess(args, cwd: Path, env=None) -> tuple[int, str, float]:
     t0 = time.perf_counter()
     try:
         r = subprocess.run([sys.executable, "-m", "host.cli", *args], cwd=cwd, capture_output=True, text=True,
-                           timeout=TIMEOUT, preexec_fn=_limit_memory, env=_env())
+                           timeout=TIMEOUT, preexec_fn=_limit_memory, env=_env(env))
     except subprocess.TimeoutExpired:
         pytest.fail(f"dzsim {' '.join(args)[:200]}: no result after {TIMEOUT} s (a hang)")
     return r.returncode, r.stderr, time.perf_counter() - t0
@@ -156,7 +160,7 @@ def run_case(case, tmp_path: Path) -> None:
     _make(case, d)
     before = snapshot(d)
     try:
-        code, err, seconds = (run_subprocess if case.sub else run_inprocess)(case.args, d)
+        code, err, seconds = (run_subprocess(case.args, d, case.env) if case.sub else run_inprocess(case.args, d))
     finally:
         for name in case.read_only:
             os.chmod(d / name, 0o755)

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from host import budget
 from host.errors import DzsimError
 from host.faces.meshcheck import check_grids
 from host.faces.table import FaceTable, check_id_capacity, check_table_size, face_table, merge_tables
@@ -113,7 +114,7 @@ def _place_items(base: FaceTable, placed: list, cell_grid: np.ndarray, id_bits, 
     n_ids = max([base.n_ids] + [f + len(m.tris) for f, m, _, _ in placed])
     if id_bits is not None and placed:       # before the id-indexed tables are allocated
         check_id_capacity(n_ids - 1, id_bits, path)
-    check_table_size(n_ids, Path(path).name)
+    check_table_size(n_ids, Path(path).name, budget.BYTES_PER_EMPTY_ID)
     kind = np.zeros(n_ids, np.int8)
     kind[:base.n_ids][base.valid] = KIND_GRID
     owner = np.full(n_ids, -1, np.int32)

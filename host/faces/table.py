@@ -14,7 +14,7 @@ from numba import njit, prange
 
 from host.errors import DzsimError
 from host.geometry.grid import StructuredGrid, UnstructuredGrid
-from host.scene.values import MAX_FACE_IDS
+from host import budget
 from hwsim.memory import decode_rgb, encode_rgb  # noqa: F401  (the id buffer's word layout)
 from hwsim.setup import ITEM_BLOCK
 
@@ -29,11 +29,10 @@ VTK_FACES = {
 
 
 
-def check_table_size(n_ids: int, where: str) -> None:
-    """Error, before anything is allocated, when a face table would need more than MAX_FACE_IDS ids."""
-    if n_ids > MAX_FACE_IDS:
-        raise DzsimError(f"{where}: the scene needs face ids up to {n_ids:,}; at most {MAX_FACE_IDS:,} "
-                         f"(the host's face tables are indexed by id; use a smaller grid or lower first_id)")
+def check_table_size(n_ids: int, where: str, per_id: int = budget.BYTES_PER_FACE_ID) -> None:
+    """Error, before anything is allocated, when tables indexed by `n_ids` face ids (`per_id` bytes each: a
+    grid's face, or an id no face uses) are over the memory budget (host.budget)."""
+    budget.check(where, f"{n_ids:,} face ids", n_ids * per_id)
 
 
 def check_id_capacity(max_id: int, id_bits: int, where: str) -> None:
@@ -41,7 +40,7 @@ def check_id_capacity(max_id: int, id_bits: int, where: str) -> None:
     if max_id > (1 << id_bits) - 1:
         raise DzsimError(f"{where}: the scene has face ids up to {max_id:,} but the {id_bits}-bit id buffer "
                          f"holds at most {(1 << id_bits) - 1:,}; set a wider id buffer "
-                         f"([hardware] memory.id_bits) or use a smaller grid")
+                         f"([hardware] memory.id_bits), use a smaller grid or a lower first_id")
 
 
 def structured_id(o, i, j, k, dims, offset=0):
@@ -493,10 +492,11 @@ def face_table(grids) -> FaceTable:
 
 
 def check_face_ids(grids) -> None:
-    """The ids the grids' faces will take, checked against the face-id limit before any table is built."""
+    """The ids the grids' faces will take (an unstructured mesh's cell faces shared in pairs), checked against
+    the memory budget before any table is built."""
     n_ids = sum(3 * b.n_nodes for g in grids if isinstance(g, StructuredGrid) for b in g.blocks) + sum(
         len(conn) * len(VTK_FACES.get(ctype, ())) for g in grids if not isinstance(g, StructuredGrid)
-        for ctype, conn in g.cells)
+        for ctype, conn in g.cells) // 2
     check_table_size(n_ids, grids[0].source if len(grids) == 1 else "the scene's grids")
 
 

@@ -23,14 +23,13 @@ import numpy as np
 
 from host.errors import DzsimError
 from host.geometry.grid import StructuredBlock, StructuredGrid, as_float64, first_nonfinite_row
-from host.scene.values import MAX_FACE_IDS
+from host import budget
 from microcode.textfile import regular_file_size
 
 Dims = tuple[int, int, int]
 QHeader = tuple[float, float, float, float]
 
 _MAX_BLOCKS = 1_000_000
-MAX_NODES = MAX_FACE_IDS // 3   # nodes in all blocks of one file (3 face ids per node; Blunt Fin has 41 k)
 _HEADER_BYTES = 4 + 8 + 12 * _MAX_BLOCKS + 8     # the longest header: count, markers, 3 ints per block
 
 
@@ -173,7 +172,8 @@ def _read(path: Path, kind: str, nbytes: int | None = None) -> bytes:
 
 
 def _check_size(path: Path, kind: str) -> None:
-    """Before reading a whole file: some layout's header must give the file's size, within MAX_NODES."""
+    """Before reading a whole file: some layout's header must give the file's size, and its nodes (3 face ids
+    each) must fit the memory budget (host.budget)."""
     size = regular_file_size(path, f"PLOT3D {kind} file", DzsimError,
                              missing=f"no such file (expected a PLOT3D {kind} file)")
     head = _read(path, kind, min(size, _HEADER_BYTES))
@@ -187,13 +187,12 @@ def _check_size(path: Path, kind: str) -> None:
         expected = cur.pos + _data_bytes(dims, layout, kind)
         if expected == size or (kind == "q" and expected < size):
             nodes = sum(a * b * c for a, b, c in dims)
-            if nodes <= MAX_NODES:
-                return
-            too_big = nodes
+            too_big = nodes if too_big is None else min(too_big, nodes)
         elif closest is None or abs(expected - size) < abs(closest[0] - size):
             closest = (expected, f"{_describe_dims(dims, layout.multi)}, {layout.describe(kind)}")
-    if too_big is not None:
-        raise DzsimError(f"{path}: the header gives {too_big:,} nodes; at most {MAX_NODES:,} nodes per grid file")
+    if too_big is not None:         # the layout of fewest nodes that gives the file's size
+        budget.check(path, f"the header's {too_big:,} nodes", 3 * too_big * budget.BYTES_PER_FACE_ID)
+        return
     if size > 64 << 20:             # not read whole to say so (small files: _detect's full check says the same)
         if closest is None:
             raise DzsimError(f"{path}: file is {size} bytes and its header fits no PLOT3D {kind} layout")

@@ -18,11 +18,11 @@ import math
 
 import numpy as np
 
+from host import budget
 from host.errors import DzsimError
 from host.geometry.grid import Q_NAMES, StructuredBlock, StructuredGrid, UnstructuredGrid
+from host.scene.values import MAX_FACE_ID
 
-MAX_NODES = 1 << 19         # 524,288 nodes (80 x 80 x 80 peaks at 1.1 GB)
-MAX_TRIANGLES = 1 << 22     # soup triangles (76-byte records, and the fragments they make)
 MAX_RADIUS = 1e6            # spherical_shell inner / outer, world units
 BLOB_SIGMA = 0.25
 
@@ -65,8 +65,8 @@ def _dims(value):
             or not all(isinstance(d, (int, np.integer)) and not isinstance(d, bool) for d in value)):
         raise ValueError("a list of 3 integers [ni, nj, nk]")
     dims = tuple(int(d) for d in value)
-    if min(dims) < 2 or math.prod(dims) > MAX_NODES:
-        raise ValueError(f"3 integers each at least 2, with at most {MAX_NODES} nodes in all")
+    if min(dims) < 2:
+        raise ValueError("3 integers each at least 2")
     return dims
 
 
@@ -115,7 +115,7 @@ _CHECKS = {
     "spherical_shell": ({"dims": _dims, "inner": _number(0, MAX_RADIUS, lo_open=True),
                          "outer": _number(0, MAX_RADIUS, lo_open=True),
                          "sweep": _number(0, 360, lo_open=True), "polar": _angle_pair}, _shell_cross),
-    "triangle_soup": ({"count": _integer(1, MAX_TRIANGLES), "pixels": _number(0, math.inf, True, True),
+    "triangle_soup": ({"count": _integer(1, MAX_FACE_ID), "pixels": _number(0, math.inf, True, True),
                        "width": _integer(1, 1 << 16), "height": _integer(1, 1 << 16),
                        "seed": _integer(0, (1 << 63) - 1)}, None),
 }
@@ -248,7 +248,10 @@ def make_triangle_soup(keys: dict, where: str, width: int, height: int) -> np.nd
         if key in keys:
             raise DzsimError(f"{where}: unknown key '{key}' for synthetic 'triangle_soup', "
                              "expected count, pixels or seed (the image size comes from [camera])")
-    return _soup(_validated("triangle_soup", dict(keys, width=width, height=height), where), where)
+    a = _validated("triangle_soup", dict(keys, width=width, height=height), where)
+    budget.check(where, f"count = {a['count']:,} triangles of {a['pixels']:g} pixels",
+                 a["count"] * (budget.BYTES_PER_TRIANGLE + min(a["pixels"], width * height) * budget.BYTES_PER_FRAGMENT))
+    return _soup(a, where)
 
 
 def _soup(a: dict, where: str) -> np.ndarray:
@@ -288,7 +291,11 @@ def make(name: str, keys: dict, where: str) -> StructuredGrid | UnstructuredGrid
     if name not in GENERATORS:
         raise DzsimError(f"{where}: unknown synthetic grid '{name}', expected one of: "
                          f"{', '.join(GENERATORS)} (or triangle_soup)")
-    return GENERATORS[name](**_validated(_BASE[name], keys, where))
+    args = _validated(_BASE[name], keys, where)
+    nodes = math.prod(args["dims"])
+    ids_per_node = 12 if name.endswith("_tets") else 3          # 6 tetrahedra per hexahedron: ~12 faces per node
+    budget.check(where, f"dims = {list(args['dims'])}: {nodes:,} nodes", nodes * ids_per_node * budget.BYTES_PER_FACE_ID)
+    return GENERATORS[name](**args)
 
 
 def box_nodes(dims, spacing=(1.0, 1.0, 1.0)) -> np.ndarray:

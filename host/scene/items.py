@@ -9,7 +9,7 @@ import numpy as np
 
 from host.errors import DzsimError
 from host.scene.transfer import parse_transfer
-from host.scene.values import MAX_COORDINATE, MAX_FACE_IDS, existing_file, integer, number, vector
+from host.scene.values import MAX_COORDINATE, MAX_FACE_ID, existing_file, integer, number, vector
 
 SURFACE_KEYS = {"file", "synthetic", "centre", "radius", "segments", "size", "normal", "color", "opacity",
                 "first_id"}
@@ -48,7 +48,7 @@ def _surface(t: dict, where: str, base: Path) -> SurfaceSpec:
             raise DzsimError(f"{where}: unknown key {k!r}; expected one of {', '.join(sorted(SURFACE_KEYS))}")
     color = vector(t, "color", (1.0, 1.0, 1.0), where, unit_range=True)
     opacity = number(t, "opacity", 1.0, where, unit_range=True)
-    first_id = integer(t, "first_id", None, where, 1, MAX_FACE_IDS - 1)
+    first_id = integer(t, "first_id", None, where, 1, MAX_FACE_ID)
     if ("file" in t) == ("synthetic" in t):
         raise DzsimError(f"{where}: give either file = \"mesh.vtk\" or synthetic = \"sphere\" | \"box\" | \"plane\"")
     if "file" in t:
@@ -146,7 +146,7 @@ def _primitive(t: dict, where: str) -> PrimitiveSpec:
     mode = t.get("mode", "boundary")
     if mode not in ("boundary", "region"):
         raise DzsimError(f"{where}: mode = {mode!r}; expected 'boundary' or 'region'")
-    first_id = integer(t, "first_id", None, where, 1, MAX_FACE_IDS - 1)
+    first_id = integer(t, "first_id", None, where, 1, MAX_FACE_ID)
     if mode == "boundary":
         for k in ("transfer", "value"):
             if k in t:

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+from host import budget
 from host.errors import DzsimError
 from host.scene.items import check_mixed_scene, parse_grid_uses_keys, parse_primitives, parse_surfaces
 from host.scene.transfer import parse_transfer
@@ -56,9 +57,6 @@ GRID_KEYS = {"file", "q", "scalar", "synthetic", "dims"}
 SOUP_KEYS = {"synthetic", "count", "pixels", "seed"}
 USES_GRID_KEYS = ("priority", "iblank", "translate", "scale")     # README "Additional uses"
 USES_RENDER_KEYS = {"transparency": "full", "discard_irrelevant": True}
-# Limits, checked before anything is allocated.
-BYTES_PER_PIXEL = 250               # measured peak memory per image pixel (unit buffers, fragment stream, compositor)
-MAX_PIXELS = 1 << 22                # width x height: 2048 x 2048, about 1 GB
 MAX_GRIDS = 4096                    # [[grids]] tables
 
 
@@ -202,10 +200,8 @@ def parse_camera(cam_t: dict, w: str) -> dict:
     for k in ("width", "height"):
         if not 1 <= camera[k] <= MAX_IMAGE_SIDE:
             raise DzsimError(f"{w}: {k} = {camera[k]} should be between 1 and {MAX_IMAGE_SIDE} pixels")
-    if camera["width"] * camera["height"] > MAX_PIXELS:
-        raise DzsimError(f"{w}: width x height = {camera['width'] * camera['height']:,} pixels; at most "
-                         f"{MAX_PIXELS:,} (2048 x 2048: the unit's buffers and the compositor take about "
-                         f"{BYTES_PER_PIXEL} bytes per pixel)")
+    pixels = camera["width"] * camera["height"]
+    budget.check(w, f"width x height = {pixels:,} pixels", pixels * budget.BYTES_PER_PIXEL)
     if not abs(camera["azimuth"]) <= 36000.0:
         raise DzsimError(f"{w}: azimuth = {camera['azimuth']} should be between -36000 and 36000 degrees")
     if not 0.0 < camera["fov"] < 180.0:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from host.errors import DzsimError
 
-MAX_FACE_IDS = 1 << 21        # the host's tables are indexed by face id: ~750 bytes per id at peak (1.1 GB for 80^3 nodes)
+MAX_FACE_ID = (1 << 32) - 1   # the widest id buffer's (memory.id_bits = 32); the configured one is checked when drawn
 # |x|, |y|, |z| of any node, world units: products of three coordinate differences (cell volumes, the
 # camera's and the mesh checks' arithmetic) stay finite in float64.
 MAX_COORDINATE = 1e100
