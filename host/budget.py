@@ -8,10 +8,11 @@ address-space limit (RLIMIT_AS, `ulimit -v`) less the process's present size.
 
 The estimates are peak resident bytes above the process's own (about 170 MiB with numba's kernels loaded),
 measured with ru_maxrss of `dzsim render` / `simulate` in a fresh process (warped PLOT3D grids of 48^3 and
-64^3 nodes at 32x32; a 3^3 grid at 32x32, 1024x1024 and 2048x2048; a box surface at first_id = 2,000,000;
-a soup of 10^6 one-pixel triangles):
+64^3 nodes and a 36^3 warped_box_tets at 32x32; a 3^3 grid at 32x32, 1024x1024 and 2048x2048; a box surface
+at first_id = 2,000,000; a soup of 10^6 one-pixel triangles):
 - BYTES_PER_FACE_ID: a face id of a grid, with its share of nodes, cells, face and id tables, triangles and
-  mesh checks: 569 B (48^3) and 574 B (64^3) measured; a structured grid has 3 ids per node (1.72 kB/node).
+  mesh checks: 569 B (48^3) and 574 B (64^3) measured on structured grids, 3 ids per node (1.72 kB/node);
+  691 B on the tetrahedral grid (521,850 faces, 11.2 per node).
 - BYTES_PER_EMPTY_ID: an id below a surface's first_id that no face uses (the id-indexed tables): 67 B.
 - BYTES_PER_PIXEL: the unit's buffers, rays and compositor: 107 B (exact), 171 B (functional), 240 B
   (cycle level) measured at 1024x1024.
@@ -28,7 +29,7 @@ import resource
 
 from host.errors import DzsimError
 
-BYTES_PER_FACE_ID = 600
+BYTES_PER_FACE_ID = 700
 BYTES_PER_EMPTY_ID = 70
 BYTES_PER_PIXEL = 250
 BYTES_PER_TRIANGLE = 240
@@ -97,8 +98,9 @@ def available() -> tuple[int, str]:
     free = _meminfo("MemAvailable")
     if free is not None:
         found.append((free, "the machine's available memory"))
+    v1 = "/sys/fs/cgroup/memory/memory."
     for limit, usage in (("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
-                         ("/sys/fs/cgroup/memory/memory.limit_in_bytes", "/sys/fs/cgroup/memory/memory.usage_in_bytes")):
+                         (v1 + "limit_in_bytes", v1 + "usage_in_bytes")):
         lim, used = _read_int(limit), _read_int(usage)
         if lim is not None and used is not None and lim < 1 << 60:
             found.append((max(lim - used, 0), "the cgroup's memory limit"))

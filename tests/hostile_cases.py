@@ -362,11 +362,11 @@ def memory_and_files() -> list[Case]:
     box160 = b"".join(int(v).to_bytes(4, "big") for v in (160, 160, 160))
     out.append(Case("plot3d_160_cubed_over_budget", "memory", _render("--memory-limit", "1G", scene="g.toml"),
                     files={"g.toml": '[grid]\nfile = "big.xyz"\n'}, sparse={"big.xyz": (box160, 12 + 12 * 160 ** 3)},
-                    expect="the header's 4,096,000 nodes need about 6.9 GiB, over the memory budget of 1.0 GiB "
+                    expect="the header's 4,096,000 nodes need about 8.0 GiB, over the memory budget of 1.0 GiB "
                            "(--memory-limit / DZSIM_MEMORY_LIMIT)"))
     out.append(Case("synthetic_100_cubed_over_budget", "memory", _render("--memory-limit", "512M", scene="x.toml"),
                     files={"x.toml": _scene_with("grid", '[grid]\nsynthetic = "warped_box"\ndims = [100, 100, 100]\n')},
-                    expect="dims = [100, 100, 100]: 1,000,000 nodes need about 1.7 GiB, over the memory budget of "
+                    expect="dims = [100, 100, 100]: 1,000,000 nodes need about 2.0 GiB, over the memory budget of "
                            "512.0 MiB"))
     out.append(Case("soup_over_budget", "memory", _render("--memory-limit", "100M", scene="x.toml"),
                     files={"x.toml": _scene_with("grid", '[grid]\nsynthetic = "triangle_soup"\ncount = 1000000\n')},
@@ -526,7 +526,8 @@ def numeric_extremes() -> list[Case]:
         out.append(Case(f"plot3d_{tag}", "numeric extremes", _render(scene="g.toml"), files=files, expect=expect,
                         sub=True))
     out.append(Case("scene_1_5M_transfer_rows", "numeric extremes", _render(scene="big.toml"),
-                    files={"big.toml": HUGE_TRANSFER}, expect=f"big.toml: the scene file is {len(HUGE_TRANSFER):,} bytes; at most"))
+                    files={"big.toml": HUGE_TRANSFER},
+                    expect=f"big.toml: the scene file is {len(HUGE_TRANSFER):,} bytes; at most"))
     out.append(Case("sweep_file_oversized", "numeric extremes", ["sweep", "w.toml", "--jobs", "1", "--quiet"],
                     files={**SCENE, "w.toml": 'scenes = ["s.toml"]\n' + "# padding\n" * 2_000_000},
                     expect="the sweep file is 20,000,020 bytes"))

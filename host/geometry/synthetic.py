@@ -249,8 +249,8 @@ def make_triangle_soup(keys: dict, where: str, width: int, height: int) -> np.nd
             raise DzsimError(f"{where}: unknown key '{key}' for synthetic 'triangle_soup', "
                              "expected count, pixels or seed (the image size comes from [camera])")
     a = _validated("triangle_soup", dict(keys, width=width, height=height), where)
-    budget.check(where, f"count = {a['count']:,} triangles of {a['pixels']:g} pixels",
-                 a["count"] * (budget.BYTES_PER_TRIANGLE + min(a["pixels"], width * height) * budget.BYTES_PER_FRAGMENT))
+    per_triangle = budget.BYTES_PER_TRIANGLE + min(a["pixels"], width * height) * budget.BYTES_PER_FRAGMENT
+    budget.check(where, f"count = {a['count']:,} triangles of {a['pixels']:g} pixels", a["count"] * per_triangle)
     return _soup(a, where)
 
 
@@ -294,7 +294,8 @@ def make(name: str, keys: dict, where: str) -> StructuredGrid | UnstructuredGrid
     args = _validated(_BASE[name], keys, where)
     nodes = math.prod(args["dims"])
     ids_per_node = 12 if name.endswith("_tets") else 3          # 6 tetrahedra per hexahedron: ~12 faces per node
-    budget.check(where, f"dims = {list(args['dims'])}: {nodes:,} nodes", nodes * ids_per_node * budget.BYTES_PER_FACE_ID)
+    budget.check(where, f"dims = {list(args['dims'])}: {nodes:,} nodes",
+                 nodes * ids_per_node * budget.BYTES_PER_FACE_ID)
     return GENERATORS[name](**args)
 
 
