@@ -348,6 +348,11 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:           # outputs were discarded by their OutputSet
         print("dzsim: interrupted", file=sys.stderr)
         return 130
+    except SystemError as e:            # Ctrl-C inside a compiled kernel: numba returns with the interrupt pending
+        if not isinstance(e.__cause__ or e.__context__, KeyboardInterrupt):
+            raise
+        print("dzsim: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

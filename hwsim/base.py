@@ -53,6 +53,9 @@ class Unit:
 
     fidelity = "functional"
     fragment_cache_limit = FRAGMENT_CACHE_LIMIT    # fragments; 0 = rasterize every pass
+    # check(what, bytes) before a frame-sized allocation (the layers level's lists): raises a one-line error when
+    # `bytes` are over the caller's memory budget (the host sets it: host.budget); None checks nothing.
+    memory_check = None
 
     def __init__(self, config: HardwareConfig, program: Program, width: int, height: int,
                  z_bits, subpixel_bits: int = 16):

@@ -258,19 +258,24 @@ def _lists(room, depth_like):
     return depth, np.empty(room, np.uint32)
 
 
-def layer_lists(tris, width: int, height: int, depth_format, descending: bool):
+def layer_lists(tris, width: int, height: int, depth_format, descending: bool, memory_check=None):
     """Every pixel's layers in peel order, from one rasterization of `tris` (hwsim.setup.Setup), stored
     depths in `depth_format` (hwsim.zunit.DepthFormat).
 
     Returns (start, layers, depth, face, fragments): pixel p's layers are depth/face[start[p] :
     start[p] + layers[p]] (stored depths, in the format's `exact_dtype`; ids); after them lie the fragments
     the strict compare drops, and after a row's last pixel, unread room up to the next row's start
-    (start[p + 1]); `fragments` = every covered pixel of every triangle.
+    (start[p + 1]); `fragments` = every covered pixel of every triangle.  `memory_check(what, bytes)`, if
+    given, sees the lists' size (their room: each row's triangles' column spans) before they are allocated.
     """
     one = 1 << tris.subpixel_bits
     row_ptr, row_tri = row_triangles(tris.rows, tris.cols, tris.area2, width, height)
     row_base = np.zeros(height + 1, np.int64)
     np.cumsum(_row_room(row_ptr, row_tri, tris.cols, width), out=row_base[1:])
+    if memory_check is not None:
+        room = int(row_base[height])
+        memory_check(f"{room:,} fragment slots of the layer lists",
+                     room * (np.dtype(depth_format.exact_dtype).itemsize + np.dtype(np.uint32).itemsize))
     n_pixels = width * height
     start = np.empty(n_pixels + 1, np.int64)
     start[n_pixels] = row_base[height]
@@ -314,7 +319,7 @@ class LayersUnit(Unit):
     def load_faces(self, triangles: np.ndarray) -> None:
         super().load_faces(triangles)
         self._start, self._layers, self._depth, self._face, n = layer_lists(
-            self.tris, self.width, self.height, self.depth, self.program.order == "back_to_front")
+            self.tris, self.width, self.height, self.depth, self.program.order == "back_to_front", self.memory_check)
         self.fragments_per_pass = n
         self.dropped_ties = int(n - self._layers.sum())
         self.max_layers = int(self._layers.max(initial=0))

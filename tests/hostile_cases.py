@@ -374,6 +374,11 @@ def memory_and_files() -> list[Case]:
     out.append(Case("pixels_over_budget", "memory", _render("--memory-limit", "100M", scene="x.toml"),
                     files={"x.toml": _scene_with("camera", "[camera]\nwidth = 1024\nheight = 1024\n")},
                     expect="1,048,576 pixels need about 250.0 MiB, over the memory budget of 100.0 MiB"))
+    stack = '[grid]\nsynthetic = "warped_box"\ndims = [2, 2, 400]\n[camera]\nwidth = 128\nheight = 128\nelevation = 90.0\n'
+    out.append(Case("layer_lists_over_budget", "memory", _render("--memory-limit", "16M", scene="x.toml"),
+                    files={"x.toml": stack}, expect="x.toml: 4,380,800 fragment slots of the layer lists need about 33.4 MiB"))
+    out.append(Case("layer_lists_within_budget_ok", "memory", _render("--memory-limit", "64M", scene="x.toml"),
+                    files={"x.toml": stack}, ok=True, outputs=("out/o.exr",)))
     out.append(Case("memory_limit_ok", "memory", _render("--memory-limit", "8G"), ok=True, outputs=("out/o.exr",)))
     out.append(Case("memory_limit_bytes_ok", "memory", ["simulate", "s.toml", "--stats", "out/s.json", "--quiet",
                                                         "--memory-limit", "1500000000"], ok=True,

@@ -66,10 +66,12 @@ def _peak_mib(scene: Path) -> float:
 
 
 def test_the_grid_estimate_bounds_the_measured_peak(tmp_path):
-    """A 48^3 warped grid's peak above a 3^3 grid's is within the per-face-id estimate (and not far below it)."""
+    """A 48^3 warped grid's peak above a 3^3 grid's is within the per-face-id estimate (and not far below it),
+    measured with the numba cache warm (a first run compiles what is missing; compiling peaks higher)."""
     scene = '[grid]\nsynthetic = "warped_box"\ndims = [{n}, {n}, {n}]\n[camera]\nwidth = 32\nheight = 32\n'
     (tmp_path / "small.toml").write_text(scene.format(n=3))
     (tmp_path / "big.toml").write_text(scene.format(n=48))
+    _peak_mib(tmp_path / "small.toml")
     grown = (_peak_mib(tmp_path / "big.toml") - _peak_mib(tmp_path / "small.toml")) * (1 << 20)
     estimate = 3 * 48 ** 3 * budget.BYTES_PER_FACE_ID
     assert 0.6 * estimate < grown <= estimate, (grown / (3 * 48 ** 3), budget.BYTES_PER_FACE_ID)

@@ -9,12 +9,13 @@ from __future__ import annotations
 import sys
 import time
 from dataclasses import dataclass, replace
-from functools import cached_property
+from functools import cached_property, partial
 from pathlib import Path
 
 import numpy as np
 from numba import njit, prange
 
+from host import budget
 from host.errors import DzsimError
 from host.faces.ids import IdTable, id_table, relevant_ids
 from host.faces.overset import apply_priority
@@ -228,9 +229,12 @@ def build_unit(prepared: Prepared, config: HardwareConfig, program: Program, fid
     if max(prepared.width, prepared.height) > MAX_IMAGE_SIDE:
         raise DzsimError(f"image side should be at most {MAX_IMAGE_SIDE} pixels")
     if pool is not None:
-        return ParallelCycleUnit(config, program, prepared.width, prepared.height, r["z_bits"], r["subpixel_bits"],
+        unit = ParallelCycleUnit(config, program, prepared.width, prepared.height, r["z_bits"], r["subpixel_bits"],
                                  pool=pool)
-    return make_unit(fidelity, config, program, prepared.width, prepared.height, r["z_bits"], r["subpixel_bits"])
+    else:
+        unit = make_unit(fidelity, config, program, prepared.width, prepared.height, r["z_bits"], r["subpixel_bits"])
+    unit.memory_check = partial(budget.check, Path(prepared.scene.path).name)       # picklable for a pool
+    return unit
 
 
 def compositor_for(prepared: Prepared) -> Compositor | None:
