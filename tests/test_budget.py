@@ -55,9 +55,11 @@ def test_the_message_names_the_estimate_the_budget_and_the_knob(monkeypatch):
 
 
 def _peak_mib(scene: Path) -> float:
-    """Peak RSS (MiB) of `dzsim render scene` in a fresh process."""
-    code = ("import resource, sys; from host.cli import main; rc = main(sys.argv[1:]); "
-            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024); sys.exit(rc)")
+    """Peak RSS (MiB) of `dzsim render scene` in a fresh process: its VmHWM (ru_maxrss would keep the forking
+    process's size across exec)."""
+    code = ("import sys; from host.cli import main; rc = main(sys.argv[1:]); "
+            "print([int(l.split()[1]) / 1024 for l in open('/proc/self/status') if l.startswith('VmHWM:')][0]); "
+            "sys.exit(rc)")
     env = dict(os.environ, PYTHONPATH=str(REPO), NUMBA_NUM_THREADS="1")
     r = subprocess.run([sys.executable, "-c", code, "render", str(scene), "-o", str(scene.with_suffix(".exr")),
                         "--quiet"], capture_output=True, text=True, env=env, timeout=300)

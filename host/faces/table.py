@@ -12,9 +12,9 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
+from host import budget
 from host.errors import DzsimError
 from host.geometry.grid import StructuredGrid, UnstructuredGrid
-from host import budget
 from hwsim.memory import decode_rgb, encode_rgb  # noqa: F401  (the id buffer's word layout)
 from hwsim.setup import ITEM_BLOCK
 

@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
+from host import budget
 from host.errors import DzsimError
 from host.geometry.grid import StructuredBlock, StructuredGrid, as_float64, first_nonfinite_row
-from host import budget
 from microcode.textfile import regular_file_size
 
 Dims = tuple[int, int, int]
