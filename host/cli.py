@@ -5,6 +5,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from host.errors import is_interrupt
 from microcode.errors import UserError
 
 
@@ -345,11 +346,8 @@ def main(argv=None) -> int:
     except UserError as e:
         print(f"dzsim: error: {e}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:           # outputs were discarded by their OutputSet
-        print("dzsim: interrupted", file=sys.stderr)
-        return 130
-    except SystemError as e:            # Ctrl-C inside a compiled kernel: numba returns with the interrupt pending
-        if not isinstance(e.__cause__ or e.__context__, KeyboardInterrupt):
+    except (KeyboardInterrupt, SystemError) as e:      # outputs were discarded by their OutputSet
+        if not is_interrupt(e):
             raise
         print("dzsim: interrupted", file=sys.stderr)
         return 130

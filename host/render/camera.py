@@ -13,7 +13,7 @@ import numpy as np
 from numba import njit, prange
 
 from host.errors import DzsimError
-from host.geometry.grid import bounds
+from host.geometry.grid import bounds, dot3, norm3
 from host.scene.values import MIN_EXTENT
 
 
@@ -62,14 +62,14 @@ class Camera:
 
     def depth(self, points: np.ndarray) -> np.ndarray:
         """Depth d of world points (..., 3) along v from the ray-start plane or the eye."""
-        return (points - self.eye) @ self.view
+        return dot3(points - self.eye, self.view)
 
     def project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """World points (N, 3) -> screen x, y (pixels) and normalized depth z."""
         rel = points - self.eye
-        d = rel @ self.view
-        u = rel @ self.right
-        w = rel @ self.up
+        d = dot3(rel, self.view)
+        u = dot3(rel, self.right)
+        w = dot3(rel, self.up)
         if self.projection == "perspective":
             k = self._tan_scale
             u = u / (d * k)
@@ -118,13 +118,13 @@ def make_camera(nodes: np.ndarray, projection="orthographic", azimuth=30.0, elev
     if not across >= MIN_EXTENT:
         raise DzsimError(f"{where}: the grid's bounding box is {across:.3g} across (world units; 0: all nodes at "
                          f"one point); at least {MIN_EXTENT:g}")
-    radius = float(np.linalg.norm(hi - lo) / 2)
+    radius = norm3(hi - lo) / 2
     az, el = math.radians(azimuth), math.radians(elevation)
     e = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
     v = -e
     up_hint = np.array([0.0, 1.0, 0.0]) if abs(elevation) > 89.9 else np.array([0.0, 0.0, 1.0])
     right = np.cross(v, up_hint)
-    right /= np.linalg.norm(right)
+    right /= norm3(right)
     up = np.cross(right, v)
     cam = Camera(projection, width, height, centre, radius, v, right, up, fov, 0.0, 1.0, zoom)
     d = cam.depth(nodes)
