@@ -30,6 +30,7 @@ class Case:
     sparse: dict = field(default_factory=dict)      # name -> (header bytes, total size): a sparse file
     read_only: tuple[str, ...] = ()         # folders made read-only (skipped when running as root)
     slow: bool = False                      # only in the fuzz run
+    env: dict = field(default_factory=dict)         # environment variables for a subprocess case
 
 
 def _render(*extra, scene="s.toml"):
@@ -276,7 +277,7 @@ def scene_shapes() -> list[Case]:
                             files={"x.toml": _scene_with("camera", body)}, expect=key))
     out.append(Case("camera_pixels_over_limit", "scene shapes", _render(scene="x.toml"),
                     files={"x.toml": _scene_with("camera", "[camera]\nwidth = 8192\nheight = 8192\n")},
-                    expect="4,194,304"))
+                    expect="67,108,864 pixels need about"))
     transfer_bad = {"points": ("[[0, 1e308, 0, 0, 1], [1, 1, 1, 1, 1]]", "[[0, 0, 0, 0, 1e308], [1, 1, 1, 1, 1]]",
                                "[[0, -1, 0, 0, 1], [1, 1, 1, 1, 1]]", "[[0, nan, 0, 0, 1]]", "[[0, 0, 0, 0, -1]]",
                                "[[0.5, 0, 0, 0, 1], [0.2, 0, 0, 0, 1]]", "[[0, 0, 0]]", "[]", '"ramp"',
@@ -299,7 +300,10 @@ def scene_shapes() -> list[Case]:
     for key, raw in (("count", "1000000000"), ("count", "0"), ("pixels", "1e308"), ("pixels", "nan"), ("seed", "-1")):
         out.append(Case(f"soup_{key}={raw}", "scene shapes", _render(scene="x.toml"),
                         files={"x.toml": _scene_with("grid", soup + f"{key} = {raw}\n")}, expect=key))
-    for raw in ("4294967295", "2097152", "0", "-1", "1.5"):
+    out.append(Case("surface_first_id=2097152_ok", "scene shapes", _render(scene="x.toml"),      # within 24 bits
+                    files={"x.toml": '[[surfaces]]\nsynthetic = "box"\nfirst_id = 2097152\n[camera]\nwidth = 8\n'},
+                    ok=True, outputs=("out/o.exr",)))
+    for raw in ("4294967295", "4294967296", "0", "-1", "1.5"):
         out.append(Case(f"surface_first_id={raw}", "scene shapes", _render(scene="x.toml"),
                         files={"x.toml": f'[[surfaces]]\nsynthetic = "box"\nfirst_id = {raw}\n[camera]\nwidth = 8\n'},
                         expect="first_id"))
@@ -359,6 +363,37 @@ def memory_and_files() -> list[Case]:
     out.append(Case("first_id_allowed_max_memory", "memory", _render(scene="x.toml"),
                     files={"x.toml": '[[surfaces]]\nsynthetic = "box"\nfirst_id = 2097140\n[camera]\nwidth = 8\n'},
                     ok=True, outputs=("out/o.exr",), sub=True))
+    box160 = b"".join(int(v).to_bytes(4, "big") for v in (160, 160, 160))
+    out.append(Case("plot3d_160_cubed_over_budget", "memory", _render("--memory-limit", "1G", scene="g.toml"),
+                    files={"g.toml": '[grid]\nfile = "big.xyz"\n'}, sparse={"big.xyz": (box160, 12 + 12 * 160 ** 3)},
+                    expect="the header's 4,096,000 nodes need about 8.0 GiB, over the memory budget of 1.0 GiB "
+                           "(--memory-limit / DZSIM_MEMORY_LIMIT)"))
+    out.append(Case("synthetic_100_cubed_over_budget", "memory", _render("--memory-limit", "512M", scene="x.toml"),
+                    files={"x.toml": _scene_with("grid", '[grid]\nsynthetic = "warped_box"\ndims = [100, 100, 100]\n')},
+                    expect="dims = [100, 100, 100]: 1,000,000 nodes need about 2.0 GiB, over the memory budget of "
+                           "512.0 MiB"))
+    out.append(Case("soup_over_budget", "memory", _render("--memory-limit", "100M", scene="x.toml"),
+                    files={"x.toml": _scene_with("grid", '[grid]\nsynthetic = "triangle_soup"\ncount = 1000000\n')},
+                    expect="count = 1,000,000 triangles"))
+    out.append(Case("pixels_over_budget", "memory", _render("--memory-limit", "100M", scene="x.toml"),
+                    files={"x.toml": _scene_with("camera", "[camera]\nwidth = 1024\nheight = 1024\n")},
+                    expect="1,048,576 pixels need about 250.0 MiB, over the memory budget of 100.0 MiB"))
+    stack = ('[grid]\nsynthetic = "warped_box"\ndims = [2, 2, 400]\n'
+             '[camera]\nwidth = 128\nheight = 128\nelevation = 90.0\n')
+    out.append(Case("layer_lists_over_budget", "memory", _render("--memory-limit", "16M", scene="x.toml"),
+                    files={"x.toml": stack},
+                    expect="x.toml: 4,380,800 fragment slots of the layer lists need about 33.4 MiB"))
+    out.append(Case("layer_lists_within_budget_ok", "memory", _render("--memory-limit", "64M", scene="x.toml"),
+                    files={"x.toml": stack}, ok=True, outputs=("out/o.exr",)))
+    out.append(Case("memory_limit_ok", "memory", _render("--memory-limit", "8G"), ok=True, outputs=("out/o.exr",)))
+    out.append(Case("memory_limit_bytes_ok", "memory", ["simulate", "s.toml", "--stats", "out/s.json", "--quiet",
+                                                        "--memory-limit", "1500000000"], ok=True,
+                    outputs=("out/s.json",)))
+    for raw in ("x", "0", "-1", "1e3", "8Q", "", "nan", "99999999T"):
+        out.append(Case(f"memory_limit={raw!r}", "memory", _render("--memory-limit", raw), expect="--memory-limit"))
+    for raw in ("lots", "0", "-5G"):
+        out.append(Case(f"memory_limit_env={raw!r}", "memory", ["render", "s.toml", "-o", "out/o.exr"],
+                        env={"DZSIM_MEMORY_LIMIT": raw}, expect="DZSIM_MEMORY_LIMIT", sub=True))
     for raw in ("10000", "0", "-1", "x", "1e3"):
         out.append(Case(f"sweep_jobs={raw}", "memory", ["sweep", "w.toml", "--jobs", raw, "--quiet"],
                         files={**SCENE, "w.toml": 'scenes = ["s.toml"]\n'}, expect="--jobs"))
@@ -437,9 +472,96 @@ def commands() -> list[Case]:
     return out
 
 
+def _plot3d(n: int = 4, bad: bytes | None = None) -> bytes:
+    """A whole-file, big-endian, 4-byte n^3 PLOT3D grid of unit cells; `bad` replaces node 5's x bytes (a bit
+    flip or a byte-order mix-up)."""
+    import numpy as np
+    k, j, i = np.meshgrid(*(np.arange(n),) * 3, indexing="ij")
+    reals = np.concatenate([i.ravel(), j.ravel(), k.ravel()]).astype(">f4")
+    data = bytearray(np.array([n, n, n], ">i4").tobytes() + reals.tobytes())
+    if bad is not None:
+        data[12 + 4 * 5:12 + 4 * 6] = bad
+    return bytes(data)
+
+
+def _plot3d_q(n: int = 4, bad: bytes | None = None) -> bytes:
+    """The solution file for `_plot3d(n)`: a 4-real header, then 5 unit fields; `bad` replaces field 1 at node 5."""
+    import numpy as np
+    data = bytearray(np.array([n, n, n], ">i4").tobytes() + np.ones(4 + 5 * n ** 3, ">f4").tobytes())
+    if bad is not None:
+        data[12 + 16 + 4 * 5:12 + 16 + 4 * 6] = bad
+    return bytes(data)
+
+
+SNAN, QNAN, INF = (bytes.fromhex(h) for h in ("7f800001", "ffc00000", "7f800000"))    # big-endian float32
+BOX5 = '[grid]\nsynthetic = "warped_box"\ndims = [5, 5, 5]\n{extra}[camera]\nwidth = 16\nheight = 12\n'
+HUGE_TRANSFER = TINY + "[transfer]\npoints = [\n" + "[0.5, 0.5, 0.5, 0.5, 0.5],\n" * 1_500_000 + "]\n"
+
+
+def numeric_extremes() -> list[Case]:
+    """Issue 18 item 4: coordinates beyond float64's comfortable range, IBLANK values beyond int32, NaN and Inf
+    bit patterns in PLOT3D files (no numpy warning may reach stderr), and text files too large to parse."""
+    out = []
+    for tag, extra, expect in (("scale_1e300", "scale = 1e300\n", "at most 1e+100 in magnitude"),
+                               ("scale_1e-300", "scale = 1e-300\n", "at least 1e-100"),
+                               ("translate_1e308", "translate = [1e308, 0, 0]\n", "translate"),
+                               ("translate_after_scale", "scale = 1e99\ntranslate = [1e100, 0, 0]\n",
+                                "after scale = 1e+99 and translate = [1e+100, 0.0, 0.0]")):
+        out.append(Case(f"grid_{tag}", "numeric extremes", _render(scene="x.toml"),
+                        files={"x.toml": BOX5.format(extra=extra)}, expect=expect, sub=True))
+    out.append(Case("grid_scale_1e90_ok", "numeric extremes", _render(scene="x.toml"),
+                    files={"x.toml": BOX5.format(extra="scale = 1e90\ntranslate = [-1e90, 0, 0]\n")}, ok=True,
+                    outputs=("out/o.exr",), sub=True))
+    out.append(Case("primitive_start_1e300", "numeric extremes", _render(scene="x.toml"),
+                    files={"x.toml": '[[primitives]]\nshape = "cylinder"\nstart = [1e300, 0, 0]\nend = [0, 0, 1]\n'
+                                     'radius = 1.0\n[camera]\nwidth = 8\n'}, expect="start"))
+    out.append(Case("sphere_radius_1e300", "numeric extremes", _render(scene="x.toml"),
+                    files={"x.toml": '[[surfaces]]\nsynthetic = "sphere"\nradius = 1e300\n[camera]\nwidth = 8\n'},
+                    expect="radius"))
+    iblank_scene = '[[grids]]\nfile = "g.bin"\niblank = "ib.npy"\n[camera]\nwidth = 8\nheight = 8\n'
+    for tag, values in (("1e20", "1e20"), ("inf", "inf"), ("nan", "nan"), ("minus_1e10", "-1e10")):
+        out.append(Case(f"iblank_npy_{tag}", "numeric extremes", _render(scene="b.toml"),
+                        files={"b.toml": iblank_scene, "g.bin": _plot3d(), "ib.npy": _npy(float(values), 64)},
+                        expect="iblank", sub=True))
+    out.append(Case("iblank_npy_int_ok", "numeric extremes", _render(scene="b.toml"),
+                    files={"b.toml": iblank_scene, "g.bin": _plot3d(), "ib.npy": _npy(-7.0, 64)}, ok=True,
+                    outputs=("out/o.exr",), sub=True))
+    grid_scene = '[grid]\nfile = "g.bin"\n{q}[camera]\nwidth = 8\nheight = 8\n'
+    for tag, grid, q, expect in (("xyz_snan", _plot3d(bad=SNAN), None, "non-finite coordinate"),
+                                 ("xyz_inf", _plot3d(bad=INF), None, "non-finite coordinate"),
+                                 ("q_snan", _plot3d(), _plot3d_q(bad=SNAN), "non-finite solution value"),
+                                 ("xyz_quiet_nan", _plot3d(bad=QNAN), None, "non-finite coordinate"),
+                                 ("q_inf", _plot3d(), _plot3d_q(bad=INF), "non-finite solution value")):
+        files = {"g.toml": grid_scene.format(q='q = "g.q"\n' if q else ""), "g.bin": grid}
+        if q:
+            files["g.q"] = q
+        out.append(Case(f"plot3d_{tag}", "numeric extremes", _render(scene="g.toml"), files=files, expect=expect,
+                        sub=True))
+    out.append(Case("scene_1_5M_transfer_rows", "numeric extremes", _render(scene="big.toml"),
+                    files={"big.toml": HUGE_TRANSFER},
+                    expect=f"big.toml: the scene file is {len(HUGE_TRANSFER):,} bytes; at most"))
+    out.append(Case("sweep_file_oversized", "numeric extremes", ["sweep", "w.toml", "--jobs", "1", "--quiet"],
+                    files={**SCENE, "w.toml": 'scenes = ["s.toml"]\n' + "# padding\n" * 2_000_000},
+                    expect="the sweep file is 20,000,020 bytes"))
+    out.append(Case("hw_file_oversized", "numeric extremes", _render("--hw", "h.toml"),
+                    files={**SCENE, "h.toml": 'base = "ws1991"\n' + "# padding\n" * 2_000_000},
+                    expect="the hardware config is 20,000,016 bytes"))
+    return out
+
+
+def _npy(value: float, n: int) -> bytes:
+    """A .npy file of n float64 copies of value."""
+    import io
+
+    import numpy as np
+    buf = io.BytesIO()
+    np.save(buf, np.full(n, value))
+    return buf.getvalue()
+
+
 def all_cases() -> list[Case]:
     cases = (output_paths() + non_utf8() + base_only() + hardware_values() + hardware_extremes() + cpu_values()
-             + scene_shapes() + memory_and_files() + programs() + commands())
+             + scene_shapes() + memory_and_files() + programs() + commands() + numeric_extremes())
     ids = [c.id for c in cases]
     assert len(ids) == len(set(ids)), [i for i in ids if ids.count(i) > 1]
     return cases

@@ -6,8 +6,8 @@ Each case of tests/hostile_cases.py runs `dzsim` in a fresh folder and must:
 - or, for valid input, exit 0 and write its outputs: strict JSON without NaN or Infinity, finite
   EXR pixels, no temporary names left;
 - finish within 60 s (a SIGALRM in-process, subprocess timeout otherwise);
-- stay under 2 GB: subprocess cases run under RLIMIT_AS = 2 GiB, in-process cases check the
-  process's peak RSS.
+- stay under 2 GB: subprocess cases run under RLIMIT_AS = 2 GiB (so their memory budget, host.budget, is
+  what that limit leaves), in-process cases with DZSIM_MEMORY_LIMIT = 2 GiB check the process's peak RSS.
 
 Most cases run in-process through `host.cli.main` (fast: numba compiles once).  Cases that may
 block (FIFOs, /dev/zero), allocate (size limits) or need a signal run in a subprocess.
@@ -22,6 +22,7 @@ import hashlib
 import io
 import json
 import os
+import re
 import resource
 import signal
 import subprocess
@@ -93,6 +94,8 @@ def run_inprocess(args, cwd: Path) -> tuple[int, str, float]:
     from host.cli import main
     err, out = io.StringIO(), io.StringIO()
     old_dir, old_handler = os.getcwd(), signal.signal(signal.SIGALRM, _alarm)
+    old_limit = os.environ.get("DZSIM_MEMORY_LIMIT")
+    os.environ["DZSIM_MEMORY_LIMIT"] = old_limit or str(MEMORY)     # the memory budget is what the test allows
     os.chdir(cwd)
     signal.alarm(TIMEOUT)
     t0 = time.perf_counter()
@@ -103,6 +106,8 @@ def run_inprocess(args, cwd: Path) -> tuple[int, str, float]:
         signal.alarm(0)
         signal.signal(signal.SIGALRM, old_handler)
         os.chdir(old_dir)
+        if old_limit is None:
+            os.environ.pop("DZSIM_MEMORY_LIMIT")
     return code, err.getvalue(), time.perf_counter() - t0
 
 
@@ -110,17 +115,17 @@ def _limit_memory():
     resource.setrlimit(resource.RLIMIT_AS, (MEMORY, MEMORY))
 
 
-def _env():
-    env = dict(os.environ)
+def _env(extra=None):
+    env = dict(os.environ, **(extra or {}))
     env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
     return env
 
 
-def run_subprocess(args, cwd: Path) -> tuple[int, str, float]:
+def run_subprocess(args, cwd: Path, env=None) -> tuple[int, str, float]:
     t0 = time.perf_counter()
     try:
         r = subprocess.run([sys.executable, "-m", "host.cli", *args], cwd=cwd, capture_output=True, text=True,
-                           timeout=TIMEOUT, preexec_fn=_limit_memory, env=_env())
+                           timeout=TIMEOUT, preexec_fn=_limit_memory, env=_env(env))
     except subprocess.TimeoutExpired:
         pytest.fail(f"dzsim {' '.join(args)[:200]}: no result after {TIMEOUT} s (a hang)")
     return r.returncode, r.stderr, time.perf_counter() - t0
@@ -155,12 +160,13 @@ def run_case(case, tmp_path: Path) -> None:
     _make(case, d)
     before = snapshot(d)
     try:
-        code, err, seconds = (run_subprocess if case.sub else run_inprocess)(case.args, d)
+        code, err, seconds = (run_subprocess(case.args, d, case.env) if case.sub else run_inprocess(case.args, d))
     finally:
         for name in case.read_only:
             os.chmod(d / name, 0o755)
     after = snapshot(d)
     assert "Traceback" not in err, err[-3000:]
+    assert not re.search(r"\b[A-Z]\w*Warning: ", err), err[-3000:]          # numpy's RuntimeWarning, ...
     assert seconds < TIMEOUT
     if not case.sub:
         peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
@@ -259,6 +265,29 @@ def test_a_per_pass_list_too_long_for_csv_goes_to_the_side_file(tmp_path):
     assert got[0]["cycles_per_pass"] == "" and got[0]["passes"] == "40000"
     side = json.loads(per_pass_path(out).read_text())
     assert side["cycles_per_pass"] == list(range(40_000))
+
+
+def test_an_oversized_scene_is_refused_at_once(tmp_path):
+    """Issue 18: a 40 MB scene of 1.5 M transfer rows is refused by its size, before it is parsed."""
+    case = next(c for c in CASES if c.id == "scene_1_5M_transfer_rows")
+    _make(case, tmp_path)
+    code, err, seconds = run_inprocess(case.args, tmp_path)
+    assert code == 2 and len(err.strip().splitlines()) == 1 and case.expect in err, err[-2000:]
+    assert seconds < 0.5, seconds
+
+
+def test_a_power_of_two_scale_renders_the_unscaled_picture(tmp_path):
+    """The camera fits the box: scale = 2^200 (exact in float64, within MAX_COORDINATE) changes no pixel."""
+    from host.render.output import read_exr
+    from hostile_cases import BOX5
+    (tmp_path / "a.toml").write_text(BOX5.format(extra=""))
+    (tmp_path / "b.toml").write_text(BOX5.format(extra=f"scale = {2.0 ** 200!r}\n"))
+    for name in ("a", "b"):
+        code, err, _ = run_inprocess(["render", f"{name}.toml", "-o", f"{name}.exr", "--quiet"], tmp_path)
+        assert code == 0, err
+    a, b = read_exr(tmp_path / "a.exr"), read_exr(tmp_path / "b.exr")
+    assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
+    assert np.any(a["A"] > 0)
 
 
 def test_two_thousand_small_grids_render_in_time(tmp_path):

@@ -18,10 +18,12 @@ from pathlib import Path
 
 import numpy as np
 
+from host import budget
 from host.errors import DzsimError
 from host.faces.meshcheck import check_grids
 from host.faces.table import FaceTable, check_id_capacity, check_table_size, face_table, merge_tables
 from host.geometry.grid import UnstructuredGrid
+from host.geometry.loaders import check_coordinates
 from host.geometry.primitives import primitive_mesh
 from host.geometry.surfaces import surface_mesh
 
@@ -94,6 +96,7 @@ def id_table(scene, grids, iblanks, id_bits: int | None = None) -> IdTable:
                 raise DzsimError(f"{spec.where}: its {len(mesh.tris)} triangles take ids {first}..{last}, which "
                                  f"overlap ids {lo}..{hi} of {who}; ids must be unique (choose another first_id)")
         ranges.append((first, last, spec.where))
+        check_coordinates([mesh.nodes], spec.where)
         item_ids.append((spec.where, first, last))
         placed.append((first, mesh, kd, own))
         next_id = max(next_id, last + 1)
@@ -111,7 +114,7 @@ def _place_items(base: FaceTable, placed: list, cell_grid: np.ndarray, id_bits, 
     n_ids = max([base.n_ids] + [f + len(m.tris) for f, m, _, _ in placed])
     if id_bits is not None and placed:       # before the id-indexed tables are allocated
         check_id_capacity(n_ids - 1, id_bits, path)
-    check_table_size(n_ids, Path(path).name)
+    check_table_size(n_ids, Path(path).name, budget.BYTES_PER_EMPTY_ID)
     kind = np.zeros(n_ids, np.int8)
     kind[:base.n_ids][base.valid] = KIND_GRID
     owner = np.full(n_ids, -1, np.int32)

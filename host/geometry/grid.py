@@ -20,6 +20,13 @@ def bounds(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return cols.min(axis=1), cols.max(axis=1)
 
 
+def as_float64(values) -> np.ndarray:
+    """A C-contiguous float64 copy of user data, without numpy's "invalid value" warning for a signalling NaN
+    (a bit flip): the caller's finite check (`first_nonfinite_row`, ...) follows and names the bad value."""
+    with np.errstate(invalid="ignore"):
+        return np.array(values, np.float64, order="C")
+
+
 def dot3(points, v) -> np.ndarray:
     """points (..., 3) dotted with v (3,), summed as (p0 v0 + p1 v1) + p2 v2 in float64.
 
