@@ -1,11 +1,15 @@
 """The `dzsim` command line (SPEC §6; README, "Commands and reference")."""
 from __future__ import annotations
 
-import argparse
-import sys
-from pathlib import Path
+import time
 
-from microcode.errors import UserError
+_IMPORTED = [time.perf_counter()]   # a new process's first command counts its imports from here (stage_wall_seconds)
+
+import argparse  # noqa: E402
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+from microcode.errors import UserError  # noqa: E402
 
 
 THREADS_HELP = "cores for the numba kernels (default: DZSIM_THREADS, else all); results do not depend on it"
@@ -243,8 +247,10 @@ def _render(args) -> int:
         layers = outs.folder(args.layers, "--layers")
         scene = load_scene(args.scene)
         outs.protect(*scene_inputs(scene))
+        before = time.perf_counter() - args.started
         image, stats = run_scene(scene, method=args.method, fidelity=args.fidelity, hw=args.hw, overrides=args.set,
                                  layers_dir=layers, progress=False if args.quiet else None)
+        stats["stage_wall_seconds"]["load"] += before
         write_outputs(image, stats, exr, stats_path, png_path, background, figure)
     tr = stats.get("scene", {}).get("transfer", {})
     rng = (f", range [{tr['range'][0]:.4g}, {tr['range'][1]:.4g}] ({tr['range_from']})"
@@ -297,9 +303,11 @@ def _simulate(args) -> int:
         traces = [(outs.file(p, Path(p).suffix.lower(), "--trace"), Path(p).suffix.lower()[1:]) for p in args.trace]
         scene = load_scene(args.scene)
         outs.protect(*scene_inputs(scene))
+        before = time.perf_counter() - args.started
         image, stats = run_scene(scene, fidelity=args.fidelity, hw=args.hw, overrides=args.set,
                                  progress=False if args.quiet else None, timed=True, tolerance=args.tolerance,
                                  trace=request, jobs=args.jobs, scheduler=args.scheduler)
+        stats["stage_wall_seconds"]["load"] += before
         if request is not None:
             trace = recorded(request, stats["passes"])
             stats["trace"] = dict(trace.summary(), files=list(args.trace))
@@ -319,22 +327,30 @@ def _rtl(args) -> int:
 
 def main(argv=None) -> int:
     """The `dzsim` command: returns the exit status (0 done, 1 sweep points not run, 2 user error, 130 Ctrl-C)."""
+    started = _IMPORTED.pop() if _IMPORTED else time.perf_counter()
     try:
         args = _parser().parse_args(argv)
     except SystemExit as e:             # argparse: --help (0) or a usage error (2, one line printed)
         return e.code if isinstance(e.code, int) else 2
+    args.started = started
+    from host.compiling import compile_notice
     try:
         if hasattr(args, "threads"):
             from host.threads import set_threads
             set_threads(args.threads)
-        return {"render": _render, "simulate": _simulate, "bench": _bench, "sweep": _sweep, "ordering": _ordering,
-                "report": _report, "layers": _layers, "gallery": _gallery, "rtl": _rtl}[args.command](args)
+        with compile_notice(False if getattr(args, "quiet", False) else None):
+            return _command(args)
     except UserError as e:
         print(f"dzsim: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:           # outputs were discarded by their OutputSet
         print("dzsim: interrupted", file=sys.stderr)
         return 130
+
+
+def _command(args) -> int:
+    return {"render": _render, "simulate": _simulate, "bench": _bench, "sweep": _sweep, "ordering": _ordering,
+            "report": _report, "layers": _layers, "gallery": _gallery, "rtl": _rtl}[args.command](args)
 
 
 if __name__ == "__main__":

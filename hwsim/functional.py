@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from hwsim.kernels import parallel_kernel
 from hwsim.span_generator import row_span
 from hwsim.zunit import SET_MODIFIED, WRITE_ID, WRITE_Z, quantize, relation_index
 
@@ -157,7 +158,7 @@ def apply_fragment(table, p, z, face, n, z_buffer, previous_z, item_buffer, sele
     return flags
 
 
-@njit(cache=True, parallel=True)
+@parallel_kernel
 def replay_pass(row_ptr, col, depth, face, width, table, z_buffer, previous_z, item_buffer):
     """One pass over a cached fragment stream (flat buffers); returns like `draw_pass`.
 

@@ -26,6 +26,7 @@ from numba import njit, prange
 
 from hwsim.base import PassResult, Unit, register
 from hwsim.functional import NARROW, edge_setup, stored_depth
+from hwsim.kernels import parallel_kernel
 from hwsim.setup import ITEM_BLOCK
 from hwsim.span_generator import row_span
 from microcode.assembler import Program, builtin_program
@@ -45,7 +46,7 @@ def _drawn_rows(rows, cols, area2, t, width, height):
     return first, last
 
 
-@njit(cache=True, parallel=True)
+@parallel_kernel
 def row_triangles(rows, cols, area2, width, height):
     """CSR image row -> triangles drawn on it, in draw order: (ptr (height + 1,), triangle indices).
 
@@ -79,7 +80,7 @@ def row_triangles(rows, cols, area2, width, height):
     return ptr, tri
 
 
-@njit(cache=True, parallel=True)
+@parallel_kernel
 def _row_room(row_ptr, row_tri, cols, width):
     """Per row, the sum of its triangles' clipped column extents: at least the row's fragments."""
     height = row_ptr.shape[0] - 1
@@ -93,7 +94,7 @@ def _row_room(row_ptr, row_tri, cols, width):
     return room
 
 
-@njit(cache=True, parallel=True)
+@parallel_kernel
 def _walk_rows(X, Y, Z, ids, area2, bias, cols, one, scale, width, height, row_ptr, row_tri, row_base, start,
                depth, face, layers, descending):
     """Every covered pixel of every row, triangles in draw order (a narrow one over its bounding box, a wide
@@ -231,8 +232,9 @@ def _sort_pixel(depth, face, a, b, descending, tmp_d, tmp_f, runs):
         src_d, src_f, dst_d, dst_f = dst_d, dst_f, src_d, src_f
         in_tmp = not in_tmp
     if in_tmp:
-        depth[a:b] = src_d
-        face[a:b] = src_f
+        for i in range(n):          # not depth[a:b] = src_d: slice assignment compiles numba's shape-error text
+            depth[a + i] = src_d[i]
+            face[a + i] = src_f[i]
 
 
 @njit(cache=True, inline="always")
@@ -281,7 +283,7 @@ def layer_lists(tris, width: int, height: int, depth_format, descending: bool):
     return start, layers, depth, face, int(n)
 
 
-@njit(cache=True, parallel=True)
+@parallel_kernel
 def _fill_layer(k, start, layers, depth, face, z_buffer, item_buffer):
     written = 0
     for blk in prange((layers.shape[0] + ITEM_BLOCK - 1) // ITEM_BLOCK):

@@ -12,7 +12,9 @@ from dataclasses import dataclass
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
+
+from hwsim.kernels import parallel_kernel
 
 TRIANGLE_DTYPE = np.dtype([("x", "f8", 3), ("y", "f8", 3), ("z", "f8", 3), ("id", "u4")])
 MAX_IMAGE_SIDE = 8192
@@ -50,7 +52,7 @@ def setup_triangles(tris: np.ndarray, subpixel_bits: int) -> Setup:
     return Setup(X, Y, Z, tris["id"].astype(np.uint32), area2, bias, subpixel_bits, rows, cols)
 
 
-@njit(cache=True, parallel=True)
+@parallel_kernel
 def _setup(x, y, z, bits, X, Y, Z, area2, bias, rows, cols):
     """Snap, orient and bound each triangle; floor division by one = 2^bits subpixels is a right shift."""
     one = 1 << bits

@@ -71,27 +71,23 @@ def execute_regs(code, z, zb, pz, d, c):
 
 
 @njit(cache=True, inline="always")
-def _rel(a, b):
-    """0 when a < b, 1 when a == b, 2 when a > b (branch-free)."""
-    return int(a >= b) + int(a > b)
-
-
-@njit(cache=True, inline="always")
 def relation_index(z, zb, pz):
-    """Index into a truth table: 9 rel(z, zb) + 3 rel(z, pz) + rel(zb, pz), rel in {<: 0, =: 1, >: 2}."""
-    return 9 * _rel(z, zb) + 3 * _rel(z, pz) + _rel(zb, pz)
-
-
-@njit(cache=True)
-def _tabulate(code):
-    table = np.zeros(27, np.uint8)
-    for z in range(3):
-        for zb in range(3):
-            for pz in range(3):
-                table[relation_index(z, zb, pz)] = execute(code, float(z), float(zb), float(pz))
-    return table
+    """Index into a truth table: 9 rel(z, zb) + 3 rel(z, pz) + rel(zb, pz), rel(a, b) = 0 when a < b, 1 when
+    a == b, 2 when a > b (branch-free: int(a >= b) + int(a > b))."""
+    return (9 * (int(z >= zb) + int(z > zb)) + 3 * (int(z >= pz) + int(z > pz))
+            + int(zb >= pz) + int(zb > pz))
 
 
 def truth_table(program) -> np.ndarray:
-    """(27,) uint8 write flags of `program` for every ordering of (z, zb, pz)."""
-    return _tabulate(program.code)
+    """(27,) uint8 write flags of `program` for every ordering of (z, zb, pz).
+
+    Run by the interpreter on the kernels' own Python functions (`py_func`): 27 fragments cost less than
+    compiling them, which a command that never executes microcode per fragment would otherwise pay."""
+    table = np.zeros(27, np.uint8)
+    d, c = np.empty(3), np.zeros(8, np.bool_)
+    for z in range(3):
+        for zb in range(3):
+            for pz in range(3):
+                table[relation_index.py_func(z, zb, pz)] = execute_regs.py_func(program.code, float(z), float(zb),
+                                                                                float(pz), d, c)
+    return table

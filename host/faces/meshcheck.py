@@ -20,6 +20,7 @@ from numba import njit, prange
 from host.faces.table import VTK_FACES
 from host.geometry.grid import StructuredGrid, bounds
 from host.geometry.loaders import cell_corner_blocks
+from hwsim.kernels import parallel_kernel
 from hwsim.setup import ITEM_BLOCK
 
 VOLUME_REL_TOL = 1e-6     # volumes agree to rounding (~1e-12 relative) in a valid mesh
@@ -42,7 +43,7 @@ def _cell_flux(corners, centre, local, out):
         out[m] = v
 
 
-@njit(cache=True, parallel=True)
+@parallel_kernel
 def _block_flux(x, centre, out):
     """`_cell_flux` of a structured block's hexahedra read straight from its nodes x (nk, nj, ni, 3), corners
     in `host.geometry.loaders.HEX_CORNERS` order, faces in VTK's (`_hex_flux`); cells in i-fastest order,
@@ -67,7 +68,7 @@ def _node_rel(nodes, n, centre):
     return nodes[n, 0] - centre[0], nodes[n, 1] - centre[1], nodes[n, 2] - centre[2]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _hex_flux(p0, p1, p2, p3, p4, p5, p6, p7):
     """`_cell_flux` of one hexahedron, corners p0..p7 (relative to the centre): its faces in
     VTK_FACES["hexahedron"] order, each `_face_flux`'s quadrilateral sum."""
@@ -81,7 +82,7 @@ def _hex_flux(p0, p1, p2, p3, p4, p5, p6, p7):
     return v
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _quad_flux(a, b, c, d):
     return (_triple(a, b, c) + _triple(a, c, d) + _triple(b, c, d) + _triple(b, d, a)) / 12.0
 
@@ -95,7 +96,7 @@ def _face_flux(p, n):
     return _triple(p[0], p[1], p[2]) / 6.0 if n == 3 else _quad_flux(p[0], p[1], p[2], p[3])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _triple(a, b, c):
     return a[0] * (b[1] * c[2] - b[2] * c[1]) + a[1] * (b[2] * c[0] - b[0] * c[2]) + a[2] * (b[0] * c[1] - b[1] * c[0])
 
@@ -130,7 +131,7 @@ def cell_volumes_by_faces(grid, faces) -> tuple[np.ndarray, float]:
     return np.concatenate(volumes), float(np.sum(flux[boundary]))
 
 
-@njit(cache=True, parallel=True)
+@parallel_kernel
 def _boundary_flux(valid, cells, tri_nodes, normal, nodes, centre, flux, boundary):
     """flux[f] = `_face_flux` of each boundary face f (one cell on one side only; corners relative to the
     centre), oriented outward: signed by the side its cell is on and by its triangles' winding against

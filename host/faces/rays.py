@@ -11,6 +11,7 @@ import numpy as np
 from numba import njit, prange
 
 from host.scene.transfer import transfer
+from hwsim.kernels import parallel_kernel
 from hwsim.setup import ITEM_BLOCK
 
 
@@ -117,7 +118,7 @@ def far_cell_of_triangle(face, k, dvec, cells, normal, tri_nodes, nodes):
     return cells[face, 1] if d > 0.0 else cells[face, 0]
 
 
-@njit(cache=True, parallel=True)
+@parallel_kernel
 def far_normals(tri_nodes, normal, nodes):
     """(n_ids, 2, 3): for each face triangle, the normal by which `far_cell_of_triangle` picks its side,
     oriented once: the triangle's normal signed like the face's, or the face's normal where the two are
@@ -184,5 +185,5 @@ def far_cell_across(face, k, o, dvec, cells, far_normal, tri_nodes, nodes, partn
     face leads out of the grid."""
     cell = far_cell_by(face, k, dvec, cells, far_normal)
     if cell < 0 and partner_ptr[face + 1] > partner_ptr[face]:
-        cell = seam_partner(o, dvec, face, partner_ptr, partner_face, cells, tri_nodes, nodes)[2]
+        cell = seam_partner(o, dvec, np.int64(face), partner_ptr, partner_face, cells, tri_nodes, nodes)[2]
     return cell

@@ -15,6 +15,7 @@ from numba import njit, prange
 from host.errors import DzsimError
 from host.geometry.grid import StructuredGrid, UnstructuredGrid
 from host.scene.values import MAX_FACE_IDS
+from hwsim.kernels import parallel_kernel
 from hwsim.memory import decode_rgb, encode_rgb  # noqa: F401  (the id buffer's word layout)
 from hwsim.setup import ITEM_BLOCK
 
@@ -122,7 +123,7 @@ def handedness(dims, xyz) -> float:
     return 1.0 if pos >= neg else -1.0
 
 
-@njit(cache=True, parallel=True)
+@parallel_kernel
 def _corner_triples(x):
     """(positive, negative) counts of (x_i x x_j) . x_k at each cell's first corner of x (nk, nj, ni, 3),
     x_i, x_j, x_k the cell's edges from it along i, j, k."""
@@ -159,7 +160,7 @@ def _structured_block_faces(dims, xyz_offset, cell_offset, id_offset, nodes):
     return [ids, quads, cells, normal]
 
 
-@njit(cache=True, parallel=True)
+@parallel_kernel
 def _block_faces(ni, nj, nk, node_off, cell_off, id_off, handed, nodes, ids, quads, cells, normal):
     base = 0
     for o in range(3):
@@ -222,7 +223,7 @@ def _join_seams(nodes, quads, cells, normal):
     return joined
 
 
-@njit(cache=True, parallel=True)
+@parallel_kernel
 def sorted_corners(nodes, quads):
     """(F, 12): each face's corner coordinates (quads (F, 4) node indices, -1 = none: inf), the corners
     in lexicographic (x, y, z) order, so faces with the same corner set get the same row bit for bit."""
@@ -383,7 +384,7 @@ def _table(n_ids, ids, quads, cells, normal, nodes, cell_active):
     return full_cells, full_normal, tri_nodes, valid
 
 
-@njit(cache=True, parallel=True)
+@parallel_kernel
 def _fill_table(ids, quads, cells, normal, valid, tri_nodes, full_cells, full_normal):
     """The id-indexed tables: no face (valid False, corners and cells -1, normal 0) at every id, then row r of
     the face arrays at ids[r] (distinct); quad a, b, c, d -> (a, b, c), (a, c, d).  Parallel over blocks."""

@@ -14,6 +14,7 @@ from host.geometry.fields import grid_scalar, node_scalar
 from host.geometry.grid import StructuredGrid
 from host.geometry.plot3d import load_plot3d
 from host.scene.scene import GridSpec
+from hwsim.kernels import parallel_kernel
 
 
 def data_dir() -> Path:
@@ -64,7 +65,7 @@ def cell_corner_blocks(grid):
             yield ctype, grid.points[conn]
 
 
-@njit(cache=True, parallel=True)
+@parallel_kernel
 def _block_volumes(x, vol):
     """`_hex_volumes`' arithmetic for every cell of a block x (nk, nj, ni, 3), cells in i-fastest order, into vol:
     corners in `HEX_CORNERS` order, the 6 tetrahedra of `HEX_TETS` summed in turn."""

@@ -56,6 +56,7 @@ from numba import njit, prange
 
 from host.faces.rays import face_hit, far_cell, far_cell_of_triangle, ray_triangle, seam_partner, segment
 from host.faces.table import equal_rows, face_corners, sorted_corners
+from hwsim.kernels import parallel_kernel
 
 TOL = 1e-9          # barycentric tolerance of the bounded ray-face test (dimensionless)
 LOOSE_TOL = 1e-3    # rescue tolerance when no face of a cell passes the strict test
@@ -413,7 +414,7 @@ def _cast(origin, direction, first_ids, tri_nodes, cells, normal, nodes, cell_ac
                 segment(rgba, py, px, seg_s0[j], seg_s1[j], seg_len[j], lo, hi, points, diagonal, front_to_back)
 
 
-@njit(cache=True, parallel=True)
+@parallel_kernel
 def _cast_rows(origin, direction, first_ids, tri_nodes, cells, normal, nodes, cell_active, scalar, cell_scalar,
                points, lo, hi, diagonal, cell_ptr, cell_face, twin, partner_ptr, partner_face, cand_ptr, cand_face,
                front_to_back, max_steps, tol, loose, eps, rgba, counts):
@@ -428,7 +429,7 @@ def _cast_rows(origin, direction, first_ids, tri_nodes, cells, normal, nodes, ce
         counts[j] += row_counts[:, j].sum()
 
 
-@njit(cache=True, parallel=True)
+@parallel_kernel
 def _first_hits(origin, direction, tri_nodes, nodes, cand_ptr, cand_face, tol, out):
     """Nearest boundary face per pixel (bounded test), for scenes where no item buffer is at hand."""
     height, width = out.shape

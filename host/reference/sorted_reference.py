@@ -17,6 +17,7 @@ from numba import njit, prange
 
 from host.faces.ids import KIND_COLOUR, KIND_GRID, KIND_REGION, region_arrays
 from host.scene.transfer import transfer
+from hwsim.kernels import parallel_kernel
 
 
 @njit(cache=True)
@@ -86,7 +87,7 @@ def _tri_far(face, k, d, cells, normal, tri_nodes, nodes):
     return cells[face, 1] if sign * (n[0] * d[0] + n[1] * d[1] + n[2] * d[2]) > 0.0 else cells[face, 0]
 
 
-@njit(cache=True, parallel=True)
+@parallel_kernel
 def _reference(origin, direction, tri, tri_id, tri_k, nodes, scalar, kind, owner, tri_nodes, cells, normal,
                cell_active, cell_grid, win_order, colours, reg_points, reg_npoints, reg_lohi, reg_value, points,
                lo, hi, diagonal, cap, cand_ptr, cand, rgba):

@@ -10,10 +10,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
 
 from host.errors import DzsimError
 from host.geometry.grid import bounds
+from hwsim.kernels import parallel_kernel
 
 
 @dataclass(frozen=True)
@@ -91,7 +92,7 @@ class Camera:
         return n + np.asarray(z) * (f - n)
 
 
-@njit(cache=True, parallel=True)
+@parallel_kernel
 def _rays(eye, view, right, up, s, k, perspective, origin, direction):
     """`Camera.rays` into origin, direction (H, W, 3), row by row."""
     height, width = origin.shape[0], origin.shape[1]

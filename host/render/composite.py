@@ -22,6 +22,7 @@ import numpy as np
 from numba import njit, prange
 
 from host.faces.rays import face_hit, far_cell_across, far_normals, segment
+from hwsim.kernels import parallel_kernel
 
 
 @njit(cache=True, inline="always")
@@ -60,7 +61,7 @@ def ray_norm(dv):
     return math.sqrt(dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2])
 
 
-@njit(cache=True, parallel=True)
+@parallel_kernel
 def composite_layer(ids, depth, origin, direction, tri_nodes, cells, far_normal, nodes, cell_active, scalar,
                     cell_scalar, partner_ptr, partner_face, points, lo, hi, diagonal, exact, front_to_back,
                     prev_id, prev_d, prev_s, prev_k, rgba, counts):
@@ -90,7 +91,7 @@ def composite_layer(ids, depth, origin, direction, tri_nodes, cells, far_normal,
         counts[j] += row_counts[:, j].sum()
 
 
-@njit(cache=True, parallel=True)
+@parallel_kernel
 def composite_lists(start, layers, face, stored, depth_coefficients, origin, direction, tri_nodes, cells, far_normal,
                     nodes, cell_active, scalar, cell_scalar, partner_ptr, partner_face, points, lo, hi, diagonal, exact,
                     front_to_back, rgba, counts):

@@ -13,7 +13,7 @@ from functools import cached_property
 from pathlib import Path
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
 
 from host.errors import DzsimError
 from host.faces.ids import IdTable, id_table, relevant_ids
@@ -29,8 +29,9 @@ from host.render.mixed import MixedCompositor
 from host.scene.scene import Scene
 from host.scene.transfer import data_range
 from hwsim.config import HardwareConfig, load_config
-from hwsim.setup import ITEM_BLOCK, MAX_IMAGE_SIDE, TRIANGLE_DTYPE
+from hwsim.kernels import parallel_kernel
 from hwsim.parallel import ParallelCycleUnit
+from hwsim.setup import ITEM_BLOCK, MAX_IMAGE_SIDE, TRIANGLE_DTYPE
 from hwsim.unit import PassResult, Unit, make_unit
 from hwsim.zunit import DepthFormat
 from microcode.assembler import Program, builtin_program, load_program
@@ -85,7 +86,7 @@ def screen_triangles(faces: FaceTable, camera: Camera) -> np.ndarray:
     return out
 
 
-@njit(cache=True, parallel=True)
+@parallel_kernel
 def _triangle_offsets(valid, tri_nodes):
     """(blocks + 1,): the first output triangle of each block of ITEM_BLOCK face ids, then the total."""
     n_blocks = (valid.shape[0] + ITEM_BLOCK - 1) // ITEM_BLOCK
@@ -102,7 +103,7 @@ def _triangle_offsets(valid, tri_nodes):
     return first
 
 
-@njit(cache=True, parallel=True)
+@parallel_kernel
 def _gather_triangles(valid, tri_nodes, first, x, y, z, out_x, out_y, out_z, out_id):
     """Into the record array's field views (strided): each valid face's triangles, in id order, block by
     block of ITEM_BLOCK ids from `_triangle_offsets`."""

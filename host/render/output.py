@@ -241,7 +241,6 @@ DEFAULT_BACKGROUND = (0.32, 0.34, 0.43)      # ParaView's default background col
 
 def parse_background(text: str, what: str = "--background") -> tuple[float, float, float] | None:
     """A colour 'R,G,B' (each in [0, 1]), a matplotlib colour name or '#rrggbb'; 'none' (straight alpha) -> None."""
-    from matplotlib.colors import to_rgb
     t = text.strip()
     if t.lower() in ("none", "transparent"):
         return None
@@ -253,6 +252,7 @@ def parse_background(text: str, what: str = "--background") -> tuple[float, floa
         if len(rgb) != 3 or not all(0.0 <= x <= 1.0 for x in rgb):
             raise DzsimError(f"{what} {text!r}: expected R,G,B with each in [0, 1], a colour name, #rrggbb or none")
         return rgb
+    from matplotlib.colors import to_rgb         # only for colour names: matplotlib takes 0.3 s to import
     try:
         return tuple(float(x) for x in to_rgb(t))
     except ValueError:

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from host.compiling import KERNEL_CLOCK
 from host.errors import DzsimError
 from host.faces.table import decode_rgb
 from host.reference.raycast import raycast
@@ -58,7 +59,7 @@ def run_scene(scene: Scene, *, method: str = "peel", fidelity: str = "functional
     `config`: the hardware already resolved (`resolve_config(scene, hw, overrides)`), used instead of hw and
     overrides (warm renders keep it too).
     """
-    t0 = time.perf_counter()
+    t0, k0 = time.perf_counter(), KERNEL_CLOCK.seconds
     config = resolve_config(scene, hw, overrides) if config is None else config
     if kept is not None:
         kept.check_scene(scene, int(config.get("memory.id_bits")))
@@ -90,6 +91,9 @@ def run_scene(scene: Scene, *, method: str = "peel", fidelity: str = "functional
         if pool is not None:
             pool.close()
     stats["wall_seconds"] = time.perf_counter() - t0
+    loaded, prepared = KERNEL_CLOCK.seconds - k0, stats.pop("_prepare_wall_seconds", 0.0)
+    stats["stage_wall_seconds"] = {"load": loaded, "prepare": prepared,
+                                   "draw": stats["wall_seconds"] - loaded - prepared, "write": 0.0}
     stats["hardware"] = {"name": config.name, "source": config.source, "values": config.values}
     if not np.all(np.isfinite(image)):
         raise DzsimError(f"{scene.path}: the render produced non-finite pixels (a bug: please report it)")
@@ -107,9 +111,10 @@ def _render(scene, config, program, method, fidelity, writer, bar, trace=None, p
             kept=None) -> tuple[np.ndarray, dict]:
     """The body of `run_scene`: prepare (or only its view part, on `kept`), then the peel (or the fast path,
     the optimized transparency, the reference), then the stats."""
-    t0 = time.perf_counter()
+    t0, k0 = time.perf_counter(), KERNEL_CLOCK.seconds
     prepared = prepare(scene, config) if kept is None else view(kept, scene.camera)
     t_prep = time.perf_counter() - t0
+    k_prep = KERNEL_CLOCK.seconds - k0
     if method == "raycast":
         image, stats = _reference(prepared, config, fidelity, bar)
     elif scene.transparency == "optimized":
@@ -129,6 +134,7 @@ def _render(scene, config, program, method, fidelity, writer, bar, trace=None, p
         stats["uses"] = uses_record(prepared)
         stats["mesh_warnings"] = list(prepared.mesh_warnings)
     stats["prepare_seconds"] = t_prep
+    stats["_prepare_wall_seconds"] = t_prep - k_prep          # run_scene's stage_wall_seconds["prepare"]
     if prepared.faces is not None and not scene.is_mixed:
         stats["mesh_warnings"] = list(prepared.mesh_warnings)
         stats["nonconforming_seam_faces"] = prepared.faces.nonconforming_faces
@@ -162,11 +168,14 @@ def write_outputs(image, stats, out=None, stats_path=None, png=None, background=
                   figure=None) -> None:
     """The EXR, the PNG preview over `background` (None: straight alpha), the --figure and the stats JSON,
     each to the given (`OutputSet` temporary) path; None skips one."""
+    t0 = time.perf_counter()
     if out is not None:
         output.write_image(out, image)
     if png is not None:
         output.write_png(png, image, background)
     if figure is not None:
         output.save_figure(figure, image_figure(image, stats, background))
+    if "stage_wall_seconds" in stats:
+        stats["stage_wall_seconds"]["write"] = time.perf_counter() - t0
     if stats_path is not None:
         output.write_json(stats_path, stats)

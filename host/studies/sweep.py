@@ -37,7 +37,8 @@ except ImportError:                    # pragma: no cover
 TOP_KEYS = ("name", "scenes", "fidelity", "hardware", "vary", "points")
 REFERENCE_RENDER = {"z_bits": "float", "thickness": "exact", "depth_margin": 0.0}
 # Stats that change from run to run; tests compare rows without them.
-TIMING_COLUMNS = ("wall_seconds", "prepare_seconds")
+TIMING_COLUMNS = ("wall_seconds", "prepare_seconds", "stage_wall_seconds.load", "stage_wall_seconds.prepare",
+                  "stage_wall_seconds.draw", "stage_wall_seconds.write")
 FIRST_STATS = ("passes", "faces", "triangles", "fragments_total", "writes_total", "wall_seconds",
                "cycles", "clock_hz", "polys_per_second", "simulated_seconds")
 METRIC_COLUMNS = ("error", "reference_error", "rmse", "psnr")
