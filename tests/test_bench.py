@@ -47,8 +47,19 @@ def test_bench_writes_best_and_median_of_its_repeats(tmp_path, capsys):
         assert rows["exact", cores]["speedup_over_one_thread"] == rows["exact", 1]["unit_seconds"] / rows[
             "exact", cores]["unit_seconds"]
     assert rows["exact", 1]["passes"] == func["passes"]
+    commands = {c["command"]: c for c in data["commands"]}
+    assert set(commands) == {"dzsim render", "dzsim render --fidelity functional", "dzsim simulate"}
+    for c in commands.values():         # each run in a new process, beside the same work in this one
+        assert len(c["seconds_all"]) == 2 and c["seconds"] == min(c["seconds_all"]) > c["kernel_seconds"] > 0
+        assert set(c["stage_wall_seconds"]) == {"load", "prepare", "draw", "write"}
+        assert c["stage_wall_seconds"]["load"] > 0
+    sim = commands["dzsim simulate"]
+    assert sim["kernel_seconds"] == cyc["unit_seconds"] and commands["dzsim render"]["kernel_seconds"] == rows[
+        "exact", cores]["unit_seconds"]
+    assert sim["ratio_to_functional_render_median"] == sim["seconds_median"] / commands[
+        "dzsim render --fidelity functional"]["seconds_median"]
     text = (out / "bench.md").read_text()
-    assert "| 24x24 | cycle |" in text and "| 24x24 | exact | 1 |" in text
+    assert "| 24x24 | cycle |" in text and "| 24x24 | exact | 1 |" in text and "| 24x24 | `dzsim simulate` |" in text
     assert "median of 2" in capsys.readouterr().out
 
 

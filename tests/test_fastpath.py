@@ -107,10 +107,11 @@ def test_bluntfin_fast_path_is_the_peel():
 
 
 @pytest.mark.parametrize("fidelity", ["exact", "functional"])
-def test_results_do_not_depend_on_the_thread_count(fidelity):
+def test_results_do_not_depend_on_the_thread_count(fidelity, monkeypatch):
     most = numba.config.NUMBA_NUM_THREADS
     if most < 2:
         pytest.skip("one core: nothing to compare")
+    monkeypatch.setattr("hwsim.kernels.PARALLEL_MIN", 0)      # the parallel variants, on this small scene too
     scene = parse_scene(synthetic_scene("spherical_shell", "dims = [6, 13, 7]", dict(width=48, height=40),
                                         dict(z_bits=24)), "t.toml")
     runs = []

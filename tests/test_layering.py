@@ -13,7 +13,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 # Lowest first.  A layer is a tuple of module prefixes; a prefix covers its package's modules.
 HOST_LAYERS = (
-    ("host.errors", "host.threads"),
+    ("host.errors", "host.threads", "host.compiling"),
     ("host.scene",),                    # scene records, parsing, every validator
     ("host.geometry",),                 # grids, readers, synthetic grids, fields, surface and primitive meshes
     ("host.faces",),                    # face tables, the id table, overset, seams, mesh checks, ray-face kernels

@@ -139,7 +139,7 @@ def _measure(data, sizes, fidelities, repeat, peer) -> dict:
     cores = numba.get_num_threads()
     thread_counts = tuple(dict.fromkeys((1, cores)))
     peel = tuple(f for f in fidelities if f != "cycle")
-    rows, peers = [], []
+    rows, peers, commands = [], [], []
     try:
         for size in sizes:
             scene = replace(base, camera={**base.camera, "width": size, "height": size})
@@ -162,13 +162,14 @@ def _measure(data, sizes, fidelities, repeat, peer) -> dict:
                 rows += _cycle_rows(scene, small, repeat, thread_counts)
             if peer == "vtk":
                 peers.append(_vtk_row(scene, size, repeat))
+            commands += _command_rows(data, size, repeat, "cycle" in fidelities and size == min(sizes), rows)
     finally:
         numba.set_num_threads(cores)
     result = {"scene": "Blunt Fin 40x32x32 (scenes/bluntfin_ortho.toml): orthographic az 30 el 20, z_bits 24, "
                        "front_to_back",
               "machine": {"python": platform.python_version(), "processor": platform.processor() or platform.machine(),
                           "cores_used": cores, "threading_layer": threading_layer(), "load_average": os.getloadavg()},
-              "rows": rows, "peers": peers}
+              "rows": rows, "peers": peers, "commands": commands}
     _ratios(rows)
     return result
 
@@ -188,6 +189,59 @@ def _ratios(rows: list) -> None:
                    None)
         if one is not None and r["threads"] != 1:
             r["speedup_over_one_thread"] = one["unit_seconds"] / r["unit_seconds"]
+
+
+COMMANDS = (("render", ["render"], "exact"), ("render --fidelity functional", ["render", "--fidelity", "functional"],
+                                                "functional"),
+            ("simulate", ["simulate"], "cycle"))
+
+
+def _command_rows(data, size: int, repeat: int, with_simulate: bool, rows: list) -> list[dict]:
+    """The commands as a user runs them: `dzsim render` (and, with `with_simulate`, `dzsim render --fidelity
+    functional` and `dzsim simulate`, the cycle level on all cores) of the bench scene at `size`, each in a new
+    process, `repeat` rounds, the commands alternating in each round.  Each row: the command's wall time seen
+    from here (interpreter start, imports, loading the compiled kernels, the render, the files written), best and
+    median, its stats' `stage_wall_seconds` in the fastest run, and the in-process figure of the same work beside
+    it (`kernel_seconds`: the all-cores row of its fidelity, run_scene's whole wall time for exact, the unit's time
+    for the others).  `simulate`'s row also gives its time over `render --fidelity functional`'s (medians)."""
+    import json
+    import subprocess
+    import sys
+    import tempfile
+    names = [c for c in COMMANDS if with_simulate or c[0] == "render"]
+    times = {name: [] for name, _, _ in names}
+    stages = {}
+    with tempfile.TemporaryDirectory(prefix="dzsim-bench-") as tmp:
+        scene = Path(tmp) / "bluntfin.toml"
+        scene.write_text(SCENE.read_text().replace("../../shared/data", data.resolve().as_posix())
+                         .replace("width = 256", f"width = {size}").replace("height = 256", f"height = {size}"))
+        for _ in range(repeat):
+            for name, argv, _ in names:
+                out = ["-o", str(Path(tmp) / "out.exr")]
+                cmd = [sys.executable, "-m", "host.cli", *argv, str(scene), *out, "--stats",
+                       str(Path(tmp) / "stats.json"), "--quiet"]
+                t0 = time.perf_counter()
+                r = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
+                seconds = time.perf_counter() - t0
+                if r.returncode != 0:
+                    raise RuntimeError(f"bench: dzsim {name} failed: {r.stderr.strip()}")
+                if not times[name] or seconds < min(times[name]):
+                    stages[name] = json.loads((Path(tmp) / "stats.json").read_text())["stage_wall_seconds"]
+                times[name].append(seconds)
+    cores = max(r["threads"] for r in rows)
+    out_rows = []
+    for name, _, fid in names:
+        kernel = next((r for r in rows if r["size"] == size and r["fidelity"] == fid and r["threads"] == cores), None)
+        row = {"size": size, "command": f"dzsim {name}", "seconds": min(times[name]), "seconds_all": times[name],
+               "seconds_median": float(np.median(times[name])), "stage_wall_seconds": stages[name]}
+        if kernel is not None:
+            row["kernel_seconds"] = kernel["unit_seconds"]
+            row["ratio_to_kernel"] = row["seconds"] / kernel["unit_seconds"]
+        out_rows.append(row)
+    if with_simulate:
+        functional = out_rows[1]
+        out_rows[2]["ratio_to_functional_render_median"] = out_rows[2]["seconds_median"] / functional["seconds_median"]
+    return out_rows
 
 
 def _cycle_rows(scene, small, repeat: int, thread_counts) -> list[dict]:
@@ -307,6 +361,25 @@ def _markdown(result: dict, repeat: int) -> list[str]:
                      f"{f(r, 'composite_seconds', '.3f')} | {r['wall_seconds']:.3f} | "
                      f"{f(r, 'wall_ratio_to_functional', '.2f')} | {f(r, 'wall_ratio_to_functional_raster', '.2f')} | "
                      f"{f(r, 'speedup_over_one_thread', '.2f')} |")
+    if result.get("commands"):
+        lines += ["", "## The commands, each in a new process", "",
+                  "Each command run as a user runs it, `python -m host.cli ... --quiet`, its wall time seen from the "
+                  "bench (interpreter start, imports, loading the compiled kernels from numba's cache, the render, "
+                  "the EXR and stats written), the commands alternating in each of the rounds; `load`, `prepare`, "
+                  "`draw`, `write`: the fastest run's `stage_wall_seconds` (load: imports and the kernels loaded). "
+                  "`kernel s` is the same work in this process, from the table above (all cores; exact: run_scene "
+                  "whole; functional, cycle: the unit's time).", "",
+                  "| size | command | best s | median s | load | prepare | draw | write | kernel s | best / kernel |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
+        for c in result["commands"]:
+            st = c["stage_wall_seconds"]
+            lines.append(f"| {c['size']}x{c['size']} | `{c['command']}` | {c['seconds']:.3f} | {c['seconds_median']:.3f} | "
+                         f"{st['load']:.3f} | {st['prepare']:.3f} | {st['draw']:.3f} | {st['write']:.3f} | "
+                         f"{c['kernel_seconds']:.3f} | {c['ratio_to_kernel']:.2f} |")
+        for c in result["commands"]:
+            if "ratio_to_functional_render_median" in c:
+                lines += ["", f"`dzsim simulate` over `dzsim render --fidelity functional` at {c['size']}x{c['size']} "
+                          f"(medians): {c['ratio_to_functional_render_median']:.2f}x."]
     if result["peers"]:
         lines += ["", "## VTK peer (`--peer vtk`), same process", "",
                   "vtkUnstructuredGridVolumeRayCastMapper on the tetrahedralized grid, offscreen (EGL), the same "
