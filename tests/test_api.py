@@ -19,7 +19,7 @@ SCENE = {
     "camera": {"width": 16, "height": 16, "azimuth": 30.0},
     "transfer": {"range": [0.0, 1.0], "points": [[0.0, 0.0, 0.0, 0.3, 0.0], [1.0, 1.0, 0.8, 0.3, 12.0]]},
 }
-TIMES = ("wall_seconds", "prepare_seconds")
+TIMES = TIMING_COLUMNS + ("stage_wall_seconds",)      # the flat rows' columns and the stats' record
 
 
 @pytest.fixture()

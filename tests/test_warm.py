@@ -14,7 +14,7 @@ from host.render.run import run_scene
 from host.scene.scene import load_scene, parse_scene
 
 ROOT = Path(__file__).resolve().parents[1]
-TIMES = ("wall_seconds", "prepare_seconds")
+TIMES = ("wall_seconds", "prepare_seconds", "stage_wall_seconds")
 
 
 def _untimed(stats: dict) -> dict:
