@@ -178,11 +178,12 @@ def _bench(args) -> int:
               f"{r['fragments_per_second_median'] / 1e6:.1f} M), wall {r['wall_seconds']:.3f} s"
               + (f", {r['speedup_over_one_thread']:.2f}x one thread" if "speedup_over_one_thread" in r else ""))
     for c in result["commands"]:
+        kernel = (f", {c['ratio_to_kernel']:.2f}x the in-process {c['kernel_seconds']:.3f} s"
+                  if "kernel_seconds" in c else "")
+        functional = (f"; {c['ratio_to_functional_render_median']:.2f}x render --fidelity functional (medians)"
+                      if "ratio_to_functional_render_median" in c else "")
         print(f"{c['size']}x{c['size']} {c['command']} (new process): {c['seconds']:.3f} s (median "
-              f"{c['seconds_median']:.3f})" + (f", {c['ratio_to_kernel']:.2f}x the in-process {c['kernel_seconds']:.3f} s"
-                                               if "kernel_seconds" in c else "")
-              + (f"; {c['ratio_to_functional_render_median']:.2f}x render --fidelity functional (medians)"
-                 if "ratio_to_functional_render_median" in c else ""))
+              f"{c['seconds_median']:.3f}){kernel}{functional}")
     for v in result["peers"]:
         print(f"{v['size']}x{v['size']} vtk: first {v['first_seconds']:.3f} s, warm {v['warm_seconds']:.3f} s "
               f"(median {v['warm_seconds_median']:.3f}); dzsim exact {v['dzsim_exact_seconds']:.3f} s (median "

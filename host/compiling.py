@@ -39,7 +39,8 @@ event.register("numba:compiler_lock", KERNEL_CLOCK)
 
 class CompileNotice(event.Listener):
     """While numba compiles kernels (a fresh install, or sources changed): one status line on stderr, redrawn
-    with the kernels compiled so far and the one being compiled, then the total when the command ends."""
+    with the kernels compiled so far and the one being compiled, cleared between kernels (so the command's own
+    lines print clean), then one line with the total when the command ends."""
 
     def __init__(self, stream=None):
         self.stream = sys.stderr if stream is None else stream
@@ -49,7 +50,7 @@ class CompileNotice(event.Listener):
         if self.depth == 0:
             self.t0 = time.perf_counter() if self.t0 is None else self.t0
             d = ev.data["dispatcher"].py_func
-            self.current = f"{d.__module__}.{d.__qualname__.removesuffix('__serial')}"
+            self.current = f"{d.__module__.rsplit('.', 1)[-1]}.{d.__qualname__.removesuffix('__serial')}"
             self._line(f"{self.done} done, now {self.current}")
         self.depth += 1
 
@@ -57,16 +58,18 @@ class CompileNotice(event.Listener):
         self.depth -= 1
         if self.depth == 0:
             self.done += 1
+            self.stream.write("\r\x1b[K")        # the line cleared between kernels, for the command's own output
+            self.stream.flush()
 
     def _line(self, text: str) -> None:
-        self.stream.write(f"\rdzsim: compiling numba kernels for this command (once; later commands load them "
-                          f"from the cache): {text} [{time.perf_counter() - self.t0:.0f} s]\x1b[K")
+        seconds = time.perf_counter() - self.t0
+        self.stream.write(f"\rdzsim: compiling kernels (once, then cached): {text} [{seconds:.0f} s]\x1b[K")
         self.stream.flush()
 
     def close(self) -> None:
         if self.done:
-            self._line(f"{self.done} compiled")
-            self.stream.write("\n")
+            self.stream.write(f"dzsim: compiled {self.done} kernel{'s' if self.done != 1 else ''} in "
+                              f"{time.perf_counter() - self.t0:.0f} s (once; later commands load them from the cache)\n")
             self.stream.flush()
 
 

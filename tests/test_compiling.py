@@ -2,6 +2,7 @@
 the stats split the wall time by stage, and the parallel kernels' serial and parallel variants agree."""
 import io
 import json
+import re
 
 import numba
 import numpy as np
@@ -22,7 +23,8 @@ def test_compile_notice_speaks_only_while_numba_compiles():
     with compile_notice(None, shown):
         f(1)
     text = shown.getvalue()
-    assert text.startswith("\rdzsim: compiling numba kernels") and "1 compiled" in text and text.endswith("\n")
+    assert text.startswith("\rdzsim: compiling kernels (once, then cached): ")
+    assert re.search(r"\r\x1b\[Kdzsim: compiled 1 kernel in \d+ s \(once; later commands load them from the cache\)\n$", text)
     assert "<lambda>" in text
     again = _Terminal()
     with compile_notice(None, again):       # compiled already: nothing to say
@@ -39,7 +41,8 @@ def test_compile_notice_speaks_only_while_numba_compiles():
 def test_stats_split_the_wall_time_by_stage(tmp_path, capsys):
     scene = tmp_path / "scene.toml"
     scene.write_text('[grid]\nsynthetic = "warped_box"\ndims = [4, 4, 4]\n[camera]\nwidth = 24\nheight = 20\n')
-    assert main(["render", str(scene), "-o", str(tmp_path / "i.exr"), "--png", "--stats", str(tmp_path / "s.json")]) == 0
+    out = ["-o", str(tmp_path / "i.exr"), "--png", "--stats", str(tmp_path / "s.json")]
+    assert main(["render", str(scene), *out]) == 0
     stats = json.loads((tmp_path / "s.json").read_text())
     stage = stats["stage_wall_seconds"]
     assert set(stage) == {"load", "prepare", "draw", "write"} and min(stage.values()) >= 0

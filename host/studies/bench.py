@@ -373,8 +373,9 @@ def _markdown(result: dict, repeat: int) -> list[str]:
                   "|---|---|---|---|---|---|---|---|---|---|"]
         for c in result["commands"]:
             st = c["stage_wall_seconds"]
-            lines.append(f"| {c['size']}x{c['size']} | `{c['command']}` | {c['seconds']:.3f} | {c['seconds_median']:.3f} | "
-                         f"{st['load']:.3f} | {st['prepare']:.3f} | {st['draw']:.3f} | {st['write']:.3f} | "
+            lines.append(f"| {c['size']}x{c['size']} | `{c['command']}` | {c['seconds']:.3f} | "
+                         f"{c['seconds_median']:.3f} | {st['load']:.3f} | {st['prepare']:.3f} | {st['draw']:.3f} | "
+                         f"{st['write']:.3f} | "
                          f"{c['kernel_seconds']:.3f} | {c['ratio_to_kernel']:.2f} |")
         for c in result["commands"]:
             if "ratio_to_functional_render_median" in c:
