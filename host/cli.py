@@ -1,12 +1,16 @@
 """The `dzsim` command line (SPEC §6; README, "Commands and reference")."""
 from __future__ import annotations
 
-import argparse
-import sys
-from pathlib import Path
+import time
 
-from host.errors import is_interrupt
-from microcode.errors import UserError
+_IMPORTED = [time.perf_counter()]   # a new process's first command counts its imports from here (stage_wall_seconds)
+
+import argparse  # noqa: E402
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+from host.errors import is_interrupt  # noqa: E402
+from microcode.errors import UserError  # noqa: E402
 
 
 THREADS_HELP = "cores for the numba kernels (default: DZSIM_THREADS, else all); results do not depend on it"
@@ -207,6 +211,13 @@ def _bench(args) -> int:
               f"{r['fragments_per_second'] / 1e6:.1f} M fragments/s (median of {r['repeats']}: "
               f"{r['fragments_per_second_median'] / 1e6:.1f} M), wall {r['wall_seconds']:.3f} s"
               + (f", {r['speedup_over_one_thread']:.2f}x one thread" if "speedup_over_one_thread" in r else ""))
+    for c in result["commands"]:
+        kernel = (f", {c['ratio_to_kernel']:.2f}x the in-process {c['kernel_seconds']:.3f} s"
+                  if "kernel_seconds" in c else "")
+        functional = (f"; {c['ratio_to_functional_render_median']:.2f}x render --fidelity functional (medians)"
+                      if "ratio_to_functional_render_median" in c else "")
+        print(f"{c['size']}x{c['size']} {c['command']} (new process): {c['seconds']:.3f} s (median "
+              f"{c['seconds_median']:.3f}){kernel}{functional}")
     for v in result["peers"]:
         print(f"{v['size']}x{v['size']} vtk: first {v['first_seconds']:.3f} s, warm {v['warm_seconds']:.3f} s "
               f"(median {v['warm_seconds_median']:.3f}); dzsim exact {v['dzsim_exact_seconds']:.3f} s (median "
@@ -278,8 +289,10 @@ def _render(args) -> int:
         layers = outs.folder(args.layers, "--layers")
         scene = load_scene(args.scene)
         outs.protect(*scene_inputs(scene))
+        before = time.perf_counter() - args.started
         image, stats = run_scene(scene, method=args.method, fidelity=args.fidelity, hw=args.hw, overrides=args.set,
                                  layers_dir=layers, progress=False if args.quiet else None)
+        stats["stage_wall_seconds"]["load"] += before
         write_outputs(image, stats, exr, stats_path, png_path, background, figure)
     tr = stats.get("scene", {}).get("transfer", {})
     rng = (f", range [{tr['range'][0]:.4g}, {tr['range'][1]:.4g}] ({tr['range_from']})"
@@ -332,9 +345,11 @@ def _simulate(args) -> int:
         traces = [(outs.file(p, Path(p).suffix.lower(), "--trace"), Path(p).suffix.lower()[1:]) for p in args.trace]
         scene = load_scene(args.scene)
         outs.protect(*scene_inputs(scene))
+        before = time.perf_counter() - args.started
         image, stats = run_scene(scene, fidelity=args.fidelity, hw=args.hw, overrides=args.set,
                                  progress=False if args.quiet else None, timed=True, tolerance=args.tolerance,
                                  trace=request, jobs=args.jobs, scheduler=args.scheduler)
+        stats["stage_wall_seconds"]["load"] += before
         if request is not None:
             trace = recorded(request, stats["passes"])
             stats["trace"] = dict(trace.summary(), files=list(args.trace))
@@ -354,19 +369,21 @@ def _rtl(args) -> int:
 
 def main(argv=None) -> int:
     """The `dzsim` command: returns the exit status (0 done, 1 sweep points not run, 2 user error, 130 Ctrl-C)."""
+    started = _IMPORTED.pop() if _IMPORTED else time.perf_counter()
     try:
         args = _parser().parse_args(argv)
     except SystemExit as e:             # argparse: --help (0) or a usage error (2, one line printed)
         return e.code if isinstance(e.code, int) else 2
+    args.started = started
+    from host.compiling import compile_notice
     try:
         if hasattr(args, "threads"):
             from host.threads import set_threads
             set_threads(args.threads)
         from host.budget import memory_limit
-        with memory_limit(getattr(args, "memory_limit", None)):
-            return {"render": _render, "simulate": _simulate, "bench": _bench, "sweep": _sweep,
-                    "ordering": _ordering, "report": _report, "layers": _layers, "gallery": _gallery,
-                    "rtl": _rtl}[args.command](args)
+        with memory_limit(getattr(args, "memory_limit", None)), \
+                compile_notice(False if getattr(args, "quiet", False) else None):
+            return _command(args)
     except UserError as e:
         print(f"dzsim: error: {e}", file=sys.stderr)
         return 2
@@ -375,6 +392,11 @@ def main(argv=None) -> int:
             raise
         print("dzsim: interrupted", file=sys.stderr)
         return 130
+
+
+def _command(args) -> int:
+    return {"render": _render, "simulate": _simulate, "bench": _bench, "sweep": _sweep, "ordering": _ordering,
+            "report": _report, "layers": _layers, "gallery": _gallery, "rtl": _rtl}[args.command](args)
 
 
 if __name__ == "__main__":

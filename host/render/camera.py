@@ -10,11 +10,12 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
 
 from host.errors import DzsimError
 from host.geometry.grid import bounds, dot3, norm3
 from host.scene.values import MIN_EXTENT
+from hwsim.kernels import parallel_kernel
 
 
 @dataclass(frozen=True)
@@ -92,7 +93,7 @@ class Camera:
         return n + np.asarray(z) * (f - n)
 
 
-@njit(cache=True, parallel=True)
+@parallel_kernel
 def _rays(eye, view, right, up, s, k, perspective, origin, direction):
     """`Camera.rays` into origin, direction (H, W, 3), row by row."""
     height, width = origin.shape[0], origin.shape[1]
