@@ -110,9 +110,10 @@ def test_spherical_shell_seam_and_hole():
 
 
 def test_equal_rows_groups_rows_bit_for_bit_even_when_hashes_collide():
-    """host.faces.table.equal_rows (seam joining): groups are the rows equal bit for bit (0.0 and -0.0
-    differ, as the corner bytes do), whatever the hash; a forced all-equal hash exercises the split."""
-    from host.faces.table import _group_equal, equal_rows
+    """host.faces.table.equal_rows (face tables, seam joining): groups are the rows equal bit for bit (0.0 and -0.0
+    differ, as the corner bytes do), in order of their first row, each group's rows increasing, whatever the hash;
+    a forced all-equal hash makes every probe collide."""
+    from host.faces.table import _group_rows, equal_rows
     rng = np.random.default_rng(3)
     keys = rng.integers(0, 4, (300, 3)).astype(np.float64)
     keys[7] = [0.0, -0.0, 1.0]
@@ -121,8 +122,100 @@ def test_equal_rows_groups_rows_bit_for_bit_even_when_hashes_collide():
     for r, row in enumerate(keys.view(np.uint64)):
         want.setdefault(row.tobytes(), []).append(r)
     bits = np.ascontiguousarray(keys).view(np.uint64)
-    for order, first in (equal_rows(keys), (np.arange(300), None)):
-        if first is None:                                   # every row the same hash: only the split groups
-            first = _group_equal(bits, order, np.zeros(300, np.uint64))
-        got = sorted(sorted(order[first[g]:first[g + 1]].tolist()) for g in range(len(first) - 1))
-        assert got == sorted(want.values())
+    for order, first in (equal_rows(keys), _group_rows(bits, np.zeros(300, np.uint64)),
+                         equal_rows(keys.view(np.int64))):
+        got = [order[first[g]:first[g + 1]].tolist() for g in range(len(first) - 1)]
+        assert got == list(want.values())
+    order, first = equal_rows(np.zeros((0, 4)))
+    assert len(order) == 0 and first.tolist() == [0]
+
+def _hex_family(n=4, seed=0):
+    """Meshes of every cell type on one perturbed n^3 lattice: hexahedra, wedges (2 per hex), pyramids (6 per hex
+    about its centre node), tetrahedra (synthetic.tetrahedralize), and hexahedra, wedges
+    and pyramids mixed, as UnstructuredGrids."""
+    g = np.linspace(0.0, 1.0, n + 1)
+    z, y, x = np.meshgrid(g, g, g, indexing="ij")
+    pts = np.column_stack([x.ravel(), y.ravel(), z.ravel()])
+    pts += np.random.default_rng(seed).uniform(-0.2, 0.2, pts.shape) / n
+    k, j, i = np.meshgrid(np.arange(n), np.arange(n), np.arange(n), indexing="ij")
+    b = (i + (n + 1) * (j + (n + 1) * k)).ravel()
+    quad = [b, b + 1, b + 2 + n, b + 1 + n]
+    hexes = np.stack(quad + [q + (n + 1) ** 2 for q in quad], axis=1)
+    wedges = np.concatenate([hexes[:, [0, 1, 2, 4, 5, 6]], hexes[:, [0, 2, 3, 4, 6, 7]]])
+    centre = len(pts) + np.arange(len(hexes))
+    sides = [(0, 3, 2, 1), (4, 5, 6, 7), (0, 1, 5, 4), (1, 2, 6, 5), (2, 3, 7, 6), (3, 0, 4, 7)]
+    pyramids = np.concatenate([np.column_stack([hexes[:, list(f)], centre]) for f in sides])
+    with_centres = np.vstack([pts, pts[hexes].mean(axis=1)])
+    third = len(hexes) // 3
+    tets = synthetic.tetrahedralize(StructuredGrid((StructuredBlock((n + 1,) * 3, pts),)))
+    return {"hexahedron": UnstructuredGrid(pts, (("hexahedron", hexes),)),
+            "wedge": UnstructuredGrid(pts, (("wedge", wedges),)),
+            "pyramid": UnstructuredGrid(with_centres, (("pyramid", pyramids),)),
+            "tetra": tets,
+            "mixed": UnstructuredGrid(with_centres, (
+                ("hexahedron", hexes[:third]), ("wedge", wedges.reshape(2, -1, 6)[:, third:2 * third].reshape(-1, 6)),
+                ("pyramid", pyramids.reshape(6, -1, 5)[:, 2 * third:].reshape(-1, 5))))}
+
+
+def _reference_faces(grid):
+    """The unstructured face table by its definition, slowly: faces keyed by their node set in order of first
+    appearance (cells in file order, VTK_FACES order), corners as first seen, that cell then the other; the normal
+    (c - a) x (d - b) ((b - a) x (c - a) for a triangle) in numpy's arithmetic, away from the first cell's centroid."""
+    from host.faces.table import VTK_FACES
+    nodes = np.asarray(grid.points, np.float64)
+    seen, rows, cells, centroids = {}, [], [], []
+    cell = 0
+    for ctype, conn in grid.cells:
+        centroids.append(nodes[conn].mean(axis=1))
+        for c in np.asarray(conn).tolist():
+            for local in VTK_FACES[ctype]:
+                corners = [c[v] for v in local]
+                key = tuple(sorted(corners))
+                if key in seen:
+                    assert cells[seen[key]][1] == -1
+                    cells[seen[key]][1] = cell
+                else:
+                    seen[key] = len(rows)
+                    rows.append(corners + [-1] * (4 - len(corners)))
+                    cells.append([cell, -1])
+            cell += 1
+    quads, cells, centroid = np.array(rows, np.int64), np.array(cells, np.int64), np.concatenate(centroids)
+    a, b, c = nodes[quads[:, 0]], nodes[quads[:, 1]], nodes[quads[:, 2]]
+    d = np.where((quads[:, 3] >= 0)[:, None], nodes[np.maximum(quads[:, 3], 0)], a)
+    tri = quads[:, 3] < 0
+    normal = np.cross(c - a, d - b)
+    normal[tri] = np.cross(b - a, c - a)[tri]
+    centre = np.where((quads >= 0)[..., None], nodes[np.maximum(quads, 0)], 0).sum(axis=1) / (quads >= 0).sum(
+        axis=1, keepdims=True)
+    toward = centre - centroid[cells[:, 0]]
+    normal *= np.where(np.einsum("ij,ij->i", normal, toward) < 0, -1.0, 1.0)[:, None]
+    return quads, cells, normal
+
+
+def _data_meshes():
+    return {name: load_vtk(require_data(name)) for name in
+            ("oxygen_post/post.vtk", "tets/tetraMesh.vtk", "tets/Tetrahedron.vtu")}
+
+
+@pytest.mark.parametrize("which", ["generated", "data"])
+def test_unstructured_table_equals_its_definition_bit_for_bit(which):
+    """Face order, ids, corners, cells and normals (bit for bit) of the hashed face table against
+    `_reference_faces`, on meshes of every cell type and on the shared data's meshes (no coincident faces)."""
+    from host.faces.table import face_corners
+    meshes = _hex_family() if which == "generated" else _data_meshes()
+    for name, g in meshes.items():
+        t = face_table([g])
+        quads, cells, normal = _reference_faces(g)
+        assert t.n_faces == len(quads) and t.max_id == len(quads) and t.seam_faces == 0, name
+        assert np.array_equal(face_corners(t.tri_nodes)[1:], quads), name
+        assert np.array_equal(t.cells[1:], cells), name
+        assert np.array_equal(t.normal[1:].view(np.uint64), normal.view(np.uint64)), name
+
+
+def test_non_manifold_face_names_its_nodes():
+    """Three cells on one face: the error names the face (the smallest such key) and how many cells share it."""
+    pts = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [0, 0, -1], [1, 1, 1], [3, 3, 3], [3, 4, 3],
+                    [4, 3, 3], [3, 3, 4], [3, 3, 2]], float)
+    tets = np.array([[9, 7, 8, 6], [0, 1, 2, 3], [0, 1, 2, 4], [0, 2, 1, 5], [6, 7, 8, 10], [6, 8, 7, 9]])
+    with pytest.raises(DzsimError, match=r"face with nodes \[0, 1, 2\] is shared by 3 cells"):
+        face_table([UnstructuredGrid(pts, (("tetra", tets),))])

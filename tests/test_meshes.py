@@ -268,14 +268,16 @@ def test_clean_meshes_do_not_warn():
 def test_structured_cell_volumes_read_from_the_nodes_equal_the_corner_copy():
     """meshcheck's structured-block kernel gives `_cell_flux`'s sums over the (M, 8, 3) corners bit for bit."""
     from host.geometry.loaders import cell_corner_blocks
-    from host.faces.meshcheck import _cell_flux, _local_faces, cell_volumes_by_faces
+    from host.faces.meshcheck import _cell_flux, cell_volumes_by_faces
+    from host.faces.table import local_faces
     for g in (warped_box((6, 5, 4)), warped_box((3, 7, 5), warp=0.25)):
         faces = face_table([g])
         volumes, _ = cell_volumes_by_faces(g, faces)
         centre = 0.5 * (faces.nodes.min(axis=0) + faces.nodes.max(axis=0))
         (ctype, corners), = cell_corner_blocks(g)
         want = np.empty(len(corners))
-        _cell_flux(np.ascontiguousarray(corners), centre, _local_faces(ctype), want)
+        conn = np.arange(corners.shape[0] * corners.shape[1]).reshape(corners.shape[:2])
+        _cell_flux(np.ascontiguousarray(corners.reshape(-1, 3)), conn, centre, local_faces(ctype), want)
         assert np.array_equal(volumes, want) and np.all(volumes > 0)
 
 

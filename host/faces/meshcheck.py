@@ -17,7 +17,7 @@ import sys
 import numpy as np
 from numba import njit, prange
 
-from host.faces.table import VTK_FACES
+from host.faces.table import local_faces
 from host.geometry.grid import StructuredGrid, bounds
 from host.geometry.loaders import cell_corner_blocks
 from hwsim.setup import ITEM_BLOCK
@@ -28,16 +28,17 @@ MAX_PIECES = 256          # meshes of more pieces are not tested between pieces 
 
 
 @njit(cache=True)
-def _cell_flux(corners, centre, local, out):
-    """`_face_flux` summed over each cell's local faces (M, n, 3) -> out (M,); local (F, 4), -1 padded."""
+def _cell_flux(nodes, conn, centre, local, out):
+    """`_face_flux` summed over each cell's local faces -> out (M,): cells conn (M, n) of nodes (N, 3);
+    local (F, 4), -1 padded."""
     p = np.empty((4, 3))
-    for m in range(corners.shape[0]):
+    for m in range(conn.shape[0]):
         v = 0.0
         for f in range(local.shape[0]):
             n = 4 if local[f, 3] >= 0 else 3
             for i in range(n):
                 for c in range(3):
-                    p[i, c] = corners[m, local[f, i], c] - centre[c]
+                    p[i, c] = nodes[conn[m, local[f, i]], c] - centre[c]
             v += _face_flux(p, n)
         out[m] = v
 
@@ -100,11 +101,6 @@ def _triple(a, b, c):
     return a[0] * (b[1] * c[2] - b[2] * c[1]) + a[1] * (b[2] * c[0] - b[0] * c[2]) + a[2] * (b[0] * c[1] - b[1] * c[0])
 
 
-def _local_faces(ctype: str) -> np.ndarray:
-    """A cell type's faces as (F, 4) local corner indices, -1 padded (VTK_FACES)."""
-    return np.array([f + (-1,) * (4 - len(f)) for f in VTK_FACES[ctype]], np.int64)
-
-
 def cell_volumes_by_faces(grid, faces) -> tuple[np.ndarray, float]:
     """((n_cells,) signed cell volumes, each in its own node order; the volume the boundary faces enclose).
 
@@ -121,9 +117,10 @@ def cell_volumes_by_faces(grid, faces) -> tuple[np.ndarray, float]:
             _block_flux(np.ascontiguousarray(b.xyz.reshape(nk, nj, ni, 3)), centre, v)
             volumes.append(v)
     else:
-        for ctype, corners in cell_corner_blocks(grid):
-            v = np.empty(len(corners))
-            _cell_flux(np.ascontiguousarray(corners), centre, _local_faces(ctype), v)
+        nodes = np.ascontiguousarray(grid.points, np.float64)
+        for ctype, conn in grid.cells:
+            v = np.empty(len(conn))
+            _cell_flux(nodes, np.ascontiguousarray(conn, np.int64), centre, local_faces(ctype), v)
             volumes.append(v)
     flux, boundary = np.empty(faces.n_ids), np.empty(faces.n_ids, np.bool_)
     _boundary_flux(faces.valid, faces.cells, faces.tri_nodes, faces.normal, faces.nodes, centre, flux, boundary)
@@ -243,33 +240,82 @@ def _pieces_overlap(grid, faces) -> tuple[int, int, int]:
         tris.append(t)
         tri_piece.append(piece[ok])
     tris, tri_piece = np.concatenate(tris), np.concatenate(tri_piece)
-    # Sample points of each piece: its boundary nodes and the centroids of its cells on the boundary.
+    # Sample points of each piece: the centroids of its cells on the boundary, then its boundary nodes.
     own = np.where(c[boundary, 0] >= 0, c[boundary, 0], c[boundary, 1])
     centroids = np.concatenate([corners.mean(axis=1) for _, corners in cell_corner_blocks(grid)])
-    edge_cells = np.unique(own)
-    piece_nodes = [faces.nodes[np.unique(tris[tri_piece == b])] for b in range(n_pieces)]
-    samples = [np.concatenate([centroids[edge_cells[label[edge_cells] == b]], piece_nodes[b]])
-               for b in range(n_pieces)]
-    lo, hi = (np.array(side) for side in zip(*(bounds(p) for p in piece_nodes)))
+    edge = np.zeros(n_cells, bool)
+    edge[own] = True
+    edge_cells = np.flatnonzero(edge)
+    n_nodes = len(faces.nodes)
+    code = np.unique((tri_piece[:, None] * n_nodes + tris).ravel())      # (piece, node), by piece then node
+    node_piece, piece_node = code // n_nodes, code % n_nodes
+    cell_piece = label[edge_cells]
+    cell_order = np.argsort(cell_piece, kind="stable")
+    tri_order = np.argsort(tri_piece, kind="stable")
+    tri_ptr = _ptr(tri_piece, n_pieces)
+    node_ptr, cell_ptr = _ptr(node_piece, n_pieces), _ptr(cell_piece, n_pieces)
+    return (n_pieces, *_overlaps(np.ascontiguousarray(tris[tri_order]), tri_ptr, centroids[edge_cells[cell_order]],
+                                 cell_ptr, faces.nodes[piece_node], node_ptr, faces.nodes))
+
+
+def _ptr(group: np.ndarray, n: int) -> np.ndarray:
+    """CSR starts (n + 1,) of the rows of each group 0 .. n - 1 (group (M,), rows sorted by group)."""
+    ptr = np.zeros(n + 1, np.int64)
+    np.cumsum(np.bincount(group, minlength=n), out=ptr[1:])
+    return ptr
+
+
+@njit(cache=True)
+def _overlaps(tris, tri_ptr, centroids, cell_ptr, piece_nodes, node_ptr, nodes):
+    """(ordered pairs (a, b) of pieces where b has sample points inside a, points found inside): piece p's
+    outward boundary triangles are tris[tri_ptr[p]:tri_ptr[p + 1]], its samples its boundary cells' centroids
+    then its boundary nodes (CSR by piece); points strictly inside a's node box are tested by `_winding`,
+    every stride-th of them so that points x triangles stays within WINDING_WORK."""
+    n = tri_ptr.shape[0] - 1
+    lo, hi = np.empty((n, 3)), np.empty((n, 3))
+    for p in range(n):
+        for k in range(3):
+            lo[p, k], hi[p, k] = np.inf, -np.inf
+            for i in range(node_ptr[p], node_ptr[p + 1]):
+                lo[p, k] = min(lo[p, k], piece_nodes[i, k])
+                hi[p, k] = max(hi[p, k], piece_nodes[i, k])
     overlapping, inside = 0, 0
-    for a in range(n_pieces):
-        ta = np.ascontiguousarray(tris[tri_piece == a])
-        for b in range(n_pieces):
-            if a == b or np.any(lo[b] >= hi[a]) or np.any(hi[b] <= lo[a]):
+    for a in range(n):
+        ta = tris[tri_ptr[a]:tri_ptr[a + 1]]
+        for b in range(n):
+            if a == b or not _boxes_meet(lo, hi, a, b):
                 continue
-            pts = samples[b]
-            pts = pts[np.all((pts > lo[a]) & (pts < hi[a]), axis=1)]
-            if len(pts) == 0 or len(ta) == 0:
+            m = cell_ptr[b + 1] - cell_ptr[b] + node_ptr[b + 1] - node_ptr[b]
+            pts = np.empty((m, 3))
+            k = 0
+            for i in range(m):
+                x = centroids[cell_ptr[b] + i] if i < cell_ptr[b + 1] - cell_ptr[b] else \
+                    piece_nodes[node_ptr[b] + i - (cell_ptr[b + 1] - cell_ptr[b])]
+                if lo[a, 0] < x[0] < hi[a, 0] and lo[a, 1] < x[1] < hi[a, 1] and lo[a, 2] < x[2] < hi[a, 2]:
+                    pts[k] = x
+                    k += 1
+            if k == 0 or ta.shape[0] == 0:
                 continue
-            stride = max(1, math.ceil(len(pts) * len(ta) / WINDING_WORK))
-            pts = np.ascontiguousarray(pts[::stride])
-            w = np.empty(len(pts))
-            _winding(pts, ta, faces.nodes, w)
-            found = int(np.count_nonzero(np.abs(w) > 0.75))       # 1 inside, 1/2 on the surface, 0 outside
+            stride = max(1, math.ceil(k * ta.shape[0] / WINDING_WORK))
+            pts = np.ascontiguousarray(pts[:k:stride])
+            w = np.empty(pts.shape[0])
+            _winding(pts, ta, nodes, w)
+            found = 0
+            for i in range(w.shape[0]):
+                found += 1 if abs(w[i]) > 0.75 else 0       # 1 inside, 1/2 on the surface, 0 outside
             if found:
                 overlapping += 1
                 inside += found * stride
-    return n_pieces, overlapping, inside
+    return overlapping, inside
+
+
+@njit(cache=True, inline="always")
+def _boxes_meet(lo, hi, a, b):
+    """Whether the open boxes of pieces a and b overlap."""
+    for k in range(3):
+        if lo[b, k] >= hi[a, k] or hi[b, k] <= lo[a, k]:
+            return False
+    return True
 
 
 def mesh_warnings(grid, faces, where: str) -> list[str]:

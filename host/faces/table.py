@@ -7,13 +7,14 @@ toward `cells[:, 1]`, so a ray with direction r leaves the face into `cells[id, 
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numba import njit, prange
 
 from host.errors import DzsimError
-from host.geometry.grid import StructuredGrid, UnstructuredGrid, dot3
+from host.geometry.grid import StructuredGrid, UnstructuredGrid
 from host.scene.values import MAX_FACE_IDS
 from hwsim.memory import decode_rgb, encode_rgb  # noqa: F401  (the id buffer's word layout)
 from hwsim.setup import ITEM_BLOCK
@@ -97,22 +98,6 @@ class FaceTable:
         tri = tri.reshape(-1, 3)
         keep = tri[:, 0] >= 0
         return tri[keep], tri_ids[keep].astype(np.uint32)
-
-
-def _quad_normal(nodes, quads):
-    """(F, 4) corner indices -> (F, 3) normal (c - a) x (d - b); triangles have d = -1 (use a)."""
-    a, b, c = nodes[quads[:, 0]], nodes[quads[:, 1]], nodes[quads[:, 2]]
-    d = np.where((quads[:, 3] >= 0)[:, None], nodes[np.maximum(quads[:, 3], 0)], a)
-    tri = quads[:, 3] < 0
-    n = np.cross(c - a, d - b)
-    n[tri] = np.cross(b - a, c - a)[tri]
-    return n
-
-
-def _orient(normal, toward):
-    """Flip each normal so that dot(normal, toward) >= 0."""
-    s = np.where(np.einsum("ij,ij->i", normal, toward) < 0, -1.0, 1.0)
-    return normal * s[:, None]
 
 
 def handedness(dims, xyz) -> float:
@@ -204,22 +189,40 @@ def _join_seams(nodes, quads, cells, normal):
     boundary = np.flatnonzero((cells[:, 0] < 0) ^ (cells[:, 1] < 0))
     if len(boundary) == 0:
         return 0
-    keyed = sorted_corners(nodes, quads[boundary])
-    order, first = equal_rows(keyed)
+    order, first = equal_rows(sorted_corners(nodes, quads[boundary]))
+    return _join_pairs(boundary, order, first, cells, normal)
+
+
+@njit(cache=True)
+def _join_pairs(boundary, order, first, cells, normal):
+    """`_join_seams` for the groups of two coincident boundary faces: each gets the other's cell on its open
+    side when that cell lies there.  Returns the number of faces joined."""
     joined = 0
-    for g in np.flatnonzero(np.diff(first) == 2):
-        a, b = np.sort(boundary[order[first[g]:first[g + 1]]])
+    for g in range(first.shape[0] - 1):
+        if first[g + 1] - first[g] != 2:
+            continue
+        a, b = boundary[order[first[g]]], boundary[order[first[g] + 1]]
+        if b < a:
+            a, b = b, a
         # Each face's missing side lies along +normal when cells[:,1] < 0, else along -normal.
         side_a = 1 if cells[a, 1] < 0 else 0
         side_b = 1 if cells[b, 1] < 0 else 0
         cell_a, cell_b = cells[a, 1 - side_a], cells[b, 1 - side_b]
-        dir_missing_a = normal[a] * (1 if side_a == 1 else -1)
-        dir_cell_b = normal[b] * (-1 if side_b == 1 else 1)
-        if dot3(dir_missing_a, dir_cell_b) > 0:     # b's cell lies on a's open side: one interior face
+        if _opposite_sides(normal, cells, a, b):         # b's cell lies on a's open side: one interior face
             cells[a, side_a] = cell_b
             cells[b, side_b] = cell_a
             joined += 2
     return joined
+
+
+@njit(cache=True, inline="always")
+def _opposite_sides(normal, cells, a, b):
+    """Whether boundary face b's cell lies on boundary face a's open side: (a's direction to its missing side)
+    . (b's direction to its cell) > 0, summed as `dot3` does."""
+    sa = 1.0 if cells[a, 1] < 0 else -1.0
+    sb = -1.0 if cells[b, 1] < 0 else 1.0
+    return ((normal[a, 0] * sa) * (normal[b, 0] * sb) + (normal[a, 1] * sa) * (normal[b, 1] * sb)) \
+        + (normal[a, 2] * sa) * (normal[b, 2] * sb) > 0
 
 
 @njit(cache=True, parallel=True)
@@ -257,59 +260,81 @@ def _point_before(p, i, j):
 
 @njit(cache=True)
 def _row_hashes(bits):
-    """FNV-1a over each row's 64-bit words."""
+    """FNV-1a over each row's 64-bit words, then murmur3's fmix64, so the low bits (the table slot) depend on
+    every bit of the row: keys such as 0.5 or 1.0 have all-zero low mantissa bits."""
     h = np.empty(bits.shape[0], np.uint64)
     for r in range(bits.shape[0]):
         x = np.uint64(14695981039346656037)
         for k in range(bits.shape[1]):
             x = (x ^ bits[r, k]) * np.uint64(1099511628211)
+        x ^= x >> np.uint64(33)
+        x *= np.uint64(0xff51afd7ed558ccd)
+        x ^= x >> np.uint64(33)
+        x *= np.uint64(0xc4ceb9fe1a85ec53)
+        x ^= x >> np.uint64(33)
         h[r] = x
     return h
 
 
 @njit(cache=True)
-def _group_equal(bits, order, hashes):
-    """Reorder `order` (rows sorted by hash) so rows equal bit for bit are contiguous; returns the group starts
-    (G + 1,).  Rows of one hash that differ (a collision) are split into their own groups."""
-    first = np.empty(order.shape[0] + 1, np.int64)
-    g = 0
-    i = 0
-    while i < order.shape[0]:
-        j = i + 1
-        while j < order.shape[0] and hashes[order[j]] == hashes[order[i]]:
-            j += 1
-        while i < j:                         # split the run [i, j) by exact equality, keeping row order
-            first[g] = i
-            g += 1
-            m = i + 1
-            for q in range(i + 1, j):
+def _group_rows(bits, hashes):
+    """Rows of bits (M, K) equal bit for bit, grouped by an open-addressing hash table on `hashes` (M,):
+    (order (M,), group starts (G + 1,)), groups in order of their first row, each group's rows increasing.
+    Rows of one hash that differ (a collision) take their own groups."""
+    m = bits.shape[0]
+    cap = 1
+    while cap < 2 * m:
+        cap *= 2
+    mask = np.uint64(cap - 1)
+    slot = np.full(cap, -1, np.int64)
+    rep = np.empty(m, np.int64)
+    group = np.empty(m, np.int64)
+    first = np.zeros(m + 1, np.int64)
+    n = 0
+    for r in range(m):
+        s = hashes[r] & mask
+        while True:
+            g = slot[s]
+            if g < 0:
+                slot[s] = n
+                rep[n] = r
+                g = n
+                n += 1
+                break
+            if hashes[rep[g]] == hashes[r]:
                 same = True
                 for k in range(bits.shape[1]):
-                    if bits[order[q], k] != bits[order[i], k]:
+                    if bits[rep[g], k] != bits[r, k]:
                         same = False
                         break
                 if same:
-                    order[m], order[q] = order[q], order[m]
-                    m += 1
-            i = m
-    first[g] = order.shape[0]
-    return first[:g + 1]
+                    break
+            s = (s + np.uint64(1)) & mask
+        group[r] = g
+        first[g + 1] += 1
+    for g in range(n):
+        first[g + 1] += first[g]
+    at = first[:n].copy()
+    order = np.empty(m, np.int64)
+    for r in range(m):
+        order[at[group[r]]] = r
+        at[group[r]] += 1
+    return order, first[:n + 1]
 
 
 def equal_rows(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Rows of keys (M, K) float64 equal bit for bit, grouped: (order (M,), group starts (G + 1,)); group g
-    is rows order[first[g] : first[g + 1]].  A hash sort, not np.unique's byte-string sort."""
+    """Rows of keys (M, K) of 64-bit words (float64 compared bit for bit, or int64) equal, grouped: (order (M,),
+    group starts (G + 1,)); group g is rows order[first[g] : first[g + 1]], in increasing row order, and the
+    groups are in order of their first row.  A hash table, not a sort."""
     bits = np.ascontiguousarray(keys).view(np.uint64)
-    hashes = _row_hashes(bits)
-    order = np.argsort(hashes, kind="stable")
-    return order, _group_equal(bits, order, hashes)
+    return _group_rows(bits, _row_hashes(bits))
 
 
 COPLANAR_COS = 0.99     # cosine of the largest angle between the two triangles of a seam patch (about 8 degrees)
 
 
 def _nonconforming_seams(nodes, quads, cells, normal) -> np.ndarray:
-    """(P, 2) rows (a, b) of boundary faces that cover each other across a non-conforming seam.
+    """(P, 2) rows (a, b), sorted, of boundary faces that cover each other across a non-conforming seam.
 
     A patch is a boundary quadrilateral face or two flat-lying boundary triangles sharing an edge.  Two patches
     with the same four corner coordinates (bit for bit), of different cells on opposite sides, are the two
@@ -319,28 +344,9 @@ def _nonconforming_seams(nodes, quads, cells, normal) -> np.ndarray:
     boundary = np.flatnonzero((cells[:, 0] < 0) ^ (cells[:, 1] < 0))
     tri = boundary[quads[boundary, 3] < 0]
     quad = boundary[quads[boundary, 3] >= 0]
-    t = quads[tri, :3]
-    edges = np.sort(np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), axis=1)
-    owner = np.tile(tri, 3)
-    opposite = np.concatenate([t[:, 2], t[:, 0], t[:, 1]])
-    order = np.lexsort((edges[:, 1], edges[:, 0]))
-    edges, owner, opposite = edges[order], owner[order], opposite[order]
-    first, second = [], []
-    for d in (1, 2, 3):                      # every pair among up to 4 triangles on one edge
-        i = np.flatnonzero(np.all(edges[d:] == edges[:-d], axis=1)) if len(edges) > d else np.zeros(0, np.int64)
-        first.append(i)
-        second.append(i + d)
-    i, j = np.concatenate(first), np.concatenate(second)
-    # Two triangles make a patch when they lie flat: their outward normals within COPLANAR_COS.
-    sign = np.where(cells[:, 1] < 0, 1.0, -1.0)
-
-    def outward(f):
-        out = normal[f] * sign[f][:, None]
-        return out / np.maximum(np.linalg.norm(out, axis=1), 1e-300)[:, None]
-    flat = np.einsum("ij,ij->i", outward(owner[i]), outward(owner[j])) > COPLANAR_COS
-    i, j = i[flat], j[flat]
-    members = np.concatenate([np.stack([owner[i], owner[j]], axis=1), np.stack([quad, np.full(len(quad), -1)], 1)])
-    corners = np.concatenate([np.column_stack([edges[i], opposite[i], opposite[j]]), quads[quad]])
+    edges, owner, opposite = _tri_edges(quads, tri)
+    edge_order, edge_first = equal_rows(edges)
+    members, corners = _patches(edges, owner, opposite, edge_order, edge_first, quad, quads, cells, normal)
     if len(members) < 2:
         return np.zeros((0, 2), np.int64)
     keyed = sorted_corners(nodes, corners)
@@ -348,22 +354,97 @@ def _nonconforming_seams(nodes, quads, cells, normal) -> np.ndarray:
     distinct = np.all(np.any(points[:, 1:] != points[:, :-1], axis=2), axis=1)    # no collapsed corner
     keyed, members = keyed[distinct], members[distinct]
     order, first = equal_rows(keyed)
-    pairs = []
-    for g in np.flatnonzero(np.diff(first) >= 2):
-        patches = np.sort(order[first[g]:first[g + 1]])
-        for n, p in enumerate(patches):
-            for q in patches[n + 1:]:
-                mp, mq = members[p][members[p] >= 0], members[q][members[q] >= 0]
-                own_p = np.where(cells[mp, 0] >= 0, cells[mp, 0], cells[mp, 1])
-                own_q = np.where(cells[mq, 0] >= 0, cells[mq, 0], cells[mq, 1])
-                if np.intersect1d(mp, mq).size or np.intersect1d(own_p, own_q).size:
+    pairs = _seam_pairs(order, first, members, cells, normal)
+    code = np.unique(pairs[:, 0] * len(cells) + pairs[:, 1])
+    return np.column_stack([code // len(cells), code % len(cells)])
+
+
+@njit(cache=True)
+def _tri_edges(quads, tri):
+    """The 3 edges of each boundary triangle tri (T,): (3T, 2) node pairs (lower first; all first edges, then
+    all second, then all third), (3T,) the triangle, (3T,) its corner opposite the edge."""
+    n = tri.shape[0]
+    edges, owner, opposite = np.empty((3 * n, 2), np.int64), np.empty(3 * n, np.int64), np.empty(3 * n, np.int64)
+    for e in range(3):
+        for t in range(n):
+            p, q, o = quads[tri[t], e], quads[tri[t], (e + 1) % 3], quads[tri[t], (e + 2) % 3]
+            edges[e * n + t, 0], edges[e * n + t, 1] = min(p, q), max(p, q)
+            owner[e * n + t], opposite[e * n + t] = tri[t], o
+    return edges, owner, opposite
+
+
+@njit(cache=True)
+def _outward(normal, cells, f):
+    """Face f's normal turned away from its one cell and scaled to unit length (at least 1e-300 long)."""
+    s = 1.0 if cells[f, 1] < 0 else -1.0
+    x, y, z = normal[f, 0] * s, normal[f, 1] * s, normal[f, 2] * s
+    n = max(math.sqrt((x * x + y * y) + z * z), 1e-300)
+    return x / n, y / n, z / n
+
+
+@njit(cache=True)
+def _patches(edges, owner, opposite, edge_order, edge_first, quad, quads, cells, normal):
+    """Seam patches: (P, 2) member faces (-1 for none) and (P, 4) corner node indices.  First each pair of
+    boundary triangles on one edge (up to 4 triangles on it; earlier edge row first) whose outward normals lie
+    within COPLANAR_COS, then each boundary quadrilateral quad (Q,) alone."""
+    n = 0
+    for g in range(edge_first.shape[0] - 1):
+        for i in range(edge_first[g], edge_first[g + 1]):
+            n += min(3, edge_first[g + 1] - 1 - i)
+    members = np.empty((n + quad.shape[0], 2), np.int64)
+    corners = np.empty((n + quad.shape[0], 4), np.int64)
+    p = 0
+    for g in range(edge_first.shape[0] - 1):
+        for i in range(edge_first[g], edge_first[g + 1]):
+            for j in range(i + 1, min(i + 4, edge_first[g + 1])):
+                ei, ej = edge_order[i], edge_order[j]
+                ax, ay, az = _outward(normal, cells, owner[ei])
+                bx, by, bz = _outward(normal, cells, owner[ej])
+                if _einsum3(ax, ay, az, bx, by, bz) > COPLANAR_COS:
+                    members[p, 0], members[p, 1] = owner[ei], owner[ej]
+                    corners[p, 0], corners[p, 1] = edges[ei, 0], edges[ei, 1]
+                    corners[p, 2], corners[p, 3] = opposite[ei], opposite[ej]
+                    p += 1
+    for q in range(quad.shape[0]):
+        members[p, 0], members[p, 1] = quad[q], -1
+        for c in range(4):
+            corners[p, c] = quads[quad[q], c]
+        p += 1
+    return members[:p], corners[:p]
+
+
+@njit(cache=True)
+def _seam_pairs(order, first, members, cells, normal):
+    """(P, 2) face pairs, both ways, of the patches with equal corners (groups of `equal_rows`) that share no
+    face and no cell and lie on opposite sides of one surface: every member of one with every member of the
+    other."""
+    out = []
+    for g in range(first.shape[0] - 1):
+        for n in range(first[g], first[g + 1]):
+            for m in range(n + 1, first[g + 1]):
+                p, q = order[n], order[m]
+                shared = False
+                for x in members[p]:
+                    for y in members[q]:
+                        if x >= 0 and y >= 0 and (x == y or _own(cells, x) == _own(cells, y)):
+                            shared = True
+                if shared or not _opposite_sides(normal, cells, members[p, 0], members[q, 0]):
                     continue
-                a, b = mp[0], mq[0]
-                dir_missing_a = normal[a] * (1 if cells[a, 1] < 0 else -1)
-                dir_cell_b = normal[b] * (-1 if cells[b, 1] < 0 else 1)
-                if dot3(dir_missing_a, dir_cell_b) > 0:        # opposite sides of one surface
-                    pairs += [(x, y) for x in mp for y in mq] + [(y, x) for x in mp for y in mq]
-    return np.unique(np.array(pairs, np.int64).reshape(-1, 2), axis=0)
+                for x in members[p]:
+                    for y in members[q]:
+                        if x >= 0 and y >= 0:
+                            out.append((x, y))
+                            out.append((y, x))
+    pairs = np.empty((len(out), 2), np.int64)
+    for k in range(len(out)):
+        pairs[k, 0], pairs[k, 1] = out[k]
+    return pairs
+
+
+@njit(cache=True, inline="always")
+def _own(cells, f):
+    """A boundary face's one cell."""
+    return cells[f, 0] if cells[f, 0] >= 0 else cells[f, 1]
 
 
 def _partner_csr(n_ids: int, pairs_by_id: np.ndarray):
@@ -436,44 +517,113 @@ def structured_faces(grid: StructuredGrid) -> FaceTable:
     return FaceTable(valid, tri_nodes, full_cells, full_normal, nodes, np.concatenate(active), seams, ptr, partner)
 
 
+def local_faces(ctype: str) -> np.ndarray:
+    """A cell type's faces as (F, 4) local corner indices, -1 padded (VTK_FACES)."""
+    return np.array([f + (-1,) * (4 - len(f)) for f in VTK_FACES[ctype]], np.int64)
+
+
+@njit(cache=True)
+def _cell_face_rows(nodes, conn, local, cell_off, rows, owner, centroid):
+    """One block of cells conn (M, n): rows[m F + f] = cell m's local face f as node indices (-1 padded),
+    owner[m F + f] = cell_off + m, and centroid[m] = the mean of its n corners, summed in corner order."""
+    nf = local.shape[0]
+    for m in range(conn.shape[0]):
+        for a in range(3):
+            t = 0.0
+            for c in range(conn.shape[1]):
+                t += nodes[conn[m, c], a]
+            centroid[m, a] = t / conn.shape[1]
+        for f in range(nf):
+            r = m * nf + f
+            owner[r] = cell_off + m
+            for c in range(4):
+                rows[r, c] = conn[m, local[f, c]] if local[f, c] >= 0 else -1
+
+
+@njit(cache=True)
+def _sorted_rows(rows):
+    """Each row of rows (R, 4) with its entries in increasing order (the face's key)."""
+    key = rows.copy()
+    for r in range(key.shape[0]):
+        for c in range(1, 4):
+            i = c
+            while i > 0 and key[r, i] < key[r, i - 1]:
+                key[r, i], key[r, i - 1] = key[r, i - 1], key[r, i]
+                i -= 1
+    return key
+
+
+@njit(cache=True, inline="always")
+def _einsum3(x0, x1, x2, y0, y1, y2):
+    """x . y summed as numpy's einsum("ij,ij->i") sums rows of 3: (x0 y0 + x2 y2) + x1 y1."""
+    return (x0 * y0 + x2 * y2) + x1 * y1
+
+
+@njit(cache=True, inline="always")
+def _corner_mean(nodes, ia, ib, ic, id_, k, a):
+    """Coordinate a of the mean of a face's k corners (id_ = -1 for a triangle), summed in corner order."""
+    t = nodes[ia, a] + nodes[ib, a]
+    t += nodes[ic, a]
+    t += nodes[id_, a] if id_ >= 0 else 0.0
+    return t / k
+
+
+@njit(cache=True, parallel=True)
+def _group_faces(nodes, rows, owner, centroid, order, first, quads, cells, normal):
+    """Face g of the groups of equal keys (`equal_rows`, in order of first appearance): its first row's corners,
+    that row's cell and the second row's (-1 for none), and its normal (c - a) x (d - b) ((b - a) x (c - a) for a
+    triangle) flipped to point away from the first cell's centroid, as seen from the mean of its corners."""
+    n = quads.shape[0]
+    for blk in prange((n + ITEM_BLOCK - 1) // ITEM_BLOCK):
+        for g in range(blk * ITEM_BLOCK, min(n, (blk + 1) * ITEM_BLOCK)):
+            r = order[first[g]]
+            for c in range(4):
+                quads[g, c] = rows[r, c]
+            cells[g, 0] = owner[r]
+            cells[g, 1] = owner[order[first[g] + 1]] if first[g + 1] - first[g] > 1 else -1
+            ia, ib, ic, id_ = rows[r, 0], rows[r, 1], rows[r, 2], rows[r, 3]
+            if id_ >= 0:
+                ux, uy, uz = nodes[ic, 0] - nodes[ia, 0], nodes[ic, 1] - nodes[ia, 1], nodes[ic, 2] - nodes[ia, 2]
+                vx, vy, vz = nodes[id_, 0] - nodes[ib, 0], nodes[id_, 1] - nodes[ib, 1], nodes[id_, 2] - nodes[ib, 2]
+            else:
+                ux, uy, uz = nodes[ib, 0] - nodes[ia, 0], nodes[ib, 1] - nodes[ia, 1], nodes[ib, 2] - nodes[ia, 2]
+                vx, vy, vz = nodes[ic, 0] - nodes[ia, 0], nodes[ic, 1] - nodes[ia, 1], nodes[ic, 2] - nodes[ia, 2]
+            nx, ny, nz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+            k = 4.0 if id_ >= 0 else 3.0
+            c = owner[r]
+            wx = _corner_mean(nodes, ia, ib, ic, id_, k, 0) - centroid[c, 0]
+            wy = _corner_mean(nodes, ia, ib, ic, id_, k, 1) - centroid[c, 1]
+            wz = _corner_mean(nodes, ia, ib, ic, id_, k, 2) - centroid[c, 2]
+            s = -1.0 if _einsum3(nx, ny, nz, wx, wy, wz) < 0 else 1.0
+            normal[g, 0], normal[g, 1], normal[g, 2] = nx * s, ny * s, nz * s
+
+
 def unstructured_faces(grid: UnstructuredGrid) -> FaceTable:
     """Distinct faces numbered 1, 2, ... in order of first appearance (cells in file order, VTK face order)."""
-    nodes = np.asarray(grid.points, np.float64)
-    face_rows, face_cell, centroids = [], [], []
-    cell_off = 0
+    nodes = np.ascontiguousarray(grid.points, np.float64)
+    n_rows = sum(len(conn) * len(VTK_FACES[ctype]) for ctype, conn in grid.cells)
+    n_cells = sum(len(conn) for _, conn in grid.cells)
+    rows, owner, centroid = np.empty((n_rows, 4), np.int64), np.empty(n_rows, np.int64), np.empty((n_cells, 3))
+    r = cell_off = 0
     for ctype, conn in grid.cells:
-        conn = np.asarray(conn, np.int64)
-        m = len(conn)
-        centroids.append(nodes[conn].mean(axis=1))
-        local = np.full((m, len(VTK_FACES[ctype]), 4), -1, np.int64)
-        for f, corners in enumerate(VTK_FACES[ctype]):
-            local[:, f, :len(corners)] = conn[:, corners]
-        face_rows.append(local.reshape(-1, 4))
-        face_cell.append(np.repeat(np.arange(cell_off, cell_off + m), len(VTK_FACES[ctype])))
+        m, nf = len(conn), len(VTK_FACES[ctype])
+        _cell_face_rows(nodes, np.ascontiguousarray(conn, np.int64), local_faces(ctype), cell_off,
+                        rows[r:r + m * nf], owner[r:r + m * nf], centroid[cell_off:cell_off + m])
+        r += m * nf
         cell_off += m
-    rows = np.concatenate(face_rows)
-    owner_of_row = np.concatenate(face_cell)
-    centroid = np.concatenate(centroids)
-    key = np.sort(rows, axis=1)
-    _, first, inverse, counts = np.unique(key, axis=0, return_index=True, return_inverse=True, return_counts=True)
+    key = _sorted_rows(rows)
+    order, first = equal_rows(key)
+    counts = np.diff(first)
     if counts.max(initial=0) > 2:
-        bad = int(np.argmax(counts > 2))
-        raise DzsimError(f"{grid.source}: face with nodes {sorted(key[first[bad]][key[first[bad]] >= 0].tolist())} "
+        over = np.flatnonzero(counts > 2)
+        k = key[order[first[over]]]
+        bad = over[np.lexsort(k.T[::-1])[0]]           # the smallest key among them
+        k = key[order[first[bad]]]
+        raise DzsimError(f"{grid.source}: face with nodes {sorted(k[k >= 0].tolist())} "
                          f"is shared by {counts[bad]} cells; expected at most 2 (a non-manifold mesh)")
-    order = np.argsort(first, kind="stable")           # first appearance
-    rank = np.empty_like(order)
-    rank[order] = np.arange(len(order))
-    face_of_row = rank[inverse.ravel()]                 # 0-based face index per (cell, local face)
-    n_faces = len(order)
-    quads = rows[first[order]]
-    cells = np.full((n_faces, 2), -1, np.int64)
-    cells[:, 0] = owner_of_row[first[order]]
-    second = np.ones(len(rows), bool)
-    second[first] = False
-    cells[face_of_row[second], 1] = owner_of_row[second]
-    centre = np.where((quads >= 0)[..., None], nodes[np.maximum(quads, 0)], 0).sum(axis=1) / (quads >= 0).sum(
-        axis=1, keepdims=True)
-    normal = _orient(_quad_normal(nodes, quads), centre - centroid[cells[:, 0]])
+    n_faces = len(counts)
+    quads, cells, normal = np.empty((n_faces, 4), np.int64), np.empty((n_faces, 2), np.int64), np.empty((n_faces, 3))
+    _group_faces(nodes, rows, owner, centroid, order, first, quads, cells, normal)
     seams = _join_seams(nodes, quads, cells, normal)
     ids = np.arange(1, n_faces + 1)
     ptr, partner = _partner_csr(n_faces + 1, ids[_nonconforming_seams(nodes, quads, cells, normal)])

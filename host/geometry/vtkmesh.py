@@ -214,7 +214,10 @@ def load_vtk(path) -> UnstructuredGrid:
         raise DzsimError(f"{path}: has no 3-D cells (cell types: {types}), expected "
                          f"{', '.join(CELL_NODES)} cells")
 
-    used = np.unique(np.concatenate([conn.ravel() for _, conn in cells]))
+    used = np.zeros(len(points), bool)
+    for _, conn in cells:
+        used[conn.ravel()] = True
+    used = np.flatnonzero(used)                          # the points the volume cells use, in increasing order
     renumber = np.full(len(points), -1, np.int64)
     renumber[used] = np.arange(len(used))
     cells = [(kind, renumber[conn]) for kind, conn in cells]
