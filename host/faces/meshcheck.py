@@ -166,13 +166,15 @@ def _find(parent, x):
 
 
 @njit(cache=True)
-def _label(n_cells, pairs):
-    """Connected components of cells joined by (M, 2) cell pairs: (n_cells,) labels 0, 1, ..."""
+def _label(n_cells, cells, valid, pairs):
+    """Connected components of cells joined by the valid faces with a cell on each side (cells (n_ids, 2)) and
+    by (M, 2) cell pairs: (n_cells,) labels 0, 1, ... in order of each component's lowest cell."""
     parent = np.arange(n_cells)
+    for f in range(cells.shape[0]):
+        if valid[f] and cells[f, 0] >= 0 and cells[f, 1] >= 0:
+            _union(parent, cells[f, 0], cells[f, 1])
     for m in range(len(pairs)):
-        a, b = _find(parent, pairs[m, 0]), _find(parent, pairs[m, 1])
-        if a != b:
-            parent[max(a, b)] = min(a, b)
+        _union(parent, pairs[m, 0], pairs[m, 1])
     label = np.full(n_cells, -1, np.int64)
     n = 0
     for c in range(n_cells):
@@ -182,6 +184,13 @@ def _label(n_cells, pairs):
             n += 1
         label[c] = label[r]
     return label
+
+
+@njit(cache=True, inline="always")
+def _union(parent, a, b):
+    a, b = _find(parent, a), _find(parent, b)
+    if a != b:
+        parent[max(a, b)] = min(a, b)
 
 
 @njit(cache=True)
@@ -212,15 +221,14 @@ def _pieces_overlap(grid, faces) -> tuple[int, int, int]:
         return min(len(faces.cell_active), 1), 0, 0     # one block's cells are one piece (lattice neighbours share faces)
     c = faces.cells
     valid = faces.valid
-    inner = valid & (c[:, 0] >= 0) & (c[:, 1] >= 0)
-    pairs = [c[inner]]
     ptr, partner = faces.partners()
+    pairs = np.zeros((0, 2), np.int64)
     if len(partner):
         face = np.repeat(np.arange(faces.n_ids), np.diff(ptr))
         own = np.where(c[:, 0] >= 0, c[:, 0], c[:, 1])
-        pairs.append(np.column_stack([own[face], own[partner]]))
+        pairs = np.column_stack([own[face], own[partner]]).astype(np.int64)
     n_cells = len(faces.cell_active)
-    label = _label(n_cells, np.ascontiguousarray(np.concatenate(pairs).astype(np.int64)))
+    label = _label(n_cells, np.ascontiguousarray(c, np.int64), valid, pairs)
     n_pieces = int(label.max()) + 1 if n_cells else 0
     if not 2 <= n_pieces <= MAX_PIECES:
         return n_pieces, 0, 0

@@ -286,22 +286,24 @@ def _group_rows(bits, hashes):
     while cap < 2 * m:
         cap *= 2
     mask = np.uint64(cap - 1)
-    slot = np.full(cap, -1, np.int64)
+    slot = np.full(cap, -1, np.int64)            # (the hash's top 31 bits << 32) | group, -1 empty
     rep = np.empty(m, np.int64)
     group = np.empty(m, np.int64)
     first = np.zeros(m + 1, np.int64)
     n = 0
     for r in range(m):
+        tag = np.int64(hashes[r] >> np.uint64(33))
         s = hashes[r] & mask
         while True:
-            g = slot[s]
-            if g < 0:
-                slot[s] = n
+            e = slot[s]
+            if e < 0:
+                slot[s] = (tag << 32) | n
                 rep[n] = r
                 g = n
                 n += 1
                 break
-            if hashes[rep[g]] == hashes[r]:
+            if (e >> 32) == tag:
+                g = e & 0xFFFFFFFF
                 same = True
                 for k in range(bits.shape[1]):
                     if bits[rep[g], k] != bits[r, k]:
