@@ -525,9 +525,10 @@ def local_faces(ctype: str) -> np.ndarray:
 
 
 @njit(cache=True)
-def _cell_face_rows(nodes, conn, local, cell_off, rows, owner, centroid):
-    """One block of cells conn (M, n): rows[m F + f] = cell m's local face f as node indices (-1 padded),
-    owner[m F + f] = cell_off + m, and centroid[m] = the mean of its n corners, summed in corner order."""
+def _cell_face_rows(nodes, conn, local, cell_off, rows, key, owner, centroid):
+    """One block of cells conn (M, n): rows[m F + f] = cell m's local face f as node indices (-1 padded), key[m F + f]
+    the same in increasing order, owner[m F + f] = cell_off + m, and centroid[m] = the mean of its n corners,
+    summed in corner order."""
     nf = local.shape[0]
     for m in range(conn.shape[0]):
         for a in range(3):
@@ -539,20 +540,13 @@ def _cell_face_rows(nodes, conn, local, cell_off, rows, owner, centroid):
             r = m * nf + f
             owner[r] = cell_off + m
             for c in range(4):
-                rows[r, c] = conn[m, local[f, c]] if local[f, c] >= 0 else -1
-
-
-@njit(cache=True)
-def _sorted_rows(rows):
-    """Each row of rows (R, 4) with its entries in increasing order (the face's key)."""
-    key = rows.copy()
-    for r in range(key.shape[0]):
-        for c in range(1, 4):
-            i = c
-            while i > 0 and key[r, i] < key[r, i - 1]:
-                key[r, i], key[r, i - 1] = key[r, i - 1], key[r, i]
-                i -= 1
-    return key
+                v = conn[m, local[f, c]] if local[f, c] >= 0 else -1
+                rows[r, c] = v
+                i = c
+                while i > 0 and key[r, i - 1] > v:
+                    key[r, i] = key[r, i - 1]
+                    i -= 1
+                key[r, i] = v
 
 
 @njit(cache=True, inline="always")
@@ -605,15 +599,15 @@ def unstructured_faces(grid: UnstructuredGrid) -> FaceTable:
     nodes = np.ascontiguousarray(grid.points, np.float64)
     n_rows = sum(len(conn) * len(VTK_FACES[ctype]) for ctype, conn in grid.cells)
     n_cells = sum(len(conn) for _, conn in grid.cells)
-    rows, owner, centroid = np.empty((n_rows, 4), np.int64), np.empty(n_rows, np.int64), np.empty((n_cells, 3))
+    rows, key = np.empty((n_rows, 4), np.int64), np.empty((n_rows, 4), np.int64)
+    owner, centroid = np.empty(n_rows, np.int64), np.empty((n_cells, 3))
     r = cell_off = 0
     for ctype, conn in grid.cells:
         m, nf = len(conn), len(VTK_FACES[ctype])
         _cell_face_rows(nodes, np.ascontiguousarray(conn, np.int64), local_faces(ctype), cell_off,
-                        rows[r:r + m * nf], owner[r:r + m * nf], centroid[cell_off:cell_off + m])
+                        rows[r:r + m * nf], key[r:r + m * nf], owner[r:r + m * nf], centroid[cell_off:cell_off + m])
         r += m * nf
         cell_off += m
-    key = _sorted_rows(rows)
     order, first = equal_rows(key)
     counts = np.diff(first)
     if counts.max(initial=0) > 2:
