@@ -218,14 +218,17 @@ def load_vtk(path) -> UnstructuredGrid:
     for _, conn in cells:
         used[conn.ravel()] = True
     used = np.flatnonzero(used)                          # the points the volume cells use, in increasing order
-    renumber = np.full(len(points), -1, np.int64)
-    renumber[used] = np.arange(len(used))
-    cells = [(kind, renumber[conn]) for kind, conn in cells]
+    if len(used) < len(points):
+        renumber = np.full(len(points), -1, np.int64)
+        renumber[used] = np.arange(len(used))
+        cells = [(kind, renumber[conn]) for kind, conn in cells]
+    every = len(used) == len(points)                     # then used is 0 .. N - 1: nothing to renumber or copy
     notes = []
     if ignored:
         what = ", ".join(f"{n:,} {k}" for k, n in ignored.items())
         notes.append(f"{path}: ignored {what} cell(s), which are not volume cells; the camera box and the "
                      f"scalar range use only the {len(used):,} nodes of the volume cells")
-    point_data = _scalar_arrays(raw.point_data, len(points), used)
+    point_data = _scalar_arrays(raw.point_data, len(points), None if every else used)
     cell_data = _scalar_arrays(raw.cell_data, first, np.concatenate(kept_rows))
-    return UnstructuredGrid(points[used], tuple(cells), point_data, str(path), cell_data, tuple(notes))
+    return UnstructuredGrid(points if every else points[used], tuple(cells), point_data, str(path), cell_data,
+                            tuple(notes))
