@@ -27,20 +27,21 @@ WINDING_WORK = 2e8        # point x triangle evaluations at most per pair of pie
 MAX_PIECES = 256          # meshes of more pieces are not tested between pieces (the test is per pair)
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def _cell_flux(nodes, conn, centre, local, out):
     """`_face_flux` summed over each cell's local faces -> out (M,): cells conn (M, n) of nodes (N, 3);
-    local (F, 4), -1 padded."""
-    p = np.empty((4, 3))
-    for m in range(conn.shape[0]):
-        v = 0.0
-        for f in range(local.shape[0]):
-            n = 4 if local[f, 3] >= 0 else 3
-            for i in range(n):
-                for c in range(3):
-                    p[i, c] = nodes[conn[m, local[f, i]], c] - centre[c]
-            v += _face_flux(p, n)
-        out[m] = v
+    local (F, 4), -1 padded.  Parallel over blocks of cells."""
+    for blk in prange((conn.shape[0] + ITEM_BLOCK - 1) // ITEM_BLOCK):
+        p = np.empty((4, 3))
+        for m in range(blk * ITEM_BLOCK, min(conn.shape[0], (blk + 1) * ITEM_BLOCK)):
+            v = 0.0
+            for f in range(local.shape[0]):
+                n = 4 if local[f, 3] >= 0 else 3
+                for i in range(n):
+                    for c in range(3):
+                        p[i, c] = nodes[conn[m, local[f, i]], c] - centre[c]
+                v += _face_flux(p, n)
+            out[m] = v
 
 
 @njit(cache=True, parallel=True)

@@ -524,13 +524,13 @@ def local_faces(ctype: str) -> np.ndarray:
     return np.array([f + (-1,) * (4 - len(f)) for f in VTK_FACES[ctype]], np.int64)
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def _cell_face_rows(nodes, conn, local, cell_off, rows, key, owner, centroid):
     """One block of cells conn (M, n): rows[m F + f] = cell m's local face f as node indices (-1 padded), key[m F + f]
     the same in increasing order, owner[m F + f] = cell_off + m, and centroid[m] = the mean of its n corners,
-    summed in corner order."""
+    summed in corner order.  Parallel over cells."""
     nf = local.shape[0]
-    for m in range(conn.shape[0]):
+    for m in prange(conn.shape[0]):
         for a in range(3):
             t = 0.0
             for c in range(conn.shape[1]):
