@@ -16,9 +16,9 @@ files.  An intended change of outputs is recorded again by hand, with the reason
 Every hashed number is bit-exact on every machine: none depends on the platform.  The geometry and
 camera take no BLAS call (`host.geometry.grid.dot3`, `norm3`), because OpenBLAS picks its kernel per
 processor (and by OPENBLAS_CORETYPE, which some machines set) and the kernels round differently;
-tests/test_golden.py renders one scene under two OpenBLAS kernels to hold this.  Wall-clock times
-are the only platform-dependent figures in the stats, and they are left out of the hash (`WALL_KEYS`,
-and any key ending in `_wall_seconds`).
+tests/test_golden.py prepares one scene under two OpenBLAS kernels and compares its camera and
+projected triangles.  Wall-clock times are the only platform-dependent figures in the stats, and they
+are left out of the hash (`WALL_KEYS`, and any key ending in `_wall_seconds`).
 """
 from __future__ import annotations
 
