@@ -9,7 +9,7 @@ import argparse  # noqa: E402
 import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from host.errors import is_interrupt  # noqa: E402
+from host.errors import is_interrupt, noting_sigint  # noqa: E402
 from microcode.errors import UserError  # noqa: E402
 
 
@@ -381,13 +381,13 @@ def main(argv=None) -> int:
             from host.threads import set_threads
             set_threads(args.threads)
         from host.budget import memory_limit
-        with memory_limit(getattr(args, "memory_limit", None)), \
+        with noting_sigint(), memory_limit(getattr(args, "memory_limit", None)), \
                 compile_notice(False if getattr(args, "quiet", False) else None):
             return _command(args)
     except UserError as e:
         print(f"dzsim: error: {e}", file=sys.stderr)
         return 2
-    except (KeyboardInterrupt, SystemError) as e:      # outputs were discarded by their OutputSet
+    except (KeyboardInterrupt, Exception) as e:        # outputs were discarded by their OutputSet
         if not is_interrupt(e):
             raise
         print("dzsim: interrupted", file=sys.stderr)

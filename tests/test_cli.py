@@ -192,3 +192,34 @@ def test_a_system_error_of_another_cause_is_not_an_interrupt(monkeypatch):
     monkeypatch.setattr(host.cli, "_render", fail)
     with pytest.raises(SystemError):
         main(["render", "-o", "x.exr"])
+
+
+def _compile_interrupted(args):
+    """Ctrl-C while numba compiles: its code generator, interrupted, raises an error of its own."""
+    import os
+    import signal
+    import time
+    try:
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(5)
+    except KeyboardInterrupt:
+        raise RuntimeError("no compiled object yet for <Library 'sorted_corners__serial'>") from None
+
+
+def test_ctrl_c_during_a_compile_is_an_interrupt(monkeypatch, capsys):
+    import host.cli
+    monkeypatch.setattr(host.cli, "_render", _compile_interrupted)
+    assert main(["render", "-o", "x.exr"]) == 130
+    assert capsys.readouterr().err.strip().splitlines() == ["dzsim: interrupted"]
+    monkeypatch.setattr(host.cli, "_render", lambda args: 0)        # the next command starts afresh
+    assert main(["render", "-o", "x.exr"]) == 0
+
+
+def test_an_error_without_ctrl_c_is_not_an_interrupt(monkeypatch):
+    import host.cli
+
+    def fail(args):
+        raise RuntimeError("a bug")
+    monkeypatch.setattr(host.cli, "_render", fail)
+    with pytest.raises(RuntimeError):
+        main(["render", "-o", "x.exr"])

@@ -5,7 +5,7 @@ Each case of tests/hostile_cases.py runs `dzsim` in a fresh folder and must:
   and leave the folder exactly as it was (nothing written, nothing overwritten, no temporaries);
 - or, for valid input, exit 0 and write its outputs: strict JSON without NaN or Infinity, finite
   EXR pixels, no temporary names left;
-- finish within 60 s (a SIGALRM in-process, subprocess timeout otherwise);
+- finish within TIMEOUT (180 s: a SIGALRM in-process, subprocess timeout otherwise);
 - stay under 2 GB: subprocess cases run under RLIMIT_AS = 2 GiB (so their memory budget, host.budget, is
   what that limit leaves), in-process cases with DZSIM_MEMORY_LIMIT = 2 GiB check the process's peak RSS.
 
@@ -36,7 +36,8 @@ import pytest
 from hostile_cases import FIFO, FOLDER, TINY, all_cases, is_finite_json
 
 REPO = Path(__file__).resolve().parents[1]
-TIMEOUT = 60
+TIMEOUT = 180       # a hang guard, s: it also covers the first compile of the kernels a case needs on a fresh clone
+                    # (up to 39 s measured on 2 idle cores with two test workers)
 MEMORY = 2 << 30
 FUZZ = os.environ.get("DZSIM_FUZZ") == "1"
 CASES = all_cases()
@@ -213,7 +214,7 @@ def _interrupt(args, cwd: Path, after_s: float) -> tuple[int, str]:
         out, err = p.communicate(timeout=TIMEOUT)
     except subprocess.TimeoutExpired:
         os.killpg(p.pid, signal.SIGKILL)
-        pytest.fail("still running 60 s after Ctrl-C")
+        pytest.fail(f"still running {TIMEOUT} s after Ctrl-C")
     return p.returncode, err
 
 

@@ -713,7 +713,7 @@ def _run(sweep, out, journal, csv_tmp, side_tmp, jobs, scheduler, quiet, retry_e
                 pending = pending[:limit] if limit is not None else pending
                 if pending:
                     ran = _execute(sweep, pending, backend, journal, done, quiet)
-        except (KeyboardInterrupt, SystemError) as e:   # the journal keeps the finished points; a rerun resumes
+        except (KeyboardInterrupt, Exception) as e:     # the journal keeps the finished points; a rerun resumes
             interrupted = is_interrupt(e)
             raise
         finally:
