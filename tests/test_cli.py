@@ -1,13 +1,17 @@
 """The dzsim command line: outputs, and bad input as a one-line error with nothing written."""
 import json
+import os
 import shutil
+import signal
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
 from conftest import box_nodes, require_data, write_plot3d
 
+import host.cli
 from host.cli import main
 from host.render.output import read_exr
 
@@ -161,7 +165,6 @@ def test_module_entry_point_runs(tmp_path):
 
 
 def test_outputs_get_the_usual_permissions(tmp_path, capsys):
-    import os
     scene = _scene(tmp_path, '[grid]\nsynthetic = "warped_box"\ndims = [3, 3, 3]\n')
     assert main(["render", str(scene), "-o", str(tmp_path / "a.exr"), "--quiet"]) == 0
     umask = os.umask(0)
@@ -177,28 +180,8 @@ def _raise_inside_a_kernel_call(args):
         raise SystemError("CPUDispatcher(<function f>) returned a result with an exception set") from e
 
 
-def test_ctrl_c_inside_a_kernel_call_is_an_interrupt(monkeypatch, capsys):
-    import host.cli
-    monkeypatch.setattr(host.cli, "_render", _raise_inside_a_kernel_call)
-    assert main(["render", "-o", "x.exr"]) == 130
-    assert capsys.readouterr().err.strip().splitlines() == ["dzsim: interrupted"]
-
-
-def test_a_system_error_of_another_cause_is_not_an_interrupt(monkeypatch):
-    import host.cli
-
-    def fail(args):
-        raise SystemError("something else")
-    monkeypatch.setattr(host.cli, "_render", fail)
-    with pytest.raises(SystemError):
-        main(["render", "-o", "x.exr"])
-
-
 def _compile_interrupted(args):
     """Ctrl-C while numba compiles: its code generator, interrupted, raises an error of its own."""
-    import os
-    import signal
-    import time
     try:
         os.kill(os.getpid(), signal.SIGINT)
         time.sleep(5)
@@ -206,20 +189,19 @@ def _compile_interrupted(args):
         raise RuntimeError("no compiled object yet for <Library 'sorted_corners__serial'>") from None
 
 
-def test_ctrl_c_during_a_compile_is_an_interrupt(monkeypatch, capsys):
-    import host.cli
-    monkeypatch.setattr(host.cli, "_render", _compile_interrupted)
+@pytest.mark.parametrize("command", [_raise_inside_a_kernel_call, _compile_interrupted])
+def test_ctrl_c_inside_a_kernel_call_or_compile_is_an_interrupt(command, monkeypatch, capsys):
+    monkeypatch.setattr(host.cli, "_render", command)
     assert main(["render", "-o", "x.exr"]) == 130
     assert capsys.readouterr().err.strip().splitlines() == ["dzsim: interrupted"]
     monkeypatch.setattr(host.cli, "_render", lambda args: 0)        # the next command starts afresh
     assert main(["render", "-o", "x.exr"]) == 0
 
 
-def test_an_error_without_ctrl_c_is_not_an_interrupt(monkeypatch):
-    import host.cli
-
+@pytest.mark.parametrize("error", [SystemError("something else"), RuntimeError("a bug")])
+def test_an_error_without_ctrl_c_is_not_an_interrupt(error, monkeypatch):
     def fail(args):
-        raise RuntimeError("a bug")
+        raise error
     monkeypatch.setattr(host.cli, "_render", fail)
-    with pytest.raises(RuntimeError):
+    with pytest.raises(type(error)):
         main(["render", "-o", "x.exr"])
